@@ -1,0 +1,1 @@
+"""Springline robot bridge."""

@@ -1,0 +1,1 @@
+"""Springline engine and service."""

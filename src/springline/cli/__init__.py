@@ -1,0 +1,1 @@
+"""Springline command line."""
