@@ -1,12 +1,16 @@
-"""The one `springline` command."""
+"""The one `springline` command: each group of subcommands lives in its own module."""
 
 from __future__ import annotations
 
 import typer
 
-app = typer.Typer(no_args_is_help=True, help="Springline: confidence-based skill reproduction.")
+from . import robot, serve, solve
 
+app = typer.Typer(
+    no_args_is_help=True,
+    add_completion=False,
+    help="Springline: confidence-based skill reproduction through perturbation analysis.",
+)
 
-@app.callback()
-def _root() -> None:
-    """Springline: confidence-based skill reproduction."""
+for _module in (solve, serve, robot):
+    _module.register(app)

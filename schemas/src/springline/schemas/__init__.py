@@ -37,11 +37,14 @@ __all__ = [
 
 
 def models_for_export() -> list[type]:
-    """Every model whose JSON Schema is exported (new modules add theirs here)."""
-    from . import analysis, errors, problem, results
+    """Every model named in the `EXPORT` list of a module of this package, module by module."""
+    import importlib
+    import pkgutil
 
     models: list[type] = []
-    for module in (problem, results, analysis, errors):
-        for name in getattr(module, "EXPORT", ()):
-            models.append(getattr(module, name))
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        if info.name.startswith("_") or info.name == "export":
+            continue
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        models.extend(getattr(module, name) for name in getattr(module, "EXPORT", ()))
     return models

@@ -1,0 +1,9 @@
+"""CLI commands: robot (registered on the root app by main.py)."""
+
+from __future__ import annotations
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add this module's commands to `app`."""
