@@ -14,3 +14,11 @@ app = typer.Typer(
 
 for _module in (solve, serve, robot):
     _module.register(app)
+
+
+@app.command()
+def version() -> None:
+    """Print the installed Springline version."""
+    from importlib.metadata import version as _version
+
+    typer.echo(_version("springline"))
