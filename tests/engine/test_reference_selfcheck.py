@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-import _reference as ref  # noqa: E402
+import _reference as ref
 
-from springline.schemas import (  # noqa: E402
+from springline.schemas import (
     BoxObstacle,
     Demonstration,
     PointConstraint,
