@@ -242,6 +242,10 @@ def polyline_clearance(problem: Problem, x: np.ndarray) -> float | None:
 # --------------------------------------------------------------------------- the QP
 
 
+class RefInfeasible(Exception):
+    """The reference found the problem infeasible."""
+
+
 @dataclass
 class RefConstraint:
     """One constraint of the reference problem, in the engine's terms."""
@@ -400,6 +404,8 @@ def solve_constraints(problem: Problem, constraints: list[RefConstraint]) -> Ref
 
     prob = cp.Problem(cp.Minimize(cp.sum(terms)), cons)
     prob.solve(solver=cp.CLARABEL, **CLARABEL_TIGHT)
+    if prob.status in ("infeasible", "infeasible_inaccurate"):
+        raise RefInfeasible(prob.status)
     if prob.status not in ("optimal", "optimal_inaccurate"):
         raise RuntimeError(f"reference solve failed: {prob.status}")
     xs = np.asarray(x.value, dtype=float)
@@ -809,3 +815,88 @@ def kkt(
         return Kkt(math.inf, primal, compl, neg, scale)
     stat = max(base, float(res.x[-1])) / scale
     return Kkt(stat, primal, compl, neg, scale)
+
+
+# --------------------------------------------------------------------------- comparisons
+
+
+def dual_tol(a: float, b: float, scale: float, rtol: float = 1e-6, floor: float = 1e-8) -> float:
+    """Allowed |a - b|: rtol relative plus an absolute floor of `floor` max(1, scale)."""
+    return rtol * max(abs(a), abs(b)) + floor * max(1.0, scale)
+
+
+def compare(
+    problem: Problem,
+    rep: Any,
+    res: RefResult,
+    *,
+    obj_rtol: float = 1e-8,
+    x_tol: float = 1e-6,
+    dual_rtol: float = 1e-6,
+) -> list[str]:
+    """Every disagreement between an engine Reproduction and the reference answer."""
+    out: list[str] = []
+    x = np.asarray(rep.reproduction, dtype=float)
+    if x.shape != res.x.shape:
+        return [f"reproduction shape {x.shape} != {res.x.shape}"]
+    if abs(rep.objective - res.objective) > obj_rtol * max(1.0, abs(res.objective)):
+        out.append(f"objective {rep.objective!r} != reference {res.objective!r}")
+    e = rep.energies
+    for key, val in (
+        ("approximation", e.approximation),
+        ("stretching", e.stretching),
+        ("bending", e.bending),
+    ):
+        if abs(val - res.energies[key]) > obj_rtol * max(1.0, abs(res.objective)):
+            out.append(f"energy {key} {val!r} != reference {res.energies[key]!r}")
+    xscale = 1.0 + float(np.max(np.abs(res.x)))
+    dx = float(np.max(np.abs(x - res.x)))
+    if dx > x_tol * xscale:
+        out.append(f"reproduction differs by {dx:.3g} (scale {xscale:.3g})")
+    scale = max([c.dual for c in res.constraints], default=0.0)
+    engine = {c.id: c for c in rep.constraints}
+    pruned = set(rep.pruned)
+    for c in res.constraints:
+        ec = engine.get(c.id)
+        if ec is None:
+            if c.kind == "point":
+                out.append(f"{c.id}: point constraint missing from the result")
+            elif c.id not in pruned:
+                out.append(f"{c.id}: obstacle constraint neither listed nor pruned")
+            elif c.dual > dual_tol(c.dual, 0.0, scale, dual_rtol):
+                out.append(f"{c.id}: pruned but its reference dual is {c.dual!r}")
+            continue
+        if c.id in pruned:
+            out.append(f"{c.id}: both listed and pruned")
+        if ec.node != c.node:
+            out.append(f"{c.id}: node {ec.node} != {c.node}")
+        if abs(ec.radius - c.radius) > 1e-9 * (1 + abs(c.radius)):
+            out.append(f"{c.id}: radius {ec.radius!r} != {c.radius!r}")
+        if abs(ec.perturbation - c.perturbation) > 1e-9 * (1 + abs(c.radius)):
+            out.append(f"{c.id}: perturbation {ec.perturbation!r} != {c.perturbation!r}")
+        if ec.dual_unique != c.dual_unique:
+            out.append(f"{c.id}: dual_unique {ec.dual_unique} != {c.dual_unique}")
+        if abs(ec.dual - c.dual) > dual_tol(ec.dual, c.dual, scale, dual_rtol):
+            what = "dual" if c.dual_unique else "dual (smallest multiplier)"
+            out.append(f"{c.id}: {what} {ec.dual!r} != reference {c.dual!r}")
+        if abs(ec.value - c.value) > x_tol * xscale:
+            out.append(f"{c.id}: value {ec.value!r} != reference {c.value!r}")
+        if c.dual > 1e-6 * max(1.0, scale) and not ec.active:
+            out.append(f"{c.id}: inactive, but its reference dual is {c.dual!r}")
+        if c.value < c.perturbation - 1e-5 * xscale and ec.active:
+            out.append(f"{c.id}: active, but slack {c.perturbation - c.value!r} in the reference")
+        if c.kind == "obstacle" and ec.critical is not None and ec.critical != c.critical:
+            out.append(f"{c.id}: critical {ec.critical} != reference {c.critical}")
+    if problem.obstacles and sorted(rep.critical) != sorted(res.critical):
+        out.append(f"critical set {sorted(rep.critical)} != reference {sorted(res.critical)}")
+    return out
+
+
+def engine_kkt(problem: Problem, rep: Any, res: RefResult) -> Kkt:
+    """KKT residuals of the engine's answer, with the reference's constraint geometry.
+
+    Pruned constraints take dual 0 (they must still be satisfied).
+    """
+    engine = {c.id: c for c in rep.constraints}
+    items = [(c, engine[c.id].dual if c.id in engine else 0.0) for c in res.constraints]
+    return kkt(problem, np.asarray(rep.reproduction, dtype=float), items)
