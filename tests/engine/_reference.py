@@ -32,6 +32,8 @@ from typing import Any
 
 import cvxpy as cp
 import numpy as np
+from hypothesis import assume
+from hypothesis import strategies as st
 
 from springline.schemas import (
     BoxObstacle,
@@ -900,3 +902,142 @@ def engine_kkt(problem: Problem, rep: Any, res: RefResult) -> Kkt:
     engine = {c.id: c for c in rep.constraints}
     items = [(c, engine[c.id].dual if c.id in engine else 0.0) for c in res.constraints]
     return kkt(problem, np.asarray(rep.reproduction, dtype=float), items)
+
+
+# --------------------------------------------------------------------------- random problems
+# Hypothesis strategies shared by the agreement, sensitivity and segment tests.
+
+
+def curve(rng: np.random.Generator, d: int, m: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, m)
+    out = np.zeros((m, d))
+    for k in range(d):
+        out[:, k] = rng.normal() * 0.3 + rng.normal() * s
+        for f in range(1, 4):
+            out[:, k] += rng.normal() * 0.5 / f * np.sin(np.pi * f * s + rng.uniform(0, np.pi))
+    return out
+
+
+def clear_of(o, pts: np.ndarray, dims: list[int], margin: float) -> bool:
+    return all(signed_distance(o, p, dims) > margin for p in pts)
+
+
+@st.composite
+def problems(draw, *, with_obstacles: bool) -> Problem:
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    d = draw(st.integers(1, 3))
+    n = draw(st.integers(6, 36))
+    k = draw(st.integers(1, 2))
+    base_m = draw(st.integers(4, 30))
+    base = curve(rng, d, 64)
+    demos = []
+    for i in range(k):
+        m = base_m if i == 0 else draw(st.integers(4, 30))
+        s64 = np.linspace(0.0, 1.0, 64)
+        sm = np.linspace(0.0, 1.0, m)
+        pts = np.column_stack([np.interp(sm, s64, base[:, j]) for j in range(d)])
+        if i > 0:
+            pts = pts + rng.normal(scale=0.05, size=pts.shape)
+        times = None
+        if draw(st.booleans()):
+            times = np.cumsum(rng.uniform(0.5, 1.5, size=m)).tolist()
+        weight = float(rng.uniform(0.5, 3.0)) if draw(st.booleans()) else 1.0
+        demos.append(Demonstration(points=pts.tolist(), times=times, weight=weight))
+    problem = Problem(demonstrations=demos, nodes=n, segment_clearance=False)
+    anch = anchors(problem)
+    samples = np.vstack([np.asarray(dm.points) for dm in demos])
+    span = max(1e-3, float(np.max(np.ptp(samples, axis=0))))
+
+    obstacles: list[BoxObstacle | SphereObstacle] = []
+    odims = None
+    if with_obstacles:
+        if d == 3 and draw(st.booleans()):
+            odims = [0, 1]
+        dims = odims if odims is not None else list(range(d))
+        for oi in range(draw(st.integers(1, 2))):
+            shape = draw(st.sampled_from(["box", "sphere"]))
+            for _ in range(30):
+                i = int(rng.integers(1, n - 1))
+                direction = rng.normal(size=d)
+                direction[[j for j in range(d) if j not in dims]] = 0.0
+                direction /= np.linalg.norm(direction) + 1e-12
+                size = float(rng.uniform(0.08, 0.3)) * span
+                gap = float(rng.uniform(0.01, 0.1)) * span
+                center = anch[i] + (size + gap) * direction
+                if shape == "box":
+                    half = size * rng.uniform(0.5, 1.0, size=d)
+                    o = BoxObstacle(
+                        id=f"b{oi}", min=(center - half).tolist(), max=(center + half).tolist()
+                    )
+                else:
+                    o = SphereObstacle(id=f"s{oi}", center=center.tolist(), radius=size)
+                margin = 0.005 * span
+                if clear_of(o, samples, dims, margin) and clear_of(o, anch, dims, margin):
+                    obstacles.append(o)
+                    break
+        assume(obstacles)
+
+    constraints = []
+    n_cons = draw(st.integers(0 if with_obstacles else 1, 3))
+    pool = [0, n - 1, *range(1, n - 1)]
+    nodes = []
+    for j in pool[:2] + list(rng.permutation(pool[2:])):
+        if len(nodes) < n_cons and j not in nodes:
+            nodes.append(int(j))
+    for ci, j in enumerate(nodes):
+        dims = list(range(d))
+        if d > 1 and draw(st.booleans()):
+            dims = sorted(rng.choice(d, size=int(rng.integers(1, d)), replace=False).tolist())
+        norm = draw(st.sampled_from(["l1", "linf"]))
+        kind = draw(st.sampled_from(["pinned", "ball", "ball", "pinned_by_u", "loose"]))
+        offset = rng.normal(scale=0.15 * span, size=d)
+        if obstacles:
+            odl = problem.obstacle_dim_list if odims is None else odims
+            dmin = min(obstacle_l1_distance(o, anch[j], odl) for o in obstacles)
+            l1 = float(np.sum(np.abs(offset[odl])))
+            if l1 > 0.25 * dmin:
+                offset *= 0.25 * dmin / l1
+        center = anch[j] + offset
+        radius, u = 0.0, 0.0
+        if kind == "ball":
+            radius = float(rng.uniform(0.01, 0.1)) * span
+            u = float(rng.uniform(-0.5, 0.5)) * radius
+        elif kind == "pinned_by_u":
+            radius = float(rng.uniform(0.01, 0.1)) * span
+            u = -radius
+        elif kind == "loose":
+            radius = float(rng.uniform(0.2, 0.5)) * span
+        node = j - n if draw(st.booleans()) and j == n - 1 else j
+        constraints.append(
+            PointConstraint(
+                id=f"p{ci}",
+                node=node,
+                center=center.tolist(),
+                radius=radius,
+                dims=dims if draw(st.booleans()) or dims != list(range(d)) else None,
+                norm=norm,
+                perturbation=u,
+            )
+        )
+    sigma = 0.0
+    scope = "critical"
+    if obstacles:
+        scope = draw(st.sampled_from(["critical", "critical", "all"]))
+        levels = [0.0, 0.4, 1.0] if scope == "critical" else [0.0, 0.3, 0.6]
+        sigma = draw(st.sampled_from(levels))
+    return Problem(
+        demonstrations=demos,
+        nodes=n,
+        stretch=draw(st.sampled_from([0.05, 0.5, 1.0, 5.0, 20.0])),
+        bend=draw(st.sampled_from([0.0, 0.5, 1.0, 10.0])),
+        normalize=draw(st.booleans()),
+        constraints=constraints,
+        obstacles=obstacles,
+        obstacle_dims=odims,
+        obstacle_confidence=sigma,
+        obstacle_scope=scope,
+        prune=draw(st.booleans()),
+        segment_clearance=False,
+        confidence=draw(st.booleans()),
+    )
