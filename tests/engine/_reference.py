@@ -466,19 +466,43 @@ def polish(problem: Problem, constraints: list[RefConstraint], x: np.ndarray) ->
 
     The interior-point multipliers are accurate to a few 1e-7 relative at best on badly
     scaled problems; the equality-constrained QP of the identified active set (pinned
-    coordinates, L1 vertices, active faces) is solved by one dense KKT solve and kept
-    only when it is feasible, its multipliers are valid and its objective is no worse.
+    coordinates, L1 vertices, active faces) is solved by one dense KKT solve. A few
+    primal-dual active-set corrections follow (add a violated constraint, drop one with a
+    negative multiplier). The answer is kept only when it is feasible, its multipliers
+    are valid and its objective is no worse than the interior point's.
     Returns the polished x (the constraints' duals are updated in place) or None.
     """
-    n, d = problem.n_nodes, problem.dim
     scale = 1.0 + float(np.max(np.abs(x)))
     dmax = max([c.dual for c in constraints], default=0.0)
     act_thr = 1e-7 * max(1.0, dmax)
+    active = {i for i, c in enumerate(constraints) if c.pinned or c.dual > act_thr}
+    h, q = hessian_and_linear(problem)
+    ref_x = x
+    for _ in range(12):
+        out = _active_set_solve(problem, constraints, active, ref_x, scale, h, q)
+        if out is None:
+            return None
+        xp, duals, violated, negative = out
+        if not violated and not negative:
+            break
+        active = (active | violated) - negative
+    else:
+        return None
+    if objective(problem, xp) > objective(problem, x) * (1 + 1e-10) + 1e-12:
+        return None
+    for i, c in enumerate(constraints):
+        c.dual, c.dual_unique = duals[i]
+    return xp
+
+
+def _active_set_solve(problem, constraints, active, x, scale, h, q):
+    """One equality-constrained solve; returns (x, duals, violated, negative) or None."""
+    n, d = problem.n_nodes, problem.dim
+    dmax = max([c.dual for c in constraints], default=0.0)
     vtx_tol = 1e-8 * scale
     rows: list[np.ndarray] = []
     rhs: list[float] = []
-    # per constraint: (kind, [(row index, role)])
-    plan: list[tuple[RefConstraint, list[tuple[int, str]]]] = []
+    plan: list[tuple[int, RefConstraint, list[tuple[int, str]]]] = []
 
     def add(coeffs: dict[int, float], b: float) -> int:
         row = np.zeros(n * d)
@@ -488,13 +512,13 @@ def polish(problem: Problem, constraints: list[RefConstraint], x: np.ndarray) ->
         rhs.append(b)
         return len(rows) - 1
 
-    for c in constraints:
+    for i, c in enumerate(constraints):
         j = c.node
         entries: list[tuple[int, str]] = []
         if c.pinned:
             for k in c.dims:
                 entries.append((add({j * d + k: 1.0}, float(c.center[k])), "nu"))
-        elif c.dual > act_thr:
+        elif i in active:
             v = x[j, c.dims] - c.center[c.dims]
             b = c.radius + c.perturbation
             if c.norm == "l1":
@@ -516,50 +540,49 @@ def polish(problem: Problem, constraints: list[RefConstraint], x: np.ndarray) ->
                     if abs(vk) >= vmax - vtx_tol:
                         s = 1.0 if vk > 0 else -1.0
                         entries.append((add({j * d + k: s}, b + s * float(c.center[k])), "mu"))
-        plan.append((c, entries))
+        plan.append((i, c, entries))
 
-    h, q = hessian_and_linear(problem)
     m = len(rows)
     if m:
         e = np.array(rows)
         if np.linalg.matrix_rank(e) < m:
             return None  # dependent rows: the multipliers are not unique
-        kkt = np.block([[h, e.T], [e, np.zeros((m, m))]])
-        sol = np.linalg.solve(kkt, np.concatenate([-q, np.array(rhs)]))
+        kkt_m = np.block([[h, e.T], [e, np.zeros((m, m))]])
+        sol = np.linalg.solve(kkt_m, np.concatenate([-q, np.array(rhs)]))
     else:
         sol = np.linalg.solve(h, -q)
     xp = sol[: n * d].reshape(n, d)
     mult = sol[n * d :]
-    # Validity: feasibility, multiplier signs, vertex multipliers inside the subdifferential.
     ftol = 1e-9 * scale
+    mtol = 1e-9 * max(1.0, dmax)
     duals: dict[int, tuple[float, bool]] = {}
-    for idx, (c, entries) in enumerate(plan):
+    violated: set[int] = set()
+    negative: set[int] = set()
+    for i, c, entries in plan:
         if c.norm_value(xp) - c.radius > c.perturbation + ftol:
-            return None
+            if entries:
+                return None  # an equality row that does not hold: wrong sign pattern
+            violated.add(i)
         if c.pinned:
             nu = np.abs([mult[r] for r, _ in entries])
-            duals[idx] = (float(nu.max() if c.norm == "l1" else nu.sum()), False)
+            duals[i] = (float(nu.max() if c.norm == "l1" else nu.sum()), False)
         elif entries:
             if c.norm == "l1":
-                lam = next(mult[r] for r, role in entries if role == "lambda")
+                lam = float(next(mult[r] for r, role in entries if role == "lambda"))
                 nus = [abs(mult[r]) for r, role in entries if role == "vertex"]
-                if any(nu > lam + 1e-9 * max(1.0, dmax) for nu in nus):
+                if any(nu > lam + mtol for nu in nus):
                     return None
             else:
                 mus = [mult[r] for r, _ in entries]
-                if min(mus) < -1e-9 * max(1.0, dmax):
-                    return None
                 lam = float(sum(mus))
-            if lam < -1e-9 * max(1.0, dmax):
-                return None
-            duals[idx] = (max(float(lam), 0.0), True)
+                if min(mus) < -mtol:
+                    negative.add(i)
+            if lam < -mtol:
+                negative.add(i)
+            duals[i] = (max(lam, 0.0), True)
         else:
-            duals[idx] = (0.0, True)
-    if objective(problem, xp) > objective(problem, x) * (1 + 1e-10) + 1e-12:
-        return None
-    for idx, (c, _) in enumerate(plan):
-        c.dual, c.dual_unique = duals[idx]
-    return xp
+            duals[i] = (0.0, True)
+    return xp, duals, violated, negative
 
 
 def critical_threshold(duals: list[float]) -> float:
@@ -571,11 +594,14 @@ def solve(
     *,
     perturbations: dict[str, float] | None = None,
     obstacle_confidence: float | None = None,
+    critical: set[str] | None = None,
 ) -> RefResult:
     """The reference answer to `problem` (docs/engine.md), every constraint present.
 
     `perturbations` overrides point-constraint perturbations by id (for sweeps);
-    `obstacle_confidence` overrides sigma_s (for families).
+    `obstacle_confidence` overrides sigma_s (for families); `critical` fixes the critical
+    set instead of computing it (a sweep keeps the critical set of its base problem:
+    only the swept constraint's bound moves, so p*(u) is the perturbation function).
     """
     if problem.segment_clearance and problem.obstacles:
         raise NotImplementedError("the reference solves segment_clearance = false only")
@@ -583,11 +609,14 @@ def solve(
     points = point_constraints(problem, perturbations)
     if not problem.obstacles:
         return solve_constraints(problem, points)
-    # Critical set: every obstacle constraint at u = 0.
-    base = solve_constraints(problem, points + obstacle_constraints(problem))
-    obs = [c for c in base.constraints if c.kind == "obstacle"]
-    thr = critical_threshold([c.dual for c in obs])
-    critical = {c.id for c in obs if c.dual > thr}
+    base = None
+    if critical is None or sigma == 0.0:
+        # Critical set: every obstacle constraint at u = 0.
+        base = solve_constraints(problem, points + obstacle_constraints(problem))
+    if critical is None:
+        obs = [c for c in base.constraints if c.kind == "obstacle"]
+        thr = critical_threshold([c.dual for c in obs])
+        critical = {c.id for c in obs if c.dual > thr}
     radii = obstacle_radii(problem)
     us = {}
     for o in problem.obstacles:
@@ -619,9 +648,16 @@ def confidence(u_upper: float, u: float, r: float) -> float:
     return float(min(1.0, max(0.0, (u_upper - u) / (u_upper + r))))
 
 
-def dual_at(problem: Problem, cid: str, u: float) -> tuple[float, float]:
-    """(p*(u), dual(u)) of point constraint `cid` with its perturbation set to u."""
-    res = solve(problem, perturbations={cid: u})
+def dual_at(
+    problem: Problem, cid: str, u: float, critical: set[str] | None = None
+) -> tuple[float, float]:
+    """(p*(u), dual(u)) of point constraint `cid` with its perturbation set to u.
+
+    The critical set is the base problem's unless given (see `solve`).
+    """
+    if critical is None and problem.obstacles:
+        critical = set(solve(problem).critical)
+    res = solve(problem, perturbations={cid: u}, critical=critical)
     return res.objective, res.by_id()[cid].dual
 
 

@@ -1,0 +1,232 @@
+"""Perturbation sweeps: the properties every sweep must have, and u_upper against the reference.
+
+On every sweep: `objective >= lower_bound - tol` (and `lower_bound` is the formula),
+p*(u) non-increasing and convex (second differences >= -tol), dual(u) non-increasing,
+p* constant past u_upper with dual 0 there, confidence 1 at u = -r and 0 from u_upper on.
+`u_upper` is checked with the reference: re-solved at u_upper - eps the dual is positive, at
+u_upper + eps it is zero, and the zero crossing of the last linear piece is u_upper.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+
+sys.path.insert(0, str(Path(__file__).parent))
+import _reference as ref
+
+from springline.schemas import (
+    Demonstration,
+    PointConstraint,
+    Problem,
+    SensitivityRequest,
+    SphereObstacle,
+)
+from springline.service.engine import sensitivity, solve
+
+
+def paper_1d() -> Problem:
+    """The paper's 1-D via-point experiment, generated from its formula."""
+    t = np.linspace(0.0, 10.0, 50)
+    x = np.sin(t) + 0.01 * t**2 - 0.05 * (t - 5) ** 2
+    return Problem(
+        demonstrations=[Demonstration(points=[[v] for v in x])],
+        stretch=8.0,
+        bend=8.0,
+        normalize=False,
+        constraints=[
+            PointConstraint(id="start", node=0, center=[x[0]]),
+            PointConstraint(id="via", node=22, center=[x[22]], radius=0.01),
+            PointConstraint(id="end", node=49, center=[x[49]]),
+        ],
+        segment_clearance=False,
+    )
+
+
+def obstacle_2d() -> Problem:
+    t = np.linspace(0.0, 1.0, 30)
+    pts = np.column_stack([t, 0.4 * np.sin(np.pi * t)])
+    return Problem(
+        demonstrations=[Demonstration(points=pts.tolist())],
+        stretch=2.0,
+        bend=1.0,
+        constraints=[
+            PointConstraint(id="start", node=0, center=pts[0].tolist()),
+            PointConstraint(id="goal", node=-1, center=pts[-1].tolist()),
+            PointConstraint(id="via", node=8, center=[0.25, 0.34], radius=0.01, norm="linf"),
+        ],
+        obstacles=[SphereObstacle(id="ball", center=[0.5, 0.2], radius=0.15)],
+        obstacle_confidence=0.5,
+        segment_clearance=False,
+    )
+
+
+def sweep_properties(
+    problem: Problem, cid: str, result, *, u_max_auto: bool, u_min: float | None = None
+) -> list[str]:
+    """Every property a sweep must have; returns the violations."""
+    out: list[str] = []
+    c = next(c for c in problem.constraints if c.id == cid)
+    r, u0 = c.radius, c.perturbation
+    s = result.samples
+    u = np.array([p.u for p in s])
+    p = np.array([p.objective for p in s])
+    lam = np.array([p.dual for p in s])
+    lb = np.array([p.lower_bound for p in s])
+    otol = 1e-8 * max(1.0, abs(result.objective0))
+    dtol = 1e-6 * max(1.0, result.dual0, float(lam.max()))
+    if result.radius != r:
+        out.append(f"radius {result.radius} != {r}")
+    if np.any(np.diff(u) <= 0) or not np.allclose(np.diff(u), np.diff(u)[0], rtol=1e-9):
+        out.append("u not evenly spaced and increasing")
+    first = -r if u_min is None else u_min
+    if abs(u[0] - first) > 1e-12 * (1 + r):
+        out.append(f"first u {u[0]} != u_min {first}")
+    want_lb = result.objective0 - result.dual0 * (u - u0)
+    if np.max(np.abs(lb - want_lb)) > otol:
+        out.append("lower_bound is not objective0 - dual0 (u - u0)")
+    if np.any(p < lb - otol):
+        i = int(np.argmin(p - lb))
+        out.append(f"objective {p[i]} below lower bound {lb[i]} at u = {u[i]}")
+    if np.any(np.diff(p) > otol):
+        out.append(f"p*(u) increases: max step {np.max(np.diff(p)):.3g}")
+    if len(p) >= 3:
+        second = p[2:] - 2 * p[1:-1] + p[:-2]
+        if np.any(second < -otol):
+            out.append(f"p*(u) not convex: second difference {np.min(second):.3g}")
+    if np.any(np.diff(lam) > dtol):
+        out.append(f"dual(u) increases: max step {np.max(np.diff(lam)):.3g}")
+    if np.any(lam < 0):
+        out.append("negative dual")
+    uu = result.u_upper
+    if uu is None:
+        return [*out, "u_upper missing"]
+    if u_max_auto and abs(u[-1] - (uu + 0.25 * (uu + r))) > 1e-9 * (1 + abs(uu) + r):
+        out.append(f"auto u_max {u[-1]} != u_upper + 0.25 (u_upper + r)")
+    past = u >= uu + 1e-9 * (1 + abs(uu))
+    if past.any():
+        flat = p[past]
+        if np.max(np.abs(flat - flat[0])) > otol:
+            out.append(f"p* not constant past u_upper: spread {np.ptp(flat):.3g}")
+        if np.max(lam[past]) > dtol:
+            out.append(f"dual {np.max(lam[past]):.3g} past u_upper")
+    before = u < uu - 1e-6 * (uu + r)
+    if before.any() and np.min(lam[before]) <= 0.0:
+        out.append("dual zero before u_upper")
+    for smp in s:
+        if smp.confidence is None:
+            out.append(f"confidence missing at u = {smp.u}")
+            continue
+        want = ref.confidence(uu, smp.u, r)
+        if abs(smp.confidence - want) > 1e-9:
+            out.append(f"confidence {smp.confidence} != {want} at u = {smp.u}")
+    if s[0].confidence is not None and abs(s[0].u + r) < 1e-12 and abs(s[0].confidence - 1) > 1e-9:
+        out.append(f"confidence {s[0].confidence} at u = -r, expected 1")
+    if ref.confidence(uu, uu, r) != 0.0:
+        out.append("confidence at u_upper is not 0")
+    return out
+
+
+def u_upper_against_reference(problem: Problem, cid: str, uu: float) -> list[str]:
+    """Re-solve with the reference around u_upper: dual > 0 just below, ~0 just above.
+
+    The critical set stays the base problem's during a sweep (only this bound moves).
+    """
+    c = next(c for c in problem.constraints if c.id == cid)
+    width = uu + c.radius
+    eps = 1e-4 * max(width, 1e-6)
+    base = ref.solve(problem)
+    crit = set(base.critical)
+    floor = 1e-8 * max(1.0, base.by_id()[cid].dual)
+    _, below = ref.dual_at(problem, cid, uu - eps, crit)
+    _, below2 = ref.dual_at(problem, cid, uu - 2 * eps, crit)
+    _, above = ref.dual_at(problem, cid, uu + eps, crit)
+    out = []
+    if below <= floor:
+        out.append(f"reference dual {below:.3g} at u_upper - eps: constraint already inactive")
+    if above > floor:
+        out.append(f"reference dual {above:.3g} at u_upper + eps: constraint still active")
+    if below > floor and below2 > below:
+        # The last piece of dual(u) is linear: its zero crossing is the breakpoint.
+        crossing = (uu - eps) + below * eps / (below2 - below)
+        if abs(crossing - uu) > 1e-6 * max(width, 1e-6):
+            out.append(f"u_upper {uu!r} != zero crossing {crossing!r} of the last dual piece")
+    return out
+
+
+def test_paper_1d_sweep_properties() -> None:
+    problem = paper_1d()
+    result = sensitivity(SensitivityRequest(problem=problem, constraint="via", samples=50))
+    assert not sweep_properties(problem, "via", result, u_max_auto=True)
+    assert not u_upper_against_reference(problem, "via", result.u_upper)
+    rep = solve(problem)
+    via = next(c for c in rep.constraints if c.id == "via")
+    assert result.objective0 == pytest.approx(rep.objective, rel=1e-9)
+    assert result.dual0 == pytest.approx(via.dual, rel=1e-6)
+    assert via.u_upper == pytest.approx(result.u_upper, rel=1e-6, abs=1e-9)
+
+
+def test_paper_1d_sweep_of_a_pinned_end() -> None:
+    """r = 0: u from 0, dual0 the smallest multiplier, the lower bound still holds."""
+    problem = paper_1d()
+    result = sensitivity(SensitivityRequest(problem=problem, constraint="end", samples=30))
+    assert not sweep_properties(problem, "end", result, u_max_auto=True)
+    res = ref.solve(problem)
+    assert result.dual0 == pytest.approx(res.by_id()["end"].dual, rel=1e-6)
+    assert not u_upper_against_reference(problem, "end", result.u_upper)
+
+
+def test_sweep_samples_agree_with_reference() -> None:
+    problem = paper_1d()
+    result = sensitivity(
+        SensitivityRequest(problem=problem, constraint="via", u_min=-0.005, u_max=0.3, samples=13)
+    )
+    assert not sweep_properties(problem, "via", result, u_max_auto=False, u_min=-0.005)
+    assert result.samples[-1].u == pytest.approx(0.3, rel=1e-12)
+    for smp in result.samples[::3]:
+        obj, lam = ref.dual_at(problem, "via", smp.u)
+        assert smp.objective == pytest.approx(obj, rel=1e-8)
+        assert abs(smp.dual - lam) <= ref.dual_tol(smp.dual, lam, result.dual0)
+        if smp.reproduction is not None:
+            x = ref.solve(problem, perturbations={"via": smp.u}).x
+            assert np.max(np.abs(np.asarray(smp.reproduction) - x)) <= 1e-6 * (1 + np.abs(x).max())
+
+
+def test_obstacle_problem_sweep_properties() -> None:
+    problem = obstacle_2d()
+    res = ref.solve(problem)
+    assert res.by_id()["via"].active and res.critical
+    result = sensitivity(SensitivityRequest(problem=problem, constraint="via", samples=25))
+    assert not sweep_properties(problem, "via", result, u_max_auto=True)
+    assert not u_upper_against_reference(problem, "via", result.u_upper)
+
+
+@settings(
+    max_examples=12,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+@given(ref.problems(with_obstacles=False))
+def test_random_sweeps(problem: Problem) -> None:
+    try:
+        res = ref.solve(problem)
+    except ref.RefInfeasible:
+        assume(False)
+        return
+    assume(res.status.endswith("+polished"))
+    scale = max([c.dual for c in res.constraints], default=0.0)
+    active = [c for c in res.constraints if c.kind == "point" and c.dual > 1e-4 * max(1, scale)]
+    assume(active)
+    cid = active[0].id
+    result = sensitivity(
+        SensitivityRequest(problem=problem, constraint=cid, samples=20, reproductions=False)
+    )
+    msgs = sweep_properties(problem, cid, result, u_max_auto=True)
+    msgs += u_upper_against_reference(problem, cid, result.u_upper)
+    assert not msgs, "\n".join(msgs)
