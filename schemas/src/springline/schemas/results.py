@@ -54,6 +54,15 @@ class SolverInfo(OpenModel):
     kkt_residual: float | None = Field(default=None, description="Max scaled KKT residual.")
 
 
+class SegmentConstraint(OpenModel):
+    """A half-space that keeps one end of a segment clear of an obstacle (segment_clearance)."""
+
+    obstacle: str
+    segment: int = Field(description="Segment index j: the segment from node j to node j + 1.")
+    node: int
+    dual: float = Field(ge=0)
+
+
 class Reproduction(OpenModel):
     """An optimal reproduction with every dual, confidence and the clearance."""
 
@@ -66,6 +75,9 @@ class Reproduction(OpenModel):
     confidence: float | None = Field(default=None, description="Least shaping confidence.")
     clearance: float | None = Field(default=None, description="Polyline distance to obstacles.")
     solver: SolverInfo
+    segments: list[SegmentConstraint] = Field(
+        default_factory=list, description="Segment-clearance half-spaces in the final problem."
+    )
 
 
-EXPORT = ["Reproduction", "ConstraintResult", "Energies", "SolverInfo"]
+EXPORT = ["Reproduction", "ConstraintResult", "Energies", "SolverInfo", "SegmentConstraint"]

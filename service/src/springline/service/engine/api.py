@@ -2,28 +2,225 @@
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
+
 from springline.schemas import (
+    ConstraintResult,
+    Energies,
     FamilyRequest,
     FamilyResult,
     Problem,
     Reproduction,
     SensitivityRequest,
     SensitivityResult,
+    SensitivitySample,
+    SolverInfo,
 )
+
+from . import geometry
+from .assembly import demos_of, elastic, energies, nearest_association, time_association
+from .model import Compiled
+from .reproduce import Reproducer, State, confidence
+
+
+def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:
+    """Assemble the problem once; with `nearest` association, iterate it to a fixed point."""
+    demos = demos_of(problem)
+    node_of = time_association(demos, problem.n_nodes)
+    rep = Reproducer(Compiled(problem, demos, elastic(problem, demos, node_of)), deadline)
+    if problem.association == "nearest":
+        for _ in range(problem.association_rounds):
+            x = rep.reproduce().sol.x
+            new = nearest_association(demos, x)
+            if np.array_equal(new, node_of):
+                break
+            node_of = new
+            rep = Reproducer(Compiled(problem, demos, elastic(problem, demos, node_of)), deadline)
+    return rep
+
+
+def _deadline(time_limit: float | None) -> float | None:
+    return None if time_limit is None else time.perf_counter() + time_limit
+
+
+def _tight(value: float, u: float, scale: float) -> bool:
+    return value >= u - 1e-7 * max(scale, 1e-12)
+
+
+def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Reproduction:
+    """The Reproduction document for one state (u_upper per active point constraint)."""
+    c = rep.c
+    p = c.problem
+    sol = state.sol
+    x = sol.x
+    en = energies(p, c.demos, c.el.node_of, x)
+    results: list[ConstraintResult] = []
+    shaping: list[float] = []
+    for k, (con, s) in enumerate(zip(p.constraints, c.point_specs, strict=True)):
+        spec = c.specs[s]
+        dual, unique = sol.duals[s]
+        diff = x[spec.node, spec.dims] - np.asarray(con.center, float)[spec.dims]
+        norm = np.abs(diff).sum() if con.norm == "l1" else np.abs(diff).max()
+        value = float(norm - con.radius)
+        active = _tight(value, con.perturbation, c.scale)
+        extra: dict = {}
+        if with_confidence:
+            if active and dual > 0:
+                uu, tol = rep.u_upper(k, state)
+            else:
+                uu, tol = con.perturbation, 0.0
+            conf = confidence(uu, con.perturbation, con.radius) if dual > 0 else 0.0
+            extra = {"u_upper": uu, "u_upper_tol": tol, "confidence": conf}
+            if active and dual > 0:
+                shaping.append(conf)
+        results.append(
+            ConstraintResult(
+                id=con.id,
+                kind="point",
+                node=spec.node,
+                dual=dual,
+                active=active,
+                value=value,
+                radius=con.radius,
+                perturbation=con.perturbation,
+                dual_unique=unique,
+                **extra,
+            )
+        )
+    pruned: list[str] = []
+    critical_ids: list[str] = []
+    if c.shapes:
+        off = np.abs(x[:, c.odims] - c.anchors[:, c.odims]).sum(axis=1)
+        for k in range(len(c.shapes)):
+            for j in range(c.n):
+                s = int(c.obstacle_specs[k, j])
+                spec = c.specs[s]
+                if s not in sol.included:
+                    pruned.append(spec.cid)
+                    continue
+                dual, unique = sol.duals[s]
+                u = float(state.b[s] - spec.radius)
+                value = float(off[j] - spec.radius)
+                crit = s in state.critical
+                if crit:
+                    critical_ids.append(spec.cid)
+                    shaping.append(state.sigma)
+                results.append(
+                    ConstraintResult(
+                        id=spec.cid,
+                        kind="obstacle",
+                        node=j,
+                        dual=dual,
+                        active=_tight(value, u, c.scale),
+                        value=value,
+                        radius=spec.radius,
+                        perturbation=u,
+                        dual_unique=unique,
+                        critical=crit,
+                        confidence=state.sigma if crit else 0.0,
+                        obstacle=p.obstacles[k].id,
+                    )
+                )
+    clearance = None
+    if c.shapes:
+        clearance = max(0.0, geometry.polyline_clearance(c.shapes, x[:, c.odims]))
+    qp = sol.qp
+    return Reproduction(
+        reproduction=x.tolist(),
+        objective=float(sum(en.values())),
+        energies=Energies(**en),
+        constraints=results,
+        pruned=pruned,
+        critical=critical_ids,
+        confidence=min(shaping) if shaping else None,
+        clearance=clearance,
+        solver=SolverInfo(
+            name=qp.solver,
+            status=qp.status,
+            iterations=state.iterations,
+            setup_ms=state.setup_ms,
+            solve_ms=state.solve_ms,
+            rounds=state.rounds,
+            kkt_residual=qp.kkt,
+        ),
+        segments=[
+            {
+                "obstacle": p.obstacles[h.obstacle].id,
+                "segment": h.segment,
+                "node": h.node,
+                "dual": float(dv),
+            }
+            for h, dv in zip(sol.halfspaces, sol.hs_duals, strict=True)
+        ],
+    )
 
 
 def solve(problem: Problem, *, time_limit: float | None = None) -> Reproduction:
     """Solve one problem: reproduction, every dual, confidence, clearance."""
-    raise NotImplementedError
+    rep = compile_problem(problem, _deadline(time_limit))
+    return reproduction(rep, rep.reproduce(), with_confidence=problem.confidence)
 
 
 def sensitivity(
     request: SensitivityRequest, *, time_limit: float | None = None
 ) -> SensitivityResult:
     """Sweep the perturbation of one point constraint (set up once, warm-started)."""
-    raise NotImplementedError
+    problem = request.problem
+    rep = compile_problem(problem, _deadline(time_limit))
+    c = rep.c
+    k = next(i for i, con in enumerate(problem.constraints) if con.id == request.constraint)
+    con = problem.constraints[k]
+    s = c.point_specs[k]
+    state0 = rep.reproduce()
+    dual0 = state0.sol.duals[s][0]
+    x0 = state0.sol.x
+    objective0 = float(sum(energies(problem, c.demos, c.el.node_of, x0).values()))
+    uu, tol = rep.u_upper(k, state0) if dual0 > 0 else (con.perturbation, 0.0)
+    u_min = -con.radius if request.u_min is None else request.u_min
+    if request.u_max == "auto":
+        span = uu - u_min
+        u_max = uu + 0.25 * span if span > 0 else u_min + max(2 * con.radius, 1e-2 * c.scale)
+    else:
+        u_max = float(request.u_max)
+    base = state0.b[c.point_specs].copy()
+    samples = []
+    t0 = time.perf_counter()
+    for u in np.linspace(u_min, u_max, request.samples):
+        bp = base.copy()
+        bp[k] = con.radius + u
+        st = rep.reproduce(bp)
+        x = st.sol.x
+        obj = float(sum(energies(problem, c.demos, c.el.node_of, x).values()))
+        samples.append(
+            SensitivitySample(
+                u=float(u),
+                objective=obj,
+                dual=st.sol.duals[s][0],
+                lower_bound=objective0 - dual0 * (float(u) - con.perturbation),
+                confidence=confidence(uu, float(u), con.radius) if dual0 > 0 else 0.0,
+                reproduction=x.tolist() if request.reproductions else None,
+            )
+        )
+    return SensitivityResult(
+        constraint=con.id,
+        radius=con.radius,
+        objective0=objective0,
+        dual0=dual0,
+        u_upper=uu,
+        u_upper_tol=tol,
+        samples=samples,
+        solver={"name": state0.sol.qp.solver, "sweep_ms": (time.perf_counter() - t0) * 1e3},
+    )
 
 
 def family(request: FamilyRequest, *, time_limit: float | None = None) -> FamilyResult:
     """Reproductions at several obstacle confidence levels (set up once, warm-started)."""
-    raise NotImplementedError
+    problem = request.problem
+    rep = compile_problem(problem, _deadline(time_limit))
+    out = [
+        reproduction(rep, rep.reproduce(sigma=level), with_confidence=problem.confidence)
+        for level in request.levels
+    ]
+    return FamilyResult(levels=list(request.levels), reproductions=out)

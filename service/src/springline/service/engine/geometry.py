@@ -1,0 +1,181 @@
+"""Obstacle geometry over the obstacle dims: L1 distances, polyline clearance, half-spaces.
+
+Every function takes points already restricted to the obstacle dims (shape (..., k)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box lo <= p <= hi (arrays of shape (k,))."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """Euclidean ball ||p - c|| <= radius."""
+
+    center: np.ndarray
+    radius: float
+
+
+Shape = Box | Sphere
+
+
+def l1_distance(shape: Shape, p: np.ndarray) -> np.ndarray:
+    """min over q in the shape of ||p - q||_1, for points p of shape (n, k); 0 inside."""
+    if isinstance(shape, Box):
+        return np.maximum(0.0, np.maximum(shape.lo - p, p - shape.hi)).sum(axis=1)
+    return np.array([_l1_to_ball(row - shape.center, shape.radius) for row in p])
+
+
+def _l1_to_ball(v: np.ndarray, radius: float) -> float:
+    """L1 distance from the point v (relative to the centre) to the Euclidean ball.
+
+    The L1 ball of radius D around v meets the Euclidean ball iff the Euclidean distance
+    from the centre to it is <= radius; that distance is ||min(|v|, theta)||_2 where
+    theta is the soft threshold with sum(max(|v| - theta, 0)) = D. So find theta with
+    ||min(|v|, theta)||_2 = radius exactly, then D = sum(max(|v| - theta, 0)).
+    """
+    a = np.sort(np.abs(v))
+    if float(np.sqrt((a**2).sum())) <= radius:
+        return 0.0
+    k = len(a)
+    prefix = 0.0  # sum of a_i^2 for i < m (the components below theta)
+    for m in range(k):
+        # theta in [a_{m-1}, a_m]: prefix + (k - m) theta^2 = radius^2
+        theta2 = (radius**2 - prefix) / (k - m)
+        lo = a[m - 1] if m > 0 else 0.0
+        if theta2 >= 0 and lo**2 <= theta2 <= a[m] ** 2:
+            theta = float(np.sqrt(theta2))
+            return float(np.maximum(a - theta, 0.0).sum())
+        prefix += a[m] ** 2
+    return 0.0  # unreachable: ||a|| > radius guarantees a bracket
+
+
+def inside_depth(shape: Shape, p: np.ndarray) -> np.ndarray:
+    """Signed depth of points p (n, k) inside the shape: > 0 strictly inside."""
+    if isinstance(shape, Box):
+        return np.minimum(p - shape.lo, shape.hi - p).min(axis=1)
+    return shape.radius - np.sqrt(((p - shape.center) ** 2).sum(axis=1))
+
+
+def _golden_max(f, n: int, iters: int = 80) -> np.ndarray:
+    """Maximise n concave functions of t in [0, 1] at once; returns t of shape (n,)."""
+    lo = np.zeros(n)
+    hi = np.ones(n)
+    a = hi - _GOLDEN * (hi - lo)
+    b = lo + _GOLDEN * (hi - lo)
+    fa, fb = f(a), f(b)
+    for _ in range(iters):
+        left = fa >= fb
+        hi = np.where(left, b, hi)
+        lo = np.where(left, lo, a)
+        a_new = hi - _GOLDEN * (hi - lo)
+        b_new = lo + _GOLDEN * (hi - lo)
+        a, b = np.where(left, a_new, b), np.where(left, a, b_new)
+        fa_new, fb_new = f(a), f(b)
+        fa, fb = np.where(left, fa_new, fb), np.where(left, fa, fb_new)
+    t = (lo + hi) / 2
+    # the maximum of a concave function may sit at an end of [0, 1]
+    cands = np.stack([np.zeros(n), t, np.ones(n)])
+    vals = np.stack([f(c) for c in cands])
+    return cands[np.argmax(vals, axis=0), np.arange(n)]
+
+
+def segment_closest(shape: Shape, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points of segments p->q (n, k) to the shape: (on segment, on shape)."""
+    v = q - p
+    if isinstance(shape, Sphere):
+        vv = np.maximum((v**2).sum(axis=1), 1e-300)
+        t = np.clip(((shape.center - p) * v).sum(axis=1) / vv, 0.0, 1.0)
+        s = p + t[:, None] * v
+        d = s - shape.center
+        norm = np.sqrt((d**2).sum(axis=1))
+        scale = np.where(norm > 0, shape.radius / np.maximum(norm, 1e-300), 0.0)
+        on_shape = np.where((norm > shape.radius)[:, None], shape.center + d * scale[:, None], s)
+        return s, on_shape
+
+    def neg_dist2(t: np.ndarray) -> np.ndarray:
+        s = p + t[:, None] * v
+        return -((s - np.clip(s, shape.lo, shape.hi)) ** 2).sum(axis=1)
+
+    t = _golden_max(neg_dist2, len(p))
+    s = p + t[:, None] * v
+    return s, np.clip(s, shape.lo, shape.hi)
+
+
+def segment_distance(shape: Shape, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Euclidean distance from each segment p->q (n, k) to the shape (0 when touching)."""
+    s, c = segment_closest(shape, p, q)
+    return np.sqrt(((s - c) ** 2).sum(axis=1))
+
+
+def segment_penetration(shape: Shape, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Largest depth inside the shape along each segment (<= 0 when the segment is clear)."""
+    v = q - p
+    if isinstance(shape, Sphere):
+        s, _ = segment_closest(shape, p, q)
+        return shape.radius - np.sqrt(((s - shape.center) ** 2).sum(axis=1))
+    t = _golden_max(lambda t: inside_depth(shape, p + t[:, None] * v), len(p))
+    return inside_depth(shape, p + t[:, None] * v)
+
+
+def polyline_clearance(shapes: list[Shape], x: np.ndarray) -> float:
+    """Smallest distance from the polyline x (N, k) to any shape, segments included."""
+    best = np.inf
+    for shape in shapes:
+        best = min(best, float(segment_distance(shape, x[:-1], x[1:]).min()))
+    return best
+
+
+def separating_halfspace(shape: Shape, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, float]:
+    """Half-space h.x >= g (unit h) holding segment p->q and excluding the open shape.
+
+    Its boundary is tangent to the shape at the shape's point nearest the segment: the
+    shape lies in h.x <= g, the segment in h.x >= g + distance. Raises ValueError when the
+    segment touches or enters the shape (no separating half-space then).
+    """
+    s, c = segment_closest(shape, p[None, :], q[None, :])
+    n = s[0] - c[0]
+    dist = float(np.sqrt((n**2).sum()))
+    if dist <= 0.0:
+        raise ValueError("segment meets the obstacle")
+    h = n / dist
+    return h, float(h @ c[0])
+
+
+def segment_penetrates(shape: Shape, p: np.ndarray, q: np.ndarray, tol: float) -> np.ndarray:
+    """True for each segment p->q (n, k) that enters the shape deeper than `tol` (exact).
+
+    Boxes by slab clipping against the box shrunk by tol; spheres by the distance from the
+    centre to the segment.
+    """
+    v = q - p
+    if isinstance(shape, Sphere):
+        s, _ = segment_closest(shape, p, q)
+        return np.sqrt(((s - shape.center) ** 2).sum(axis=1)) < shape.radius - tol
+    lo = shape.lo + tol
+    hi = shape.hi - tol
+    t0 = np.zeros(len(p))
+    t1 = np.ones(len(p))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta = (lo - p) / v
+        tb = (hi - p) / v
+    moving = v != 0
+    enter = np.where(moving, np.minimum(ta, tb), -np.inf)
+    leave = np.where(moving, np.maximum(ta, tb), np.inf)
+    # a coordinate that does not move must already lie strictly inside its slab
+    still_ok = np.where(moving, True, (p > lo) & (p < hi)).all(axis=1)
+    t0 = np.maximum(t0, enter.max(axis=1))
+    t1 = np.minimum(t1, leave.min(axis=1))
+    return still_ok & (t1 > t0) & np.all(lo < hi)

@@ -1,0 +1,398 @@
+"""A Problem compiled once into QP building blocks, then re-solved under new bounds.
+
+The variable is z = x - anchors (node-major within each dimension block: index d*N + i),
+so the large constant of the positions does not cancel in the solver. Point and obstacle
+constraints are `Spec`s; a structure (which specs are present and how each is encoded)
+maps to one cached OSQP instance, so sweeps and families only update bounds.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from springline.schemas import BoxObstacle, Problem
+
+from . import geometry
+from .assembly import Demos, Elastic
+from .errors import InfeasibleError, InvalidProblemError
+from .polish import L1Block
+from .qp import INF, QP, QPResult
+
+CRITICAL_REL = 1e-6
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One constraint ||x_node - centre||_norm over dims <= b (b = radius + perturbation)."""
+
+    cid: str
+    kind: str  # point | obstacle
+    node: int
+    dims: np.ndarray
+    e: np.ndarray  # centre in z coordinates (centre - anchor) over dims
+    norm: str
+    radius: float
+    obstacle: int = -1  # index of the obstacle, for obstacle specs
+
+
+@dataclass(frozen=True)
+class HalfSpace:
+    """h . x_node >= g over the obstacle dims, keeping one segment end clear of an obstacle."""
+
+    obstacle: int
+    segment: int
+    node: int
+    h: np.ndarray
+    g: float
+
+
+@dataclass
+class Structure:
+    """The constraint rows of one structure, with bounds affine in each spec's b."""
+
+    qp: QP
+    specs: list[int]  # indices into Compiled.specs, in row order
+    encodings: list[str]
+    spec_rows: list[np.ndarray]  # rows whose multiplier matters for each spec
+    spec_all: list[np.ndarray]  # every row of each spec (for infeasibility certificates)
+    halfspaces: list[HalfSpace]
+    hs_rows: np.ndarray
+    l_const: np.ndarray
+    u_const: np.ndarray
+    l_coef: np.ndarray
+    u_coef: np.ndarray
+    row_spec: np.ndarray  # spec position (index into `specs`) of each row, -1 for none
+
+    def bounds(self, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds for b (indexed like Compiled.specs)."""
+        bs = (
+            np.where(self.row_spec >= 0, b[np.asarray(self.specs)[self.row_spec]], 0.0)
+            if len(self.specs)
+            else np.zeros(len(self.row_spec))
+        )
+        return self.l_const + self.l_coef * bs, self.u_const + self.u_coef * bs
+
+
+@dataclass
+class Solution:
+    """One solve: positions, duals per spec, the structure it ran on."""
+
+    x: np.ndarray
+    z: np.ndarray
+    duals: dict[int, tuple[float, bool]]  # spec index -> (dual, unique)
+    hs_duals: np.ndarray
+    structure: Structure
+    included: frozenset[int]
+    halfspaces: tuple[HalfSpace, ...]
+    qp: QPResult
+    stats: dict = field(default_factory=dict)
+
+
+class Compiled:
+    """A Problem with its objective assembled and its constraints enumerated."""
+
+    def __init__(self, problem: Problem, demos: Demos, el: Elastic) -> None:
+        self.problem = problem
+        self.demos = demos
+        self.el = el
+        self.n = problem.n_nodes
+        self.d = problem.dim
+        self.anchors = demos.anchors
+        extent = np.ptp(demos.samples, axis=0).max() if len(demos.samples) > 1 else 1.0
+        self.scale = float(max(extent, np.abs(demos.samples).max(), 1e-12))
+        self.tol = 1e-9 * self.scale
+        self.odims = np.asarray(problem.obstacle_dim_list, dtype=np.int64)
+        self.shapes = [_shape(o, self.odims) for o in problem.obstacles]
+        self.specs: list[Spec] = []
+        self.point_specs: list[int] = []
+        for c in problem.constraints:
+            j = problem.node_index(c.node)
+            dims = np.asarray(sorted(c.dims) if c.dims is not None else range(self.d))
+            centre = np.asarray(c.center, dtype=float)[dims]
+            self.point_specs.append(len(self.specs))
+            self.specs.append(
+                Spec(c.id, "point", j, dims, centre - self.anchors[j, dims], c.norm, c.radius)
+            )
+        self.obstacle_D = np.zeros((len(self.shapes), self.n))
+        self.obstacle_specs = np.zeros((len(self.shapes), self.n), dtype=np.int64)
+        anchors_o = self.anchors[:, self.odims]
+        for k, (o, shape) in enumerate(zip(problem.obstacles, self.shapes, strict=True)):
+            D = geometry.l1_distance(shape, anchors_o)
+            inside = np.flatnonzero(D <= 0)
+            if len(inside):
+                raise InvalidProblemError(
+                    [
+                        (
+                            ("obstacles", k),
+                            f"the demonstration at node {int(inside[0])} lies on or "
+                            f"in obstacle {o.id!r}: the method needs demonstrations that avoid it",
+                        )
+                    ]
+                )
+            self.obstacle_D[k] = D
+            for j in range(self.n):
+                self.obstacle_specs[k, j] = len(self.specs)
+                self.specs.append(
+                    Spec(
+                        f"obstacle:{o.id}:{j}",
+                        "obstacle",
+                        j,
+                        self.odims,
+                        np.zeros(len(self.odims)),
+                        "l1",
+                        float(D[j]),
+                        k,
+                    )
+                )
+        H2 = 2.0 * el.H
+        self._P_z = sp.block_diag([H2] * self.d, format="csc")
+        a = self.anchors
+        self._q_z = np.concatenate([2.0 * (el.H @ a[:, k] - el.b[:, k]) for k in range(self.d)])
+        self._cache: dict[tuple, Structure] = {}
+
+    # ----------------------------------------------------------------- structures
+
+    def encoding(self, s: int, b: float) -> str:
+        """`bounds` (one row per dim) or `l1` (auxiliary t variables)."""
+        spec = self.specs[s]
+        if len(spec.dims) == 1 or spec.norm == "linf" or b <= 0.0:
+            return "bounds"
+        return "l1"
+
+    def structure(self, present: list[int], b: np.ndarray, hs: tuple[HalfSpace, ...]) -> Structure:
+        """The cached structure for these specs (with encodings implied by b) and half-spaces."""
+        encodings = [self.encoding(s, b[s]) for s in present]
+        key = (tuple(present), tuple(encodings), tuple((h.obstacle, h.segment, h.node) for h in hs))
+        st = self._cache.get(key)
+        if st is None:
+            st = self._build(present, encodings, hs)
+            if len(self._cache) > 64:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = st
+        return st
+
+    def _build(
+        self, present: list[int], encodings: list[str], hs: tuple[HalfSpace, ...]
+    ) -> Structure:
+        n, nz = self.n, self.n * self.d
+        rows, cols, vals = [], [], []
+        l_const, u_const, l_coef, u_coef, row_spec = [], [], [], [], []
+        spec_rows: list[np.ndarray] = []
+        spec_all: list[np.ndarray] = []
+        blocks: list[L1Block] = []
+        n_var = nz
+        r = 0
+
+        def add_row(entries, lc, uc, lk, uk, sp_pos) -> int:
+            nonlocal r
+            for c_, v_ in entries:
+                rows.append(r)
+                cols.append(c_)
+                vals.append(v_)
+            l_const.append(lc)
+            u_const.append(uc)
+            l_coef.append(lk)
+            u_coef.append(uk)
+            row_spec.append(sp_pos)
+            r += 1
+            return r - 1
+
+        for pos, (s, enc) in enumerate(zip(present, encodings, strict=True)):
+            spec = self.specs[s]
+            j = spec.node
+            mine = []
+            first = r
+            if enc == "bounds":
+                for dd, e in zip(spec.dims, spec.e, strict=True):
+                    mine.append(add_row([(dd * n + j, 1.0)], e, e, -1.0, 1.0, pos))
+            else:
+                t0 = n_var
+                k = len(spec.dims)
+                n_var += k
+                minus, plus = [], []
+                for i, (dd, e) in enumerate(zip(spec.dims, spec.e, strict=True)):
+                    zc, tc = dd * n + j, t0 + i
+                    minus.append(add_row([(zc, 1.0), (tc, -1.0)], -INF, e, 0.0, 0.0, -1))
+                    plus.append(add_row([(zc, 1.0), (tc, 1.0)], e, INF, 0.0, 0.0, -1))
+                srow = add_row([(t0 + i, 1.0) for i in range(k)], -INF, 0.0, 0.0, 1.0, pos)
+                mine.append(srow)
+                blocks.append(
+                    L1Block(
+                        spec.dims * n + j,
+                        np.arange(t0, t0 + k),
+                        np.asarray(minus),
+                        np.asarray(plus),
+                        srow,
+                        np.asarray(spec.e, dtype=float),
+                    )
+                )
+            spec_rows.append(np.asarray(mine, dtype=np.int64))
+            spec_all.append(np.arange(first, r, dtype=np.int64))
+        hs_rows = []
+        for h in hs:
+            g = h.g - float(h.h @ self.anchors[h.node, self.odims])
+            hs_rows.append(
+                add_row(
+                    [(dd * n + h.node, hv) for dd, hv in zip(self.odims, h.h, strict=True)],
+                    g,
+                    INF,
+                    0.0,
+                    0.0,
+                    -1,
+                )
+            )
+        A = sp.csc_matrix((vals, (rows, cols)), shape=(r, n_var))
+        P = (
+            sp.block_diag([self._P_z, sp.csc_matrix((n_var - nz, n_var - nz))], format="csc")
+            if n_var > nz
+            else self._P_z
+        )
+        q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
+        return Structure(
+            QP(P, q, A, blocks),
+            list(present),
+            list(encodings),
+            spec_rows,
+            spec_all,
+            list(hs),
+            np.asarray(hs_rows, dtype=np.int64),
+            np.asarray(l_const),
+            np.asarray(u_const),
+            np.asarray(l_coef),
+            np.asarray(u_coef),
+            np.asarray(row_spec, dtype=np.int64),
+        )
+
+    # ----------------------------------------------------------------- solving
+
+    def solve_once(
+        self, present: list[int], b: np.ndarray, hs: tuple[HalfSpace, ...], deadline: float | None
+    ) -> Solution:
+        """Solve with exactly these constraints present; refuse when infeasible."""
+        st = self.structure(present, b, hs)
+        lo, up = st.bounds(b)
+        res = st.qp.solve(lo, up, deadline)
+        if res.status == "infeasible":
+            raise self._infeasible(st, res)
+        z = res.v[: self.n * self.d]
+        x = z.reshape(self.d, self.n).T + self.anchors
+        duals = {}
+        for pos, s in enumerate(st.specs):
+            ys = res.y[st.spec_rows[pos]]
+            duals[s] = self._dual(s, st.encodings[pos], ys, b[s])
+        hs_duals = np.abs(res.y[st.hs_rows]) if len(st.hs_rows) else np.zeros(0)
+        obstacles = frozenset(s for s in present if self.specs[s].kind == "obstacle")
+        return Solution(x, z, duals, hs_duals, st, obstacles, hs, res)
+
+    def _dual(self, s: int, enc: str, ys: np.ndarray, b: float) -> tuple[float, bool]:
+        spec = self.specs[s]
+        if enc == "l1":
+            return max(float(ys[0]), 0.0), True
+        a = np.abs(ys)
+        if spec.norm == "l1" and len(spec.dims) > 1:  # pinned L1: smallest multiplier
+            return float(a.max()), b > 0
+        return float(a.sum()), b > 0
+
+    def _infeasible(self, st: Structure, res: QPResult) -> InfeasibleError:
+        cert = res.certificate if res.certificate is not None else np.zeros(0)
+        ids: list[str] = []
+        if len(cert) and np.abs(cert).max() > 0:
+            big = np.abs(cert) > 1e-6 * np.abs(cert).max()
+            for pos, s in enumerate(st.specs):
+                if big[st.spec_all[pos]].any():
+                    ids.append(self.specs[s].cid)
+            for k, h in enumerate(st.halfspaces):
+                if big[st.hs_rows[k]]:
+                    ids.append(f"segment:{self.problem.obstacles[h.obstacle].id}:{h.segment}")
+        ids = list(dict.fromkeys(ids))
+        detail = "no reproduction satisfies the constraints"
+        if ids:
+            detail += ": " + ", ".join(ids[:20]) + (" ..." if len(ids) > 20 else "")
+        return InfeasibleError(detail, ids)
+
+    def solve_lazy(
+        self,
+        b: np.ndarray,
+        included: frozenset[int],
+        hs: tuple[HalfSpace, ...],
+        *,
+        prune: bool,
+        segments: bool,
+        deadline: float | None,
+    ) -> Solution:
+        """Solve with the point constraints and `included` obstacle constraints; add every
+        violated obstacle constraint (and segment half-space) and re-solve until none is."""
+        included = set(included) if prune else set(self.obstacle_specs.ravel().tolist())
+        hs_list = list(hs)
+        rounds = 0
+        iters = 0
+        setup_ms = solve_ms = 0.0
+        while True:
+            present = self.point_specs + sorted(included)
+            sol = self.solve_once(present, b, tuple(hs_list), deadline)
+            rounds += 1
+            iters += sol.qp.iterations
+            setup_ms += sol.qp.setup_ms
+            solve_ms += sol.qp.solve_ms
+            added = False
+            if self.shapes:
+                off = np.abs(sol.x[:, self.odims] - self.anchors[:, self.odims]).sum(axis=1)
+                for k in range(len(self.shapes)):
+                    bk = b[self.obstacle_specs[k]]
+                    bad = np.flatnonzero(off > bk + self.tol)
+                    for j in bad:
+                        s = int(self.obstacle_specs[k, j])
+                        if s not in included:
+                            included.add(s)
+                            added = True
+                if segments:
+                    added |= self._add_halfspaces(sol.x, hs_list)
+            if not added:
+                break
+        sol.stats = {
+            "rounds": rounds,
+            "iterations": iters,
+            "setup_ms": setup_ms,
+            "solve_ms": solve_ms,
+        }
+        return sol
+
+    def _add_halfspaces(self, x: np.ndarray, hs_list: list[HalfSpace]) -> bool:
+        have = {(h.obstacle, h.segment) for h in hs_list}
+        xo = x[:, self.odims]
+        ao = self.anchors[:, self.odims]
+        added = False
+        for k, shape in enumerate(self.shapes):
+            bad = np.flatnonzero(geometry.segment_penetrates(shape, xo[:-1], xo[1:], self.tol))
+            for j in bad:
+                if (k, int(j)) in have:
+                    continue
+                try:
+                    h, g = geometry.separating_halfspace(shape, ao[j], ao[j + 1])
+                except ValueError:
+                    oid = self.problem.obstacles[k].id
+                    raise InfeasibleError(
+                        f"segment {j}-{j + 1} of the demonstration meets obstacle {oid!r}, so "
+                        "it cannot be kept clear by convex means: add nodes, or set "
+                        "segment_clearance to false",
+                        [f"obstacle:{oid}:{j}", f"obstacle:{oid}:{j + 1}"],
+                    ) from None
+                hs_list.append(HalfSpace(k, int(j), int(j), h, g))
+                hs_list.append(HalfSpace(k, int(j), int(j) + 1, h, g))
+                added = True
+        return added
+
+
+def _shape(o, odims: np.ndarray) -> geometry.Shape:
+    if isinstance(o, BoxObstacle):
+        return geometry.Box(np.asarray(o.min, float)[odims], np.asarray(o.max, float)[odims])
+    return geometry.Sphere(np.asarray(o.center, float)[odims], float(o.radius))
+
+
+def now() -> float:
+    """Monotonic clock in seconds."""
+    return time.perf_counter()

@@ -1,0 +1,245 @@
+"""One convex QP, min 1/2 v'Pv + q'v s.t. l <= Av <= u, solved to trustworthy duals.
+
+OSQP with polishing at tight tolerances first (warm-started across re-solves), then a
+KKT check of the answer; a tighter OSQP run and finally Clarabel when the check fails.
+Duals follow OSQP's sign convention: y > 0 where the upper bound is active, y < 0 lower.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from .errors import SolverFailedError, SolverTimeoutError
+from .polish import L1Block, polish
+
+INF = 1e30  # OSQP's infinity
+KKT_TOL = 1e-11  # an exact (polished) answer; ADMM iterates alone never pass
+KKT_LOOSE = 1e-8  # the last resort: an interior-point answer that no polish could sharpen
+
+
+@dataclass
+class QPResult:
+    """Primal v, dual y, and what it took."""
+
+    v: np.ndarray
+    y: np.ndarray
+    status: str  # optimal | infeasible
+    solver: str
+    iterations: int
+    setup_ms: float
+    solve_ms: float
+    kkt: float
+    certificate: np.ndarray | None = None
+
+
+def kkt_residual(P, q, A, l, u, v: np.ndarray, y: np.ndarray) -> float:
+    """Largest scaled KKT violation: stationarity, feasibility, complementarity, sign."""
+    Av = A @ v
+    scale_b = 1.0 + _finite_max(l, u)
+    primal = float(np.max(np.maximum(Av - u, l - Av), initial=0.0)) / scale_b
+    Pv = P @ v
+    aty = A.T @ y
+    scale_d = 1.0 + max(
+        float(np.abs(q).max(initial=0)),
+        float(np.abs(Pv).max(initial=0)),
+        float(np.abs(aty).max(initial=0)),
+    )
+    dual = float(np.abs(Pv + q + aty).max(initial=0)) / scale_d
+    upper_gap = np.where(u < INF / 2, u - Av, 0.0)
+    lower_gap = np.where(l > -INF / 2, Av - l, 0.0)
+    sign_bad = np.where(u >= INF / 2, np.maximum(y, 0), 0) + np.where(
+        l <= -INF / 2, np.maximum(-y, 0), 0
+    )
+    comp = np.maximum(y, 0) * np.abs(upper_gap) + np.maximum(-y, 0) * np.abs(lower_gap)
+    ymax = 1.0 + float(np.abs(y).max(initial=0))
+    return max(
+        primal,
+        dual,
+        float(comp.max(initial=0)) / (scale_b * ymax),
+        float(sign_bad.max(initial=0)) / ymax,
+    )
+
+
+class QP:
+    """A QP whose structure is fixed at construction; bounds (and q) change per solve."""
+
+    def __init__(
+        self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, blocks: list[L1Block] = ()
+    ) -> None:
+        self.blocks = list(blocks)
+        self.P = sp.triu(P, format="csc")
+        self.P_full = P.tocsr()
+        self.q = q
+        self.A = A.tocsc()
+        self.A_csr = A.tocsr()
+        self._solver: osqp.OSQP | None = None
+        self._setup_ms = 0.0
+        self._warm: tuple[np.ndarray, np.ndarray] | None = None
+        self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def n(self) -> int:
+        """Number of variables."""
+        return self.P.shape[0]
+
+    def _osqp(self, l: np.ndarray, u: np.ndarray) -> osqp.OSQP:
+        if self._solver is None:
+            t0 = time.perf_counter()
+            s = osqp.OSQP()
+            s.setup(
+                self.P,
+                self.q,
+                self.A,
+                l,
+                u,
+                verbose=False,
+                polishing=True,
+                eps_abs=1e-9,
+                eps_rel=1e-9,
+                eps_prim_inf=1e-7,
+                eps_dual_inf=1e-7,
+                max_iter=20000,
+                polish_refine_iter=10,
+                delta=1e-8,
+                check_termination=10,
+            )
+            self._solver = s
+            self._setup_ms = (time.perf_counter() - t0) * 1e3
+        else:
+            self._solver.update(l=l, u=u)
+        return self._solver
+
+    def solve(self, l: np.ndarray, u: np.ndarray, deadline: float | None = None) -> QPResult:
+        """Solve for bounds l, u; warm-started from the previous answer."""
+        if deadline is not None and time.perf_counter() > deadline:
+            raise SolverTimeoutError("solver time limit reached")
+        l = np.maximum(l, -INF)
+        u = np.minimum(u, INF)
+        solver = self._osqp(l, u)
+        setup_ms, self._setup_ms = self._setup_ms, 0.0
+        if deadline is not None:
+            solver.update_settings(time_limit=max(deadline - time.perf_counter(), 1e-3))
+        if self._warm is not None:
+            solver.warm_start(x=self._warm[0], y=self._warm[1])
+        t0 = time.perf_counter()
+        res = solver.solve(raise_error=False)
+        solve_ms = (time.perf_counter() - t0) * 1e3
+        status = res.info.status
+        if status == "primal infeasible" or status == "primal infeasible inaccurate":
+            cert = np.asarray(res.prim_inf_cert, dtype=float).copy()
+            return QPResult(
+                np.full(self.n, np.nan),
+                np.zeros(len(l)),
+                "infeasible",
+                "osqp",
+                res.info.iter,
+                setup_ms,
+                solve_ms,
+                np.inf,
+                cert,
+            )
+        if status == "run time limit reached":
+            raise SolverTimeoutError("solver time limit reached")
+        v = np.asarray(res.x, dtype=float).copy()
+        y = np.asarray(res.y, dtype=float).copy()
+        kkt = (
+            kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
+            if np.all(np.isfinite(v)) and np.all(np.isfinite(y))
+            else np.inf
+        )
+        if kkt > KKT_TOL and np.all(np.isfinite(v)) and np.all(np.isfinite(y)):
+            t1 = time.perf_counter()
+            v, y, kkt = self._polish(l, u, v, y)
+            solve_ms += (time.perf_counter() - t1) * 1e3
+        if kkt <= KKT_TOL:
+            self._warm = (v, y)
+            return QPResult(v, y, "optimal", "osqp", res.info.iter, setup_ms, solve_ms, kkt)
+        fallback = self._clarabel(l, u, deadline)
+        fallback.setup_ms += setup_ms
+        fallback.solve_ms += solve_ms
+        fallback.iterations += res.info.iter
+        if fallback.status == "optimal":
+            self._warm = (fallback.v, fallback.y)
+        return fallback
+
+    def _polish(
+        self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """Exact active-set polish of (v, y); returns the better of the two answers."""
+        out = polish(self.P_full, self.q, self.A_csr, l, u, v, y, self.blocks)
+        before = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
+        if out is None:
+            return v, y, before
+        after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, *out)
+        return (*out, after) if after < before else (v, y, before)
+
+    def _clarabel(self, l: np.ndarray, u: np.ndarray, deadline: float | None) -> QPResult:
+        """Interior-point fallback: Clarabel at tight tolerances, then the KKT check."""
+        import clarabel
+
+        t0 = time.perf_counter()
+        eq = (u - l) <= 1e-14 * (1 + np.abs(u))
+        up = ~eq & (u < INF / 2)
+        lo = ~eq & (l > -INF / 2)
+        A = self.A_csr
+        blocks = [A[eq], A[up], -A[lo]]
+        rhs = np.concatenate([u[eq], u[up], -l[lo]])
+        Ac = sp.vstack(blocks, format="csc")
+        cones = []
+        if eq.any():
+            cones.append(clarabel.ZeroConeT(int(eq.sum())))
+        if up.any() or lo.any():
+            cones.append(clarabel.NonnegativeConeT(int(up.sum() + lo.sum())))
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-12
+        settings.tol_ktratio = 1e-10
+        settings.max_iter = 400
+        if deadline is not None:
+            settings.time_limit = max(deadline - time.perf_counter(), 1e-3)
+        solver = clarabel.DefaultSolver(self.P, self.q, Ac, rhs, cones, settings)
+        sol = solver.solve()
+        ms = (time.perf_counter() - t0) * 1e3
+        status = str(sol.status)
+        if "Infeasible" in status and "Dual" not in status:
+            z = np.asarray(sol.z)
+            cert = np.zeros(len(l))
+            cert[eq] = z[: eq.sum()]
+            k = int(eq.sum())
+            cert[up] += z[k : k + up.sum()]
+            cert[lo] -= z[k + up.sum() :]
+            return QPResult(
+                np.full(self.n, np.nan),
+                np.zeros(len(l)),
+                "infeasible",
+                "clarabel",
+                sol.iterations,
+                0.0,
+                ms,
+                np.inf,
+                cert,
+            )
+        if "MaxTime" in status:
+            raise SolverTimeoutError("solver time limit reached")
+        z = np.asarray(sol.z)
+        y = np.zeros(len(l))
+        k = int(eq.sum())
+        y[eq] = z[:k]
+        y[up] += z[k : k + up.sum()]
+        y[lo] -= z[k + up.sum() :]
+        v = np.asarray(sol.x)
+        v, y, kkt = self._polish(l, u, v, y)
+        if not np.isfinite(kkt) or kkt > KKT_LOOSE:
+            raise SolverFailedError(f"no solver met the KKT check (Clarabel: {status}, {kkt:.1e})")
+        return QPResult(v, y, "optimal", "clarabel", sol.iterations, 0.0, ms, kkt)
+
+
+def _finite_max(l: np.ndarray, u: np.ndarray) -> float:
+    """Largest magnitude among the finite bounds (OSQP's 1e30 stands for infinity)."""
+    b = np.abs(np.concatenate([l, u]))
+    return float(b[b < 1e29].max(initial=0.0))
