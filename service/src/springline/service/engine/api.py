@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import time
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from springline.schemas import (
     ConstraintResult,
@@ -23,6 +27,21 @@ from . import geometry
 from .assembly import demos_of, elastic, energies, nearest_association, time_association
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
+
+
+F = TypeVar("F", bound=Callable)
+
+
+def single_threaded(fn: F) -> F:
+    """Run with one BLAS thread: the engine's systems are small and banded, and a threaded
+    BLAS competing for two cores with the solver (or a worker pool) is many times slower."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:
@@ -157,12 +176,14 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     )
 
 
+@single_threaded
 def solve(problem: Problem, *, time_limit: float | None = None) -> Reproduction:
     """Solve one problem: reproduction, every dual, confidence, clearance."""
     rep = compile_problem(problem, _deadline(time_limit))
     return reproduction(rep, rep.reproduce(), with_confidence=problem.confidence)
 
 
+@single_threaded
 def sensitivity(
     request: SensitivityRequest, *, time_limit: float | None = None
 ) -> SensitivityResult:
@@ -215,6 +236,7 @@ def sensitivity(
     )
 
 
+@single_threaded
 def family(request: FamilyRequest, *, time_limit: float | None = None) -> FamilyResult:
     """Reproductions at several obstacle confidence levels (set up once, warm-started)."""
     problem = request.problem

@@ -9,12 +9,22 @@ added) until the answer satisfies every KKT condition.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+
+@dataclass(frozen=True)
+class ActiveSet:
+    """The active set of a polished answer: rows at their upper/lower bound, kept columns."""
+
+    upper: np.ndarray
+    lower: np.ndarray
+    keep_var: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -33,9 +43,8 @@ class L1Block:
 
 
 def polish(
-    P: sp.csr_matrix,
+    kkt: KKT,
     q: np.ndarray,
-    A: sp.csr_matrix,
     l: np.ndarray,
     u: np.ndarray,
     v: np.ndarray,
@@ -43,8 +52,9 @@ def polish(
     blocks: list[L1Block],
     *,
     max_rounds: int = 10,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Polished (v, y) from an approximate (v, y), or None when no consistent set is found."""
+) -> tuple[np.ndarray, np.ndarray, ActiveSet] | None:
+    """Polished (v, y) and its active set from an approximate (v, y), or None."""
+    A = kkt.A
     m, n = A.shape
     scale = 1.0 + _finite_max(l, u)
     feas_tol = 1e-10 * scale
@@ -69,9 +79,8 @@ def polish(
         act = np.flatnonzero(use)
         cols = np.flatnonzero(keep_var)
         rhs_b = np.where(upper[act], u[act], l[act])
-        Aa = A[act][:, cols]
-        K = sp.bmat([[P[cols][:, cols], Aa.T], [Aa, None]], format="csc")
-        sol = _solve(K, np.concatenate([-q[cols], rhs_b]))
+        K = kkt.reduced(act, cols)
+        sol = solve_kkt(K, np.concatenate([-q[cols], rhs_b]))
         if sol is None:
             return None
         v_new = np.zeros(n)
@@ -87,7 +96,7 @@ def polish(
         ytol = 1e-12 * (1.0 + float(np.abs(y_new).max(initial=0)))
         wrong = use & ~eq & ((upper & (y_new < -ytol)) | (lower & (y_new > ytol)))
         if not over.any() and not under.any() and not wrong.any():
-            return v_new, y_new
+            return v_new, y_new, ActiveSet(upper & use, lower & use, keep_var)
         upper = (upper & ~wrong) | over
         lower = (lower & ~wrong) | under
         for blk in blocks:
@@ -95,6 +104,27 @@ def polish(
                 _t_rows_from_gap(blk, v_new, upper, lower)
         v = v_new
     return None
+
+
+class KKT:
+    """The full KKT matrix [[P, A^T], [A, 0]] of one QP, built once; reduced systems are
+    cut out of it by index (dense when small, where LAPACK beats sparse LU)."""
+
+    DENSE_MAX = 1200
+
+    def __init__(self, P: sp.spmatrix, A: sp.spmatrix) -> None:
+        self.P = P.tocsr()
+        self.A = A.tocsr()
+        self.m, self.n = A.shape
+        self._full = sp.bmat([[self.P, self.A.T], [self.A, None]], format="csr")
+        self._dense = self._full.toarray() if self.m + self.n <= self.DENSE_MAX else None
+
+    def reduced(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray | sp.csc_matrix:
+        """[[P, A_rows^T], [A_rows, 0]] over the kept columns."""
+        idx = np.concatenate([cols, self.n + rows])
+        if self._dense is not None:
+            return self._dense[np.ix_(idx, idx)]
+        return self._full[idx][:, idx].tocsc()
 
 
 def _t_rows_from_gap(blk: L1Block, v: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> None:
@@ -107,23 +137,24 @@ def _t_rows_from_gap(blk: L1Block, v: np.ndarray, upper: np.ndarray, lower: np.n
     upper[blk.plus_rows] = False
 
 
-def _solve(K: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray | None:
-    """Solve the KKT system exactly (dense LU when small, sparse LU otherwise), refined once."""
+def solve_kkt(K: np.ndarray | sp.csc_matrix, rhs: np.ndarray) -> np.ndarray | None:
+    """Solve a reduced KKT system exactly (LU, one step of iterative refinement)."""
     try:
-        if K.shape[0] <= 150:
-            Kd = K.toarray()
-            lu, piv = sla.lu_factor(Kd, check_finite=False)
-            d = np.abs(np.diag(lu))
-            if d.min() <= 1e-13 * d.max():
-                return None
-            x = sla.lu_solve((lu, piv), rhs, check_finite=False)
-            x = x + sla.lu_solve((lu, piv), rhs - Kd @ x, check_finite=False)
-        else:
-            f = spla.splu(K)
-            x = f.solve(rhs)
-            x = x + f.solve(rhs - K @ x)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", sla.LinAlgWarning)
+            if isinstance(K, np.ndarray):
+                lu, piv = sla.lu_factor(K, check_finite=False)
+                d = np.abs(np.diag(lu))
+                if d.min() <= 1e-13 * d.max():
+                    return None
+                x = sla.lu_solve((lu, piv), rhs, check_finite=False)
+                x = x + sla.lu_solve((lu, piv), rhs - K @ x, check_finite=False)
+            else:
+                f = spla.splu(K)
+                x = f.solve(rhs)
+                x = x + f.solve(rhs - K @ x)
         return x if np.all(np.isfinite(x)) else None
-    except (RuntimeError, ValueError, np.linalg.LinAlgError):
+    except (RuntimeError, ValueError, np.linalg.LinAlgError, sla.LinAlgWarning):
         return None
 
 

@@ -15,7 +15,7 @@ import osqp
 import scipy.sparse as sp
 
 from .errors import SolverFailedError, SolverTimeoutError
-from .polish import L1Block, polish
+from .polish import KKT, L1Block, polish
 
 INF = 1e30  # OSQP's infinity
 KKT_TOL = 1e-11  # an exact (polished) answer; ADMM iterates alone never pass
@@ -72,6 +72,7 @@ class QP:
         self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, blocks: list[L1Block] = ()
     ) -> None:
         self.blocks = list(blocks)
+        self._kkt: KKT | None = None
         self.P = sp.triu(P, format="csc")
         self.P_full = P.tocsr()
         self.q = q
@@ -81,6 +82,13 @@ class QP:
         self._setup_ms = 0.0
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def kkt(self) -> KKT:
+        """The full KKT matrix, built on first use (polishing, homotopy)."""
+        if self._kkt is None:
+            self._kkt = KKT(self.P_full, self.A_csr)
+        return self._kkt
 
     @property
     def n(self) -> int:
@@ -171,12 +179,14 @@ class QP:
         self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """Exact active-set polish of (v, y); returns the better of the two answers."""
-        out = polish(self.P_full, self.q, self.A_csr, l, u, v, y, self.blocks)
+        out = polish(self.kkt, self.q, l, u, v, y, self.blocks)
         before = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
         if out is None:
             return v, y, before
-        after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, *out)
-        return (*out, after) if after < before else (v, y, before)
+        after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, out[0], out[1])
+        if after < before:
+            return out[0], out[1], after
+        return v, y, before
 
     def _clarabel(self, l: np.ndarray, u: np.ndarray, deadline: float | None) -> QPResult:
         """Interior-point fallback: Clarabel at tight tolerances, then the KKT check."""

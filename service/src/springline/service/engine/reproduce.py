@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .homotopy import u_upper_step
 from .model import CRITICAL_REL, Compiled, Solution
 
 
@@ -124,9 +125,55 @@ class Reproducer:
     def u_upper(self, k: int, state: State) -> tuple[float, float]:
         """Smallest u at which point constraint k becomes inactive, and its tolerance.
 
-        dual(u) is non-increasing and piecewise linear; from the last u with a positive dual,
-        step to where its piece reaches zero, verify just below, bisect past kinks.
+        Exactly by homotopy in the final structure when it can be certified (and, where
+        obstacles make the structure depend on u, verified by two full re-solves);
+        otherwise by bracketing on warm-started re-solves.
         """
+        fast = self._u_upper_homotopy(k, state)
+        return fast if fast is not None else self._u_upper_bracket(k, state)
+
+    def _u_upper_homotopy(self, k: int, state: State) -> tuple[float, float] | None:
+        c = self.c
+        s = c.point_specs[k]
+        con = c.problem.constraints[k]
+        start = con.perturbation
+        if c.encoding(s, state.b[s]) == "bounds" and con.norm == "l1" and len(c.specs[s].dims) > 1:
+            # a pinned L1 ball (its dual is only a bound): walk from just past the pin,
+            # where the ball is encoded with auxiliary variables
+            start = con.perturbation + 1e-9 * c.scale
+            bp = state.b[c.point_specs].copy()
+            bp[k] = con.radius + start
+            state = self.reproduce(bp, state.sigma)
+        sol = state.sol
+        st = sol.structure
+        pos = st.specs.index(s)
+        enc = st.encodings[pos]
+        lo, up = st.bounds(state.b)
+        mine = st.row_spec == pos
+        dl = np.where(mine, st.l_coef, 0.0)
+        du = np.where(mine, st.u_coef, 0.0)
+        step = u_upper_step(
+            st.qp, lo, up, dl, du, sol.qp.v, sol.qp.y, st.spec_rows[pos], l1_sum=enc == "l1"
+        )
+        if step is None:
+            return None
+        cand = start + step
+        tol = 1e-12 * (c.scale + abs(cand)) + (start - con.perturbation)
+        if c.shapes:
+            base = state.b[c.point_specs].copy()
+            eps = max(1e-7 * step, 1e-10 * c.scale)
+            lam0 = sol.duals[s][0]
+            lam_tol = 1e-9 * (1.0 + lam0)
+            if self.dual_at(k, cand, base, state.sigma) > lam_tol:
+                return None
+            if step > eps and self.dual_at(k, cand - eps, base, state.sigma) <= lam_tol:
+                return None
+            tol = eps
+        return cand, tol
+
+    def _u_upper_bracket(self, k: int, state: State) -> tuple[float, float]:
+        """dual(u) is non-increasing and piecewise linear; from the last u with a positive
+        dual, step to where its piece reaches zero, verify just below, bisect past kinks."""
         c = self.c
         con = c.problem.constraints[k]
         s = c.point_specs[k]
