@@ -28,7 +28,6 @@ from .assembly import demos_of, elastic, energies, nearest_association, time_ass
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
 
-
 F = TypeVar("F", bound=Callable)
 
 
