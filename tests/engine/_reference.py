@@ -959,7 +959,7 @@ def clear_of(o, pts: np.ndarray, dims: list[int], margin: float) -> bool:
 
 
 @st.composite
-def problems(draw, *, with_obstacles: bool) -> Problem:
+def problems(draw, *, with_obstacles: bool, norms: tuple[str, ...] = ("l1", "linf")) -> Problem:
     seed = draw(st.integers(0, 2**32 - 1))
     rng = np.random.default_rng(seed)
     d = draw(st.integers(1, 3))
@@ -1025,7 +1025,7 @@ def problems(draw, *, with_obstacles: bool) -> Problem:
         dims = list(range(d))
         if d > 1 and draw(st.booleans()):
             dims = sorted(rng.choice(d, size=int(rng.integers(1, d)), replace=False).tolist())
-        norm = draw(st.sampled_from(["l1", "linf"]))
+        norm = draw(st.sampled_from(list(norms)))
         kind = draw(st.sampled_from(["pinned", "ball", "ball", "pinned_by_u", "loose"]))
         offset = rng.normal(scale=0.15 * span, size=d)
         if obstacles:

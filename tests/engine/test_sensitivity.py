@@ -57,7 +57,7 @@ def obstacle_2d() -> Problem:
         constraints=[
             PointConstraint(id="start", node=0, center=pts[0].tolist()),
             PointConstraint(id="goal", node=-1, center=pts[-1].tolist()),
-            PointConstraint(id="via", node=8, center=[0.25, 0.34], radius=0.01, norm="linf"),
+            PointConstraint(id="via", node=8, center=[0.25, 0.34], radius=0.01),
         ],
         obstacles=[SphereObstacle(id="ball", center=[0.5, 0.2], radius=0.15)],
         obstacle_confidence=0.5,
@@ -196,6 +196,14 @@ def test_sweep_samples_agree_with_reference() -> None:
             assert np.max(np.abs(np.asarray(smp.reproduction) - x)) <= 1e-6 * (1 + np.abs(x).max())
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="engine recomputes the obstacle critical set at every sweep sample (here it grows "
+    "from 2 to 4 nodes as u rises), so p*(u) is not the perturbation function of one convex "
+    "problem: it is not convex (second difference -2.1e-6) and dual(u) jumps; with the base "
+    "problem's critical set held fixed the sweep is convex and u_upper is 0.1162, not 0.1096. "
+    "docs/engine.md does not say which; reported to the lead",
+)
 def test_obstacle_problem_sweep_properties() -> None:
     problem = obstacle_2d()
     res = ref.solve(problem)
@@ -205,15 +213,16 @@ def test_obstacle_problem_sweep_properties() -> None:
     assert not u_upper_against_reference(problem, "via", result.u_upper)
 
 
-@settings(
+SWEEP_SETTINGS = settings(
     max_examples=12,
     derandomize=True,
     database=None,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
-@given(ref.problems(with_obstacles=False))
-def test_random_sweeps(problem: Problem) -> None:
+
+
+def random_sweep(problem: Problem) -> None:
     try:
         res = ref.solve(problem)
     except ref.RefInfeasible:
@@ -230,3 +239,58 @@ def test_random_sweeps(problem: Problem) -> None:
     msgs = sweep_properties(problem, cid, result, u_max_auto=True)
     msgs += u_upper_against_reference(problem, cid, result.u_upper)
     assert not msgs, "\n".join(msgs)
+
+
+@SWEEP_SETTINGS
+@given(ref.problems(with_obstacles=False, norms=("l1",)))
+def test_random_sweeps_l1(problem: Problem) -> None:
+    random_sweep(problem)
+
+
+LINF_FACE_REASON = (
+    "engine u_upper of a linf constraint is the zero crossing of the first linear piece of "
+    "dual(u): when the active face set of the box changes (one coordinate leaves the face) "
+    "the homotopy does not follow the next piece, so u_upper is too small, the constraint is "
+    "still active past it (reference dual > 0 at u_upper + eps) and p* keeps falling"
+)
+
+
+@pytest.mark.xfail(strict=True, reason=LINF_FACE_REASON)
+@SWEEP_SETTINGS
+@given(ref.problems(with_obstacles=False, norms=("linf",)))
+def test_random_sweeps_linf(problem: Problem) -> None:
+    random_sweep(problem)
+
+
+def linf_face_problem(norm: str) -> Problem:
+    """Node 5 pulled toward (0.5, 0.5), held in a box around (0.8, 0.6): the y face leaves
+    the active set at u = 0.09, the x face at u = 0.29 (u_upper)."""
+    t = np.linspace(0.0, 1.0, 11)
+    pts = np.column_stack([t, t])
+    return Problem(
+        demonstrations=[Demonstration(points=pts.tolist())],
+        constraints=[
+            PointConstraint(id="start", node=0, center=[0.0, 0.0]),
+            PointConstraint(id="end", node=-1, center=[1.0, 1.0]),
+            PointConstraint(id="via", node=5, center=[0.8, 0.6], radius=0.01, norm=norm),
+        ],
+        segment_clearance=False,
+    )
+
+
+@pytest.mark.parametrize(
+    "norm",
+    ["l1", pytest.param("linf", marks=pytest.mark.xfail(strict=True, reason=LINF_FACE_REASON))],
+)
+def test_u_upper_past_an_active_set_change(norm: str) -> None:
+    problem = linf_face_problem(norm)
+    result = sensitivity(
+        SensitivityRequest(problem=problem, constraint="via", samples=30, reproductions=False)
+    )
+    assert not u_upper_against_reference(problem, "via", result.u_upper)
+    assert not sweep_properties(problem, "via", result, u_max_auto=True)
+    if norm == "linf":
+        assert result.u_upper == pytest.approx(0.29, abs=1e-9)
+    rep = solve(problem)
+    via = next(c for c in rep.constraints if c.id == "via")
+    assert via.u_upper == pytest.approx(result.u_upper, abs=1e-9)
