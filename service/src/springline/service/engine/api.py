@@ -204,13 +204,10 @@ def sensitivity(
         u_max = uu + 0.25 * span if span > 0 else u_min + max(2 * con.radius, 1e-2 * c.scale)
     else:
         u_max = float(request.u_max)
-    base = state0.b[c.point_specs].copy()
     samples = []
     t0 = time.perf_counter()
     for u in np.linspace(u_min, u_max, request.samples):
-        bp = base.copy()
-        bp[k] = con.radius + u
-        st = rep.reproduce(bp)
+        st = rep.perturb(state0, k, float(u))
         x = st.sol.x
         obj = float(sum(energies(problem, c.demos, c.el.node_of, x).values()))
         samples.append(

@@ -62,7 +62,7 @@ def u_upper_step(
         cols = np.flatnonzero(keep)
         K = qp.kkt.reduced(rows, cols)
         drhs = np.where(upper[rows], du[rows], dl[rows])
-        sol = solve_kkt(K, np.concatenate([np.zeros(len(cols)), drhs]))
+        sol = solve_kkt(K, np.concatenate([np.zeros(len(cols)), drhs]), len(cols))
         if sol is None:
             return None
         dv = np.zeros(n)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from springline.schemas import BoxObstacle, Problem
 
@@ -153,6 +154,8 @@ class Compiled:
         a = self.anchors
         self._q_z = np.concatenate([2.0 * (el.H @ a[:, k] - el.b[:, k]) for k in range(self.d)])
         self._cache: dict[tuple, Structure] = {}
+        self._last: tuple[Structure, np.ndarray, np.ndarray] | None = None
+        self._cold: np.ndarray | None = None
 
     # ----------------------------------------------------------------- structures
 
@@ -275,9 +278,10 @@ class Compiled:
         """Solve with exactly these constraints present; refuse when infeasible."""
         st = self.structure(present, b, hs)
         lo, up = st.bounds(b)
-        res = st.qp.solve(lo, up, deadline)
+        res = st.qp.solve(lo, up, deadline, guess=self._guess(st))
         if res.status == "infeasible":
             raise self._infeasible(st, res)
+        self._last = (st, res.v, res.y)
         z = res.v[: self.n * self.d]
         x = z.reshape(self.d, self.n).T + self.anchors
         duals = {}
@@ -287,6 +291,45 @@ class Compiled:
         hs_duals = np.abs(res.y[st.hs_rows]) if len(st.hs_rows) else np.zeros(0)
         obstacles = frozenset(s for s in present if self.specs[s].kind == "obstacle")
         return Solution(x, z, duals, hs_duals, st, obstacles, hs, res)
+
+    def _guess(self, st: Structure) -> tuple[np.ndarray, np.ndarray]:
+        """A starting point for a structure: the last answer of any structure mapped onto
+        this one (multipliers carried over by constraint), or the unconstrained optimum."""
+        nz = self.n * self.d
+        m = st.qp.A.shape[0]
+        v = np.zeros(st.qp.n)
+        y = np.zeros(m)
+        if self._last is None:
+            v[:nz] = self._unconstrained()
+        else:
+            prev, pv, py = self._last
+            v[:nz] = pv[:nz]
+            where = {s: i for i, s in enumerate(prev.specs)}
+            for pos, s in enumerate(st.specs):
+                i = where.get(s)
+                if i is not None and prev.encodings[i] == st.encodings[pos]:
+                    y[st.spec_all[pos]] = py[prev.spec_all[i]]
+            hs_prev = {
+                (h.obstacle, h.segment, h.node): r
+                for h, r in zip(prev.halfspaces, prev.hs_rows, strict=True)
+            }
+            for h, r in zip(st.halfspaces, st.hs_rows, strict=True):
+                r0 = hs_prev.get((h.obstacle, h.segment, h.node))
+                if r0 is not None:
+                    y[r] = py[r0]
+        for blk in st.qp.blocks:
+            v[blk.t_cols] = np.abs(v[blk.z_cols] - blk.e)
+        return v, y
+
+    def _unconstrained(self) -> np.ndarray:
+        """z minimising the objective alone (zeros when that is not unique)."""
+        if self._cold is None:
+            try:
+                z = spla.splu(self._P_z.tocsc()).solve(-self._q_z)
+                self._cold = z if np.all(np.isfinite(z)) else np.zeros(len(self._q_z))
+            except RuntimeError:
+                self._cold = np.zeros(len(self._q_z))
+        return self._cold
 
     def _dual(self, s: int, enc: str, ys: np.ndarray, b: float) -> tuple[float, bool]:
         spec = self.specs[s]

@@ -13,9 +13,9 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+import qdldl
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ def polish(
     y: np.ndarray,
     blocks: list[L1Block],
     *,
-    max_rounds: int = 10,
+    max_rounds: int = 30,
 ) -> tuple[np.ndarray, np.ndarray, ActiveSet] | None:
     """Polished (v, y) and its active set from an approximate (v, y), or None."""
     A = kkt.A
@@ -69,7 +69,12 @@ def polish(
         centred = bool(np.all(np.abs(gap) <= 1e-9 * (1.0 + np.abs(blk.e))))
         upper[blk.sum_row] = not centred and slack < max(y[blk.sum_row], 0.0) + feas_tol
         _t_rows_from_gap(blk, v, upper, lower)
+    seen: set[bytes] = set()
     for _ in range(max_rounds):
+        key = np.packbits(upper).tobytes() + np.packbits(lower).tobytes()
+        if key in seen:
+            return None  # the guesses cycle: leave it to the iterative solvers
+        seen.add(key)
         keep_var = np.ones(n, dtype=bool)
         use = upper | lower
         for blk in blocks:
@@ -80,7 +85,7 @@ def polish(
         cols = np.flatnonzero(keep_var)
         rhs_b = np.where(upper[act], u[act], l[act])
         K = kkt.reduced(act, cols)
-        sol = solve_kkt(K, np.concatenate([-q[cols], rhs_b]))
+        sol = solve_kkt(K, np.concatenate([-q[cols], rhs_b]), len(cols))
         if sol is None:
             return None
         v_new = np.zeros(n)
@@ -110,7 +115,7 @@ class KKT:
     """The full KKT matrix [[P, A^T], [A, 0]] of one QP, built once; reduced systems are
     cut out of it by index (dense when small, where LAPACK beats sparse LU)."""
 
-    DENSE_MAX = 1200
+    DENSE_MAX = 250
 
     def __init__(self, P: sp.spmatrix, A: sp.spmatrix) -> None:
         self.P = P.tocsr()
@@ -137,25 +142,45 @@ def _t_rows_from_gap(blk: L1Block, v: np.ndarray, upper: np.ndarray, lower: np.n
     upper[blk.plus_rows] = False
 
 
-def solve_kkt(K: np.ndarray | sp.csc_matrix, rhs: np.ndarray) -> np.ndarray | None:
-    """Solve a reduced KKT system exactly (LU, one step of iterative refinement)."""
+def solve_kkt(K: np.ndarray | sp.csc_matrix, rhs: np.ndarray, n_primal: int) -> np.ndarray | None:
+    """Solve a reduced KKT system exactly, or None when it is singular.
+
+    Small systems: dense LU. Large ones: LDL' (QDLDL) of the quasi-definite regularised
+    matrix [[P + dI, A'], [A, -dI]], which always factors, then iterative refinement
+    against the exact K; refinement that does not converge means K is singular.
+    """
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", sla.LinAlgWarning)
             if isinstance(K, np.ndarray):
                 lu, piv = sla.lu_factor(K, check_finite=False)
                 d = np.abs(np.diag(lu))
-                if d.min() <= 1e-13 * d.max():
+                if d.size and d.min() <= 1e-13 * d.max():
                     return None
                 x = sla.lu_solve((lu, piv), rhs, check_finite=False)
                 x = x + sla.lu_solve((lu, piv), rhs - K @ x, check_finite=False)
-            else:
-                f = spla.splu(K)
-                x = f.solve(rhs)
-                x = x + f.solve(rhs - K @ x)
-        return x if np.all(np.isfinite(x)) else None
+                return x if np.all(np.isfinite(x)) else None
+            return _ldl_refined(K, rhs, n_primal)
     except (RuntimeError, ValueError, np.linalg.LinAlgError, sla.LinAlgWarning):
         return None
+
+
+def _ldl_refined(K: sp.csc_matrix, rhs: np.ndarray, n_primal: int) -> np.ndarray | None:
+    m = K.shape[0]
+    scale = float(np.abs(K.diagonal()).max(initial=1.0))
+    delta = 1e-10 * max(scale, 1.0)
+    reg = np.concatenate([np.full(n_primal, delta), np.full(m - n_primal, -delta)])
+    solver = qdldl.Solver((K + sp.diags(reg)).tocsc())
+    x = solver.solve(rhs)
+    target = 1e-14 * (1.0 + float(np.abs(rhs).max(initial=0)))
+    for _ in range(30):
+        r = rhs - K @ x
+        if float(np.abs(r).max(initial=0)) <= target:
+            return x if np.all(np.isfinite(x)) else None
+        x = x + solver.solve(r)
+    r = rhs - K @ x
+    ok = float(np.abs(r).max(initial=0)) <= 1e3 * target
+    return x if ok and np.all(np.isfinite(x)) else None
 
 
 def _finite_max(l: np.ndarray, u: np.ndarray) -> float:

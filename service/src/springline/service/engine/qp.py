@@ -107,11 +107,11 @@ class QP:
                 u,
                 verbose=False,
                 polishing=True,
-                eps_abs=1e-9,
-                eps_rel=1e-9,
+                eps_abs=1e-7,
+                eps_rel=1e-7,
                 eps_prim_inf=1e-7,
                 eps_dual_inf=1e-7,
-                max_iter=20000,
+                max_iter=10000,
                 polish_refine_iter=10,
                 delta=1e-8,
                 check_termination=10,
@@ -122,26 +122,47 @@ class QP:
             self._solver.update(l=l, u=u)
         return self._solver
 
-    def solve(self, l: np.ndarray, u: np.ndarray, deadline: float | None = None) -> QPResult:
-        """Solve for bounds l, u; warm-started from the previous answer."""
+    def solve(
+        self,
+        l: np.ndarray,
+        u: np.ndarray,
+        deadline: float | None = None,
+        guess: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> QPResult:
+        """Solve for bounds l, u.
+
+        First an exact active-set solve from the previous answer of this QP (or `guess`);
+        when that does not certify, OSQP (warm-started) and the exact polish; finally
+        Clarabel and the polish.
+        """
         if deadline is not None and time.perf_counter() > deadline:
             raise SolverTimeoutError("solver time limit reached")
         l = np.maximum(l, -INF)
         u = np.minimum(u, INF)
+        start = self._warm if self._warm is not None else guess
+        setup_ms = solve_ms = 0.0
+        if start is not None:
+            t0 = time.perf_counter()
+            v, y, kkt = self._polish(l, u, *start)
+            solve_ms = (time.perf_counter() - t0) * 1e3
+            if kkt <= KKT_TOL:
+                self._warm = (v, y)
+                return QPResult(v, y, "optimal", "active-set", 0, 0.0, solve_ms, kkt)
         solver = self._osqp(l, u)
         setup_ms, self._setup_ms = self._setup_ms, 0.0
         if deadline is not None:
             solver.update_settings(time_limit=max(deadline - time.perf_counter(), 1e-3))
-        if self._warm is not None:
-            solver.warm_start(x=self._warm[0], y=self._warm[1])
+        if start is not None:
+            solver.warm_start(x=start[0], y=start[1])
         t0 = time.perf_counter()
         res = solver.solve(raise_error=False)
-        solve_ms = (time.perf_counter() - t0) * 1e3
+        solve_ms += (time.perf_counter() - t0) * 1e3
         status = res.info.status
-        if status == "primal infeasible" or status == "primal infeasible inaccurate":
+        if status in ("primal infeasible", "primal infeasible inaccurate"):
             cert = np.asarray(res.prim_inf_cert, dtype=float).copy()
+            nan = np.full(self.n, np.nan)
             return QPResult(
-                np.full(self.n, np.nan),
+                nan,
                 np.zeros(len(l)),
                 "infeasible",
                 "osqp",
@@ -155,12 +176,9 @@ class QP:
             raise SolverTimeoutError("solver time limit reached")
         v = np.asarray(res.x, dtype=float).copy()
         y = np.asarray(res.y, dtype=float).copy()
-        kkt = (
-            kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
-            if np.all(np.isfinite(v)) and np.all(np.isfinite(y))
-            else np.inf
-        )
-        if kkt > KKT_TOL and np.all(np.isfinite(v)) and np.all(np.isfinite(y)):
+        finite = bool(np.all(np.isfinite(v)) and np.all(np.isfinite(y)))
+        kkt = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y) if finite else np.inf
+        if kkt > KKT_TOL and finite:
             t1 = time.perf_counter()
             v, y, kkt = self._polish(l, u, v, y)
             solve_ms += (time.perf_counter() - t1) * 1e3

@@ -115,19 +115,43 @@ class Reproducer:
             stats["solve_ms"],
         )
 
-    def dual_at(self, k: int, u: float, base: np.ndarray, sigma: float) -> float:
+    def perturb(self, state: State, k: int, u: float) -> State:
+        """Re-solve with point constraint k perturbed by u and every other bound as in
+        `state` (the obstacle configuration, critical set included, held fixed): the
+        perturbation analysis of the final problem, whose p*(u) is convex."""
+        c = self.c
+        b = state.b.copy()
+        b[c.point_specs[k]] = c.problem.constraints[k].radius + u
+        sol = c.solve_lazy(
+            b,
+            state.sol.included,
+            state.sol.halfspaces,
+            prune=c.problem.prune,
+            segments=c.problem.segment_clearance,
+            deadline=self.deadline,
+        )
+        st = sol.stats
+        return State(
+            sol,
+            b,
+            state.critical,
+            state.sigma,
+            st["rounds"],
+            st["iterations"],
+            st["setup_ms"],
+            st["solve_ms"],
+        )
+
+    def dual_at(self, state: State, k: int, u: float) -> float:
         """Dual of point constraint k (position in point_specs) at perturbation u."""
-        bp = base.copy()
-        bp[k] = self.c.problem.constraints[k].radius + u
-        state = self.reproduce(bp, sigma)
-        return state.sol.duals[self.c.point_specs[k]][0]
+        return self.perturb(state, k, u).sol.duals[self.c.point_specs[k]][0]
 
     def u_upper(self, k: int, state: State) -> tuple[float, float]:
         """Smallest u at which point constraint k becomes inactive, and its tolerance.
 
-        Exactly by homotopy in the final structure when it can be certified (and, where
-        obstacles make the structure depend on u, verified by two full re-solves);
-        otherwise by bracketing on warm-started re-solves.
+        Exactly, by homotopy in the final structure, re-walked when a pruned constraint
+        turns out to be needed on the way; by bracketing re-solves when the walk cannot
+        be certified.
         """
         fast = self._u_upper_homotopy(k, state)
         return fast if fast is not None else self._u_upper_bracket(k, state)
@@ -141,35 +165,39 @@ class Reproducer:
             # a pinned L1 ball (its dual is only a bound): walk from just past the pin,
             # where the ball is encoded with auxiliary variables
             start = con.perturbation + 1e-9 * c.scale
-            bp = state.b[c.point_specs].copy()
-            bp[k] = con.radius + start
-            state = self.reproduce(bp, state.sigma)
-        sol = state.sol
-        st = sol.structure
-        pos = st.specs.index(s)
-        enc = st.encodings[pos]
-        lo, up = st.bounds(state.b)
-        mine = st.row_spec == pos
-        dl = np.where(mine, st.l_coef, 0.0)
-        du = np.where(mine, st.u_coef, 0.0)
-        step = u_upper_step(
-            st.qp, lo, up, dl, du, sol.qp.v, sol.qp.y, st.spec_rows[pos], l1_sum=enc == "l1"
-        )
-        if step is None:
-            return None
-        cand = start + step
-        tol = 1e-12 * (c.scale + abs(cand)) + (start - con.perturbation)
-        if c.shapes:
-            base = state.b[c.point_specs].copy()
-            eps = max(1e-7 * step, 1e-10 * c.scale)
-            lam0 = sol.duals[s][0]
-            lam_tol = 1e-9 * (1.0 + lam0)
-            if self.dual_at(k, cand, base, state.sigma) > lam_tol:
+            state = self.perturb(state, k, start)
+        for _ in range(10):
+            sol = state.sol
+            st = sol.structure
+            pos = st.specs.index(s)
+            lo, up = st.bounds(state.b)
+            mine = st.row_spec == pos
+            dl = np.where(mine, st.l_coef, 0.0)
+            du = np.where(mine, st.u_coef, 0.0)
+            step = u_upper_step(
+                st.qp,
+                lo,
+                up,
+                dl,
+                du,
+                sol.qp.v,
+                sol.qp.y,
+                st.spec_rows[pos],
+                l1_sum=st.encodings[pos] == "l1",
+            )
+            if step is None:
                 return None
-            if step > eps and self.dual_at(k, cand - eps, base, state.sigma) <= lam_tol:
-                return None
-            tol = eps
-        return cand, tol
+            cand = start + step
+            if not c.shapes:
+                return cand, 1e-12 * (c.scale + abs(cand)) + (start - con.perturbation)
+            # pruned constraints are not in the walk: check the end point lazily
+            end = self.perturb(state, k, cand)
+            if end.sol.included == sol.included and end.sol.halfspaces == sol.halfspaces:
+                return cand, 1e-12 * (c.scale + abs(cand)) + (start - con.perturbation)
+            # walk again from the start with the constraints the end point needed
+            grown = State(end.sol, state.b, state.critical, state.sigma, 0, 0, 0.0, 0.0)
+            state = self.perturb(grown, k, start)
+        return None
 
     def _u_upper_bracket(self, k: int, state: State) -> tuple[float, float]:
         """dual(u) is non-increasing and piecewise linear; from the last u with a positive
@@ -179,8 +207,6 @@ class Reproducer:
         s = c.point_specs[k]
         r, u0 = con.radius, con.perturbation
         lam0 = state.sol.duals[s][0]
-        base = state.b[c.point_specs].copy()
-        sigma = state.sigma
         lam_tol = 1e-9 * (1.0 + lam0)
         if lam0 <= lam_tol:
             return u0, 0.0
@@ -189,8 +215,10 @@ class Reproducer:
         width = max(r + u0, 1e-3 * c.scale)
         tol_u = 1e-10 * c.scale
         for _ in range(60):
+            if hi is not None and hi - lo <= tol_u:
+                break
             delta = 1e-4 * width if hi is None else min(1e-4 * width, (hi - lo) / 4)
-            probe = self.dual_at(k, lo + delta, base, sigma)
+            probe = self.dual_at(state, k, lo + delta)
             if probe <= lam_tol:
                 hi = lo + delta
                 if delta <= tol_u * 10:
@@ -205,17 +233,17 @@ class Reproducer:
                 if hi is not None and cand >= hi:
                     cand = (lo + hi) / 2
                 lo, llo = lo + delta, probe
-            lam_c = self.dual_at(k, cand, base, sigma)
+            lam_c = self.dual_at(state, k, cand)
             if lam_c > lam_tol:
                 lo, llo = cand, lam_c
                 width = max(width, cand - u0)
                 continue
             hi = cand
             eps = max(1e-9 * (cand - u0), tol_u)
-            if self.dual_at(k, cand - eps, base, sigma) > lam_tol:
+            if self.dual_at(state, k, cand - eps) > lam_tol:
                 return cand, eps
             mid = (lo + hi) / 2
-            lam_m = self.dual_at(k, mid, base, sigma)
+            lam_m = self.dual_at(state, k, mid)
             if lam_m > lam_tol:
                 lo, llo = mid, lam_m
             else:
