@@ -1,9 +1,115 @@
-"""CLI commands: solve (registered on the root app by main.py)."""
+"""CLI commands of the engine: solve, sensitivity, family, plot, quickstart.
+
+Each reads one JSON request from a file or standard input, writes the result JSON to
+standard output and, on refusal, the problem document to standard error with exit code
+2 (invalid input), 3 (infeasible), 4 (time limit) or 1 (solver failure).
+"""
 
 from __future__ import annotations
 
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+EXIT_INVALID = 2
+EXIT_INFEASIBLE = 3
+EXIT_TIMEOUT = 4
+
+FileArg = Annotated[str, typer.Argument(help="JSON request file, or - for standard input.")]
+TimeLimit = Annotated[
+    float | None, typer.Option("--time-limit", help="Solver time limit in seconds.")
+]
+
+
+def _read(path: str) -> bytes:
+    if path == "-":
+        return sys.stdin.buffer.read()
+    try:
+        return Path(path).read_bytes()
+    except OSError as exc:
+        _refuse(
+            {
+                "type": "https://springline.dev/problems/invalid-input",
+                "title": "Invalid input",
+                "status": 422,
+                "detail": f"cannot read {path}: {exc.strerror}",
+                "errors": [{"loc": ["file"], "msg": str(exc.strerror)}],
+            },
+            EXIT_INVALID,
+        )
+        raise  # unreachable
+
+
+def _refuse(document: dict, code: int) -> None:
+    sys.stderr.write(json.dumps(document, indent=2) + "\n")
+    raise typer.Exit(code)
+
+
+def run(operation: str, payload: bytes, time_limit: float | None = None) -> str:
+    """Validate, run and serialise one operation; refusals exit with their problem document."""
+    from springline.cli._operations import OperationError, execute
+
+    try:
+        return execute(operation, payload, time_limit=time_limit)
+    except OperationError as err:
+        code = {422: EXIT_INVALID, 503: EXIT_TIMEOUT}.get(err.document.status, 1)
+        if err.document.type.endswith("infeasible"):
+            code = EXIT_INFEASIBLE
+        _refuse(err.document.model_dump(exclude_none=True), code)
+        raise  # unreachable
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to `app`."""
+    """Add the engine commands to `app`."""
+
+    @app.command()
+    def solve(file: FileArg, time_limit: TimeLimit = None) -> None:
+        """Solve a Problem: reproduction, every dual, confidence, clearance."""
+        typer.echo(run("reproduce", _read(file), time_limit))
+
+    @app.command()
+    def sensitivity(file: FileArg, time_limit: TimeLimit = None) -> None:
+        """Perturbation sweep of one constraint (a SensitivityRequest)."""
+        typer.echo(run("sensitivity", _read(file), time_limit))
+
+    @app.command()
+    def family(file: FileArg, time_limit: TimeLimit = None) -> None:
+        """Reproductions at several obstacle confidence levels (a FamilyRequest)."""
+        typer.echo(run("family", _read(file), time_limit))
+
+    @app.command()
+    def plot(
+        file: FileArg,
+        output: Annotated[Path, typer.Option("--output", "-o", help="PNG to write.")] = Path(
+            "springline.png"
+        ),
+        constraint: Annotated[
+            str | None,
+            typer.Option(
+                help="Constraint whose p*(u) to draw (default: the "
+                "most binding active point constraint)."
+            ),
+        ] = None,
+        levels: Annotated[
+            str, typer.Option(help="Obstacle confidence levels to draw, comma separated.")
+        ] = "",
+    ) -> None:
+        """Solve a Problem (or a Sensitivity/Family request) and render it as a PNG."""
+        from springline.cli.plotting import render_request
+
+        path = render_request(_read(file), output, constraint=constraint, levels=levels)
+        typer.echo(str(path))
+
+    @app.command()
+    def quickstart(
+        output: Annotated[
+            Path, typer.Option("--output", "-o", help="Folder for the report.")
+        ] = Path("out/quickstart"),
+    ) -> None:
+        """Solve and analyse the paper's 1-D via-point example on embedded defaults."""
+        from springline.cli.quickstart import main
+
+        main(output)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .polish import ActiveSet, polish, solve_kkt
+from .polish import ActiveSet, polish
 from .qp import QP
 
 MAX_EVENTS = 400
@@ -60,9 +60,8 @@ def u_upper_step(
                 use[b.minus_rows] = use[b.plus_rows] = False
         rows = np.flatnonzero(use)
         cols = np.flatnonzero(keep)
-        K = qp.kkt.reduced(rows, cols)
         drhs = np.where(upper[rows], du[rows], dl[rows])
-        sol = solve_kkt(K, np.concatenate([np.zeros(len(cols)), drhs]), len(cols))
+        sol = qp.kkt.solve(rows, cols, np.concatenate([np.zeros(len(cols)), drhs]))
         if sol is None:
             return None
         dv = np.zeros(n)

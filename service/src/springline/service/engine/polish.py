@@ -84,8 +84,7 @@ def polish(
         act = np.flatnonzero(use)
         cols = np.flatnonzero(keep_var)
         rhs_b = np.where(upper[act], u[act], l[act])
-        K = kkt.reduced(act, cols)
-        sol = solve_kkt(K, np.concatenate([-q[cols], rhs_b]), len(cols))
+        sol = kkt.solve(act, cols, np.concatenate([-q[cols], rhs_b]))
         if sol is None:
             return None
         v_new = np.zeros(n)
@@ -112,10 +111,12 @@ def polish(
 
 
 class KKT:
-    """The full KKT matrix [[P, A^T], [A, 0]] of one QP, built once; reduced systems are
-    cut out of it by index (dense when small, where LAPACK beats sparse LU)."""
+    """The full KKT matrix [[P, A^T], [A, 0]] of one QP, built once. Reduced systems (an
+    active set) are cut out of it by index and their factorizations cached, so a sweep
+    whose active set does not change costs one back-substitution per sample."""
 
     DENSE_MAX = 250
+    CACHE = 8
 
     def __init__(self, P: sp.spmatrix, A: sp.spmatrix) -> None:
         self.P = P.tocsr()
@@ -123,13 +124,73 @@ class KKT:
         self.m, self.n = A.shape
         self._full = sp.bmat([[self.P, self.A.T], [self.A, None]], format="csr")
         self._dense = self._full.toarray() if self.m + self.n <= self.DENSE_MAX else None
+        self._factors: dict[bytes, _Factor | None] = {}
 
-    def reduced(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray | sp.csc_matrix:
-        """[[P, A_rows^T], [A_rows, 0]] over the kept columns."""
+    def solve(self, rows: np.ndarray, cols: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
+        """Solve [[P, A_rows^T], [A_rows, 0]] x = rhs over the kept columns (None: singular)."""
+        key = rows.tobytes() + b"|" + cols.tobytes()
+        if key not in self._factors:
+            if len(self._factors) >= self.CACHE:
+                self._factors.pop(next(iter(self._factors)))
+            self._factors[key] = self._factor(rows, cols)
+        f = self._factors[key]
+        return None if f is None else f.solve(rhs)
+
+    def _factor(self, rows: np.ndarray, cols: np.ndarray) -> _Factor | None:
         idx = np.concatenate([cols, self.n + rows])
-        if self._dense is not None:
-            return self._dense[np.ix_(idx, idx)]
-        return self._full[idx][:, idx].tocsc()
+        try:
+            if self._dense is not None:
+                return _DenseFactor(self._dense[np.ix_(idx, idx)])
+            return _LDLFactor(self._full[idx][:, idx].tocsc(), len(cols))
+        except (RuntimeError, ValueError, np.linalg.LinAlgError, sla.LinAlgWarning):
+            return None
+
+
+class _Factor:
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class _DenseFactor(_Factor):
+    """Dense LU with one step of iterative refinement; refuses a singular matrix."""
+
+    def __init__(self, K: np.ndarray) -> None:
+        self.K = K
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", sla.LinAlgWarning)
+            self.lu = sla.lu_factor(K, check_finite=False)
+        d = np.abs(np.diag(self.lu[0]))
+        if d.size and d.min() <= 1e-13 * d.max():
+            raise np.linalg.LinAlgError("singular KKT system")
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        x = sla.lu_solve(self.lu, rhs, check_finite=False)
+        x = x + sla.lu_solve(self.lu, rhs - self.K @ x, check_finite=False)
+        return x if np.all(np.isfinite(x)) else None
+
+
+class _LDLFactor(_Factor):
+    """LDL' (QDLDL) of the quasi-definite [[P + dI, A'], [A, -dI]], which always factors,
+    with iterative refinement against the exact K: no convergence means K is singular."""
+
+    def __init__(self, K: sp.csc_matrix, n_primal: int) -> None:
+        self.K = K
+        m = K.shape[0]
+        delta = 1e-10 * max(float(np.abs(K.diagonal()).max(initial=1.0)), 1.0)
+        reg = np.concatenate([np.full(n_primal, delta), np.full(m - n_primal, -delta)])
+        self.ldl = qdldl.Solver((K + sp.diags(reg)).tocsc())
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        x = self.ldl.solve(rhs)
+        target = 1e-14 * (1.0 + float(np.abs(rhs).max(initial=0)))
+        for _ in range(30):
+            r = rhs - self.K @ x
+            if float(np.abs(r).max(initial=0)) <= target:
+                return x if np.all(np.isfinite(x)) else None
+            x = x + self.ldl.solve(r)
+        r = rhs - self.K @ x
+        ok = float(np.abs(r).max(initial=0)) <= 1e3 * target
+        return x if ok and np.all(np.isfinite(x)) else None
 
 
 def _t_rows_from_gap(blk: L1Block, v: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> None:
@@ -140,47 +201,6 @@ def _t_rows_from_gap(blk: L1Block, v: np.ndarray, upper: np.ndarray, lower: np.n
     lower[blk.minus_rows] = False
     lower[blk.plus_rows] = gap <= tol  # z + t >= e is tight when z <= e
     upper[blk.plus_rows] = False
-
-
-def solve_kkt(K: np.ndarray | sp.csc_matrix, rhs: np.ndarray, n_primal: int) -> np.ndarray | None:
-    """Solve a reduced KKT system exactly, or None when it is singular.
-
-    Small systems: dense LU. Large ones: LDL' (QDLDL) of the quasi-definite regularised
-    matrix [[P + dI, A'], [A, -dI]], which always factors, then iterative refinement
-    against the exact K; refinement that does not converge means K is singular.
-    """
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", sla.LinAlgWarning)
-            if isinstance(K, np.ndarray):
-                lu, piv = sla.lu_factor(K, check_finite=False)
-                d = np.abs(np.diag(lu))
-                if d.size and d.min() <= 1e-13 * d.max():
-                    return None
-                x = sla.lu_solve((lu, piv), rhs, check_finite=False)
-                x = x + sla.lu_solve((lu, piv), rhs - K @ x, check_finite=False)
-                return x if np.all(np.isfinite(x)) else None
-            return _ldl_refined(K, rhs, n_primal)
-    except (RuntimeError, ValueError, np.linalg.LinAlgError, sla.LinAlgWarning):
-        return None
-
-
-def _ldl_refined(K: sp.csc_matrix, rhs: np.ndarray, n_primal: int) -> np.ndarray | None:
-    m = K.shape[0]
-    scale = float(np.abs(K.diagonal()).max(initial=1.0))
-    delta = 1e-10 * max(scale, 1.0)
-    reg = np.concatenate([np.full(n_primal, delta), np.full(m - n_primal, -delta)])
-    solver = qdldl.Solver((K + sp.diags(reg)).tocsc())
-    x = solver.solve(rhs)
-    target = 1e-14 * (1.0 + float(np.abs(rhs).max(initial=0)))
-    for _ in range(30):
-        r = rhs - K @ x
-        if float(np.abs(r).max(initial=0)) <= target:
-            return x if np.all(np.isfinite(x)) else None
-        x = x + solver.solve(r)
-    r = rhs - K @ x
-    ok = float(np.abs(r).max(initial=0)) <= 1e3 * target
-    return x if ok and np.all(np.isfinite(x)) else None
 
 
 def _finite_max(l: np.ndarray, u: np.ndarray) -> float:

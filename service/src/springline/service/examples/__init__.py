@@ -1,0 +1,23 @@
+"""The paper's three experiments as Problems (used by the quickstart, examples, benchmarks).
+
+The 1-D via-point experiment is generated from its formula; the 2-D obstacle and the
+Jaco2 box-opening experiments read the authors' recordings from `shared/data` (h5py).
+"""
+
+from .paper import (
+    DataMissing,
+    data_dir,
+    douglas_peucker,
+    jaco_box_problem,
+    obstacle_problem,
+    via_point_problem,
+)
+
+__all__ = [
+    "DataMissing",
+    "data_dir",
+    "douglas_peucker",
+    "jaco_box_problem",
+    "obstacle_problem",
+    "via_point_problem",
+]
