@@ -1,0 +1,5 @@
+"""`python -m springline.cli` runs the `springline` command."""
+
+from springline.cli.main import app
+
+app(prog_name="springline")
