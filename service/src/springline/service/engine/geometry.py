@@ -35,31 +35,29 @@ def l1_distance(shape: Shape, p: np.ndarray) -> np.ndarray:
     """min over q in the shape of ||p - q||_1, for points p of shape (n, k); 0 inside."""
     if isinstance(shape, Box):
         return np.maximum(0.0, np.maximum(shape.lo - p, p - shape.hi)).sum(axis=1)
-    return np.array([_l1_to_ball(row - shape.center, shape.radius) for row in p])
+    return _l1_to_ball(p - shape.center, shape.radius)
 
 
-def _l1_to_ball(v: np.ndarray, radius: float) -> float:
-    """L1 distance from the point v (relative to the centre) to the Euclidean ball.
+def _l1_to_ball(v: np.ndarray, radius: float) -> np.ndarray:
+    """L1 distance from points v (n, k), relative to the centre, to the Euclidean ball.
 
     The L1 ball of radius D around v meets the Euclidean ball iff the Euclidean distance
-    from the centre to it is <= radius; that distance is ||min(|v|, theta)||_2 where
-    theta is the soft threshold with sum(max(|v| - theta, 0)) = D. So find theta with
-    ||min(|v|, theta)||_2 = radius exactly, then D = sum(max(|v| - theta, 0)).
+    from the centre to it is <= radius; that distance is ||min(|v|, theta)||_2 where theta
+    is the soft threshold with sum(max(|v| - theta, 0)) = D. So solve
+    ||min(|v|, theta)||_2 = radius for theta (piecewise, on the sorted |v|), then
+    D = sum(max(|v| - theta, 0)); D = 0 inside the ball.
     """
-    a = np.sort(np.abs(v))
-    if float(np.sqrt((a**2).sum())) <= radius:
-        return 0.0
-    k = len(a)
-    prefix = 0.0  # sum of a_i^2 for i < m (the components below theta)
-    for m in range(k):
-        # theta in [a_{m-1}, a_m]: prefix + (k - m) theta^2 = radius^2
-        theta2 = (radius**2 - prefix) / (k - m)
-        lo = a[m - 1] if m > 0 else 0.0
-        if theta2 >= 0 and lo**2 <= theta2 <= a[m] ** 2:
-            theta = float(np.sqrt(theta2))
-            return float(np.maximum(a - theta, 0.0).sum())
-        prefix += a[m] ** 2
-    return 0.0  # unreachable: ||a|| > radius guarantees a bracket
+    a = np.sort(np.abs(v), axis=1)
+    n, k = a.shape
+    prefix = np.concatenate([np.zeros((n, 1)), np.cumsum(a**2, axis=1)[:, :-1]], axis=1)
+    theta2 = (radius**2 - prefix) / (k - np.arange(k))[None, :]
+    below = np.concatenate([np.zeros((n, 1)), a[:, :-1]], axis=1)
+    valid = (theta2 >= 0) & (below**2 <= theta2 * (1 + 1e-12)) & (theta2 <= a**2 * (1 + 1e-12))
+    m = np.argmax(valid, axis=1)
+    theta = np.sqrt(np.maximum(theta2[np.arange(n), m], 0.0))
+    d = np.maximum(a - theta[:, None], 0.0).sum(axis=1)
+    inside = (a**2).sum(axis=1) <= radius**2
+    return np.where(inside | ~valid.any(axis=1), 0.0, d)
 
 
 def inside_depth(shape: Shape, p: np.ndarray) -> np.ndarray:

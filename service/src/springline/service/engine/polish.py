@@ -179,17 +179,24 @@ class _LDLFactor(_Factor):
         delta = 1e-10 * max(float(np.abs(K.diagonal()).max(initial=1.0)), 1.0)
         reg = np.concatenate([np.full(n_primal, delta), np.full(m - n_primal, -delta)])
         self.ldl = qdldl.Solver((K + sp.diags(reg)).tocsc())
+        self.norm = float(abs(K).sum(axis=1).max())
 
     def solve(self, rhs: np.ndarray) -> np.ndarray | None:
         x = self.ldl.solve(rhs)
-        target = 1e-14 * (1.0 + float(np.abs(rhs).max(initial=0)))
-        for _ in range(30):
+        last = np.inf
+        for _ in range(12):
             r = rhs - self.K @ x
-            if float(np.abs(r).max(initial=0)) <= target:
-                return x if np.all(np.isfinite(x)) else None
+            res = float(np.abs(r).max(initial=0))
+            scale = float(np.abs(rhs).max(initial=0)) + self.norm * float(np.abs(x).max(initial=0))
+            if res <= 1e-14 * scale:
+                break
+            if res > 0.5 * last:  # stalled: keep the better iterate and judge it below
+                break
+            last = res
             x = x + self.ldl.solve(r)
         r = rhs - self.K @ x
-        ok = float(np.abs(r).max(initial=0)) <= 1e3 * target
+        scale = float(np.abs(rhs).max(initial=0)) + self.norm * float(np.abs(x).max(initial=0))
+        ok = float(np.abs(r).max(initial=0)) <= 1e-11 * max(scale, 1e-300)
         return x if ok and np.all(np.isfinite(x)) else None
 
 
