@@ -206,15 +206,14 @@ def sensitivity(
         u_max = float(request.u_max)
     samples = []
     t0 = time.perf_counter()
-    for u in np.linspace(u_min, u_max, request.samples):
-        st = rep.perturb(state0, k, float(u))
-        x = st.sol.x
+    us = np.linspace(u_min, u_max, request.samples)
+    for u, (x, dual) in zip(us, rep.sweep(k, state0, us), strict=True):
         obj = float(sum(energies(problem, c.demos, c.el.node_of, x).values()))
         samples.append(
             SensitivitySample(
                 u=float(u),
                 objective=obj,
-                dual=st.sol.duals[s][0],
+                dual=dual,
                 lower_bound=objective0 - dual0 * (float(u) - con.perturbation),
                 confidence=confidence(uu, float(u), con.radius) if dual0 > 0 else 0.0,
                 reproduction=x.tolist() if request.reproductions else None,

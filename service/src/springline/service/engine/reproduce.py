@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .homotopy import u_upper_step
+from . import geometry
+from .homotopy import WalkFailed, u_upper_step, walk
 from .model import CRITICAL_REL, Compiled, Solution
 
 
@@ -174,17 +175,7 @@ class Reproducer:
             mine = st.row_spec == pos
             dl = np.where(mine, st.l_coef, 0.0)
             du = np.where(mine, st.u_coef, 0.0)
-            step = u_upper_step(
-                st.qp,
-                lo,
-                up,
-                dl,
-                du,
-                sol.qp.v,
-                sol.qp.y,
-                st.spec_rows[pos],
-                l1_sum=st.encodings[pos] == "l1",
-            )
+            step = u_upper_step(st.qp, lo, up, dl, du, sol.qp.v, sol.qp.y, st.spec_rows[pos])
             if step is None:
                 return None
             cand = start + step
@@ -199,6 +190,99 @@ class Reproducer:
             state = self.perturb(grown, k, start)
         return None
 
+    def sweep(self, k: int, state: State, us: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        """(x, dual) of point constraint k at each perturbation in `us`, everything else
+        as in `state`: read off the exact piecewise-affine path (one KKT solve per piece),
+        re-solving only the samples the path cannot certify (a pruned constraint needed
+        there, or a degenerate walk)."""
+        c = self.c
+        s = c.point_specs[k]
+        con = c.problem.constraints[k]
+        u0 = con.perturbation
+        out: list[tuple[np.ndarray, float] | None] = [None] * len(us)
+        up = [i for i, u in enumerate(us) if u > u0]
+        down = [i for i, u in enumerate(us) if u < u0]
+        for i, u in enumerate(us):
+            if u == u0:
+                out[i] = (state.sol.x, state.sol.duals[s][0])
+        start = state
+        if (
+            up
+            and c.encoding(s, state.b[s]) == "bounds"
+            and con.norm == "l1"
+            and len(c.specs[s].dims) > 1
+        ):
+            start = self.perturb(state, k, u0 + 1e-9 * c.scale)  # leave the pinned point
+        for idx, origin, sign in ((up, start, 1.0), (down, state, -1.0)):
+            if idx:
+                self._read_path(k, origin, us, idx, sign, out)
+        for i, u in enumerate(us):
+            if out[i] is None:
+                st = self.perturb(state, k, float(u))
+                out[i] = (st.sol.x, st.sol.duals[s][0])
+        return out  # type: ignore[return-value]
+
+    def _read_path(
+        self, k: int, origin: State, us: np.ndarray, idx: list[int], sign: float, out: list
+    ) -> None:
+        c = self.c
+        s = c.point_specs[k]
+        con = c.problem.constraints[k]
+        sol = origin.sol
+        st = sol.structure
+        pos = st.specs.index(s)
+        enc = st.encodings[pos]
+        lo, hi = st.bounds(origin.b)
+        mine = st.row_spec == pos
+        dl = sign * np.where(mine, st.l_coef, 0.0)
+        du = sign * np.where(mine, st.u_coef, 0.0)
+        b0 = origin.b[s]
+        u_origin = b0 - con.radius
+        steps = sorted((sign * (float(us[i]) - u_origin), i) for i in idx)
+        nz = c.n * c.d
+        try:
+            pieces = walk(
+                st.qp,
+                lo,
+                hi,
+                dl,
+                du,
+                sol.qp.v,
+                sol.qp.y,
+                st.spec_rows[pos],
+                s_max=steps[-1][0] + 1.0,
+            )
+            piece = next(pieces)
+            for step, i in steps:
+                while step > piece.s1:
+                    piece = next(pieces)
+                v, y = piece.at(max(step, 0.0))
+                x = v[:nz].reshape(c.d, c.n).T + c.anchors
+                b = b0 + sign * step
+                if c.shapes and not self._certified(x, origin.b, sol):
+                    continue
+                out[i] = (x, c._dual(s, enc, y[st.spec_rows[pos]], b)[0])
+        except (WalkFailed, StopIteration):
+            return
+
+    def _certified(self, x: np.ndarray, b: np.ndarray, sol) -> bool:
+        """No pruned obstacle constraint is violated and no segment enters an obstacle."""
+        c = self.c
+        off = np.abs(x[:, c.odims] - c.anchors[:, c.odims]).sum(axis=1)
+        for k in range(len(c.shapes)):
+            specs = c.obstacle_specs[k]
+            bad = off > b[specs] + c.tol
+            if any(int(sp) not in sol.included for sp in specs[bad]):
+                return False
+        if c.problem.segment_clearance:
+            xo = x[:, c.odims]
+            have = {(h.obstacle, h.segment) for h in sol.halfspaces}
+            for k, shape in enumerate(c.shapes):
+                hit = np.flatnonzero(geometry.segment_penetrates(shape, xo[:-1], xo[1:], c.tol))
+                if any((k, int(j)) not in have for j in hit):
+                    return False
+        return True
+
     def _u_upper_bracket(self, k: int, state: State) -> tuple[float, float]:
         """dual(u) is non-increasing and piecewise linear; from the last u with a positive
         dual, step to where its piece reaches zero, verify just below, bisect past kinks."""
@@ -207,7 +291,9 @@ class Reproducer:
         s = c.point_specs[k]
         r, u0 = con.radius, con.perturbation
         lam0 = state.sol.duals[s][0]
-        lam_tol = 1e-9 * (1.0 + lam0)
+        # multipliers are exact to a fraction of the largest one in the problem
+        top = max((d for d, _ in state.sol.duals.values()), default=0.0)
+        lam_tol = 1e-8 * (1.0 + top)
         if lam0 <= lam_tol:
             return u0, 0.0
         lo, llo = u0, lam0
