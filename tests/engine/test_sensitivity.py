@@ -196,15 +196,9 @@ def test_sweep_samples_agree_with_reference() -> None:
             assert np.max(np.abs(np.asarray(smp.reproduction) - x)) <= 1e-6 * (1 + np.abs(x).max())
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="engine recomputes the obstacle critical set at every sweep sample (here it grows "
-    "from 2 to 4 nodes as u rises), so p*(u) is not the perturbation function of one convex "
-    "problem: it is not convex (second difference -2.1e-6) and dual(u) jumps; with the base "
-    "problem's critical set held fixed the sweep is convex and u_upper is 0.1162, not 0.1096. "
-    "docs/engine.md does not say which; reported to the lead",
-)
 def test_obstacle_problem_sweep_properties() -> None:
+    """The critical set of the base problem stays fixed along the sweep (a set that grew with
+    u would make p*(u) non-convex: here it would grow from 2 to 4 nodes)."""
     problem = obstacle_2d()
     res = ref.solve(problem)
     assert res.by_id()["via"].active and res.critical
