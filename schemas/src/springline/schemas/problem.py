@@ -179,14 +179,23 @@ class Problem(Model):
         return self
 
     def _check_demos_clear(self, errors: LocatedErrors, odims: list[int]) -> None:
-        """Refuse a demonstration point strictly inside an obstacle (the method assumes none)."""
+        """Refuse a demonstration that enters an obstacle, at a sample or between two
+        (the method keeps reproductions near demonstrations that avoid the obstacles)."""
         for i, o in enumerate(self.obstacles):
             for k, demo in enumerate(self.demonstrations):
-                for j, p in enumerate(demo.points):
+                pts = demo.points
+                for j, p in enumerate(pts):
                     if obstacle_contains(o, p, odims):
                         errors.add(
                             ("demonstrations", k, "points", j),
                             f"demonstration point enters obstacle {o.id!r} (obstacles[{i}])",
+                        )
+                        break
+                    if j + 1 < len(pts) and segment_enters(o, p, pts[j + 1], odims):
+                        errors.add(
+                            ("demonstrations", k, "points", j + 1),
+                            f"demonstration passes through obstacle {o.id!r} (obstacles[{i}]) "
+                            f"between samples {j} and {j + 1}",
                         )
                         break
 
@@ -217,6 +226,28 @@ def obstacle_contains(o: BoxObstacle | SphereObstacle, p: list[float], dims: lis
     if isinstance(o, BoxObstacle):
         return all(o.min[j] < p[j] < o.max[j] for j in dims)
     return sum((p[j] - o.center[j]) ** 2 for j in dims) < o.radius**2
+
+
+def segment_enters(
+    o: BoxObstacle | SphereObstacle, p: list[float], q: list[float], dims: list[int]
+) -> bool:
+    """True when the segment p-q passes through the interior of obstacle o over `dims`."""
+    if isinstance(o, BoxObstacle):
+        t0, t1 = 0.0, 1.0
+        for j in dims:
+            d = q[j] - p[j]
+            if d == 0.0:
+                if not o.min[j] < p[j] < o.max[j]:
+                    return False
+                continue
+            a, b = (o.min[j] - p[j]) / d, (o.max[j] - p[j]) / d
+            t0, t1 = max(t0, min(a, b)), min(t1, max(a, b))
+        return t1 > t0
+    v = [q[j] - p[j] for j in dims]
+    w = [o.center[j] - p[j] for j in dims]
+    vv = sum(x * x for x in v)
+    t = min(max(sum(a * b for a, b in zip(v, w, strict=True)) / vv, 0.0), 1.0) if vv else 0.0
+    return sum((t * a - b) ** 2 for a, b in zip(v, w, strict=True)) < o.radius**2
 
 
 def _dims_errors(errors: LocatedErrors, loc: tuple, dims: list[int] | None, d: int) -> None:
