@@ -8,7 +8,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from springline.schemas import (
     ConstraintResult,
@@ -37,10 +37,16 @@ def single_threaded(fn: F) -> F:
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _blas().limit(limits=1, user_api="blas"):
             return fn(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]
+
+
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """The process's thread pools, inspected once (inspection costs a fraction of a ms)."""
+    return ThreadpoolController()
 
 
 def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:

@@ -87,14 +87,40 @@ def difference(n: int, order: int) -> sp.csr_matrix:
     )
 
 
+def gram_bands(n: int, stencil: tuple[float, ...]) -> list[np.ndarray]:
+    """Diagonals 0..len(stencil)-1 of D^T D for the difference operator D with `stencil`
+    (rows r = 0..n-len(stencil), D[r, r + i] = stencil[i]), without forming D."""
+    k = len(stencil)
+    rows = n - k + 1
+    bands = []
+    for off in range(k):
+        band = np.zeros(n - off)
+        for i in range(k - off):
+            # entry (r + i, r + i + off) gets stencil[i] * stencil[i + off] for every row r
+            band[i : i + rows] += stencil[i] * stencil[i + off]
+        bands.append(band)
+    return bands
+
+
 def elastic(problem: Problem, demos: Demos, node_of: np.ndarray) -> Elastic:
-    """Assemble H, b and c0 for a given association of samples to nodes."""
+    """Assemble H, b and c0 for a given association of samples to nodes.
+
+    H = gamma W + stretch D1'D1 + bend D2'D2 is pentadiagonal; it is built from its bands.
+    """
     n = problem.n_nodes
     g = demos.gamma
     wsum = np.bincount(node_of, weights=demos.weights, minlength=n)
-    d1 = difference(n, 1)
-    d2 = difference(n, 2)
-    H = (sp.diags(g * wsum) + problem.stretch * (d1.T @ d1) + problem.bend * (d2.T @ d2)).tocsc()
+    bands = [g * wsum, np.zeros(n - 1), np.zeros(n - 2)]
+    for weight, stencil in ((problem.stretch, (-1.0, 1.0)), (problem.bend, (1.0, -2.0, 1.0))):
+        if weight:
+            for off, band in enumerate(gram_bands(n, stencil)):
+                bands[off] += weight * band
+    H = sp.diags(
+        [bands[2], bands[1], bands[0], bands[1], bands[2]],
+        [-2, -1, 0, 1, 2],
+        shape=(n, n),
+        format="csc",
+    )
     b = np.zeros((n, problem.dim))
     np.add.at(b, node_of, g * demos.weights[:, None] * demos.samples)
     c0 = g * float((demos.weights * (demos.samples**2).sum(axis=1)).sum())

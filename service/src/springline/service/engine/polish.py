@@ -122,8 +122,18 @@ class KKT:
         self.P = P.tocsr()
         self.A = A.tocsr()
         self.m, self.n = A.shape
-        self._full = sp.bmat([[self.P, self.A.T], [self.A, None]], format="csr")
-        self._dense = self._full.toarray() if self.m + self.n <= self.DENSE_MAX else None
+        n = self.n
+        if self.m + n <= self.DENSE_MAX:
+            dense = np.zeros((n + self.m, n + self.m))
+            dense[:n, :n] = self.P.toarray()
+            a = self.A.toarray()
+            dense[n:, :n] = a
+            dense[:n, n:] = a.T
+            self._dense: np.ndarray | None = dense
+            self._full = None
+        else:
+            self._dense = None
+            self._full = sp.bmat([[self.P, self.A.T], [self.A, None]], format="csr")
         self._factors: dict[bytes, _Factor | None] = {}
 
     def solve(self, rows: np.ndarray, cols: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
