@@ -51,13 +51,13 @@ def polish(
     y: np.ndarray,
     blocks: list[L1Block],
     *,
-    max_rounds: int = 30,
+    max_rounds: int = 60,
 ) -> tuple[np.ndarray, np.ndarray, ActiveSet] | None:
     """Polished (v, y) and its active set from an approximate (v, y), or None."""
     A = kkt.A
     m, n = A.shape
     scale = 1.0 + _finite_max(l, u)
-    feas_tol = 1e-10 * scale
+    feas_tol = 1e-12 * scale  # below the acceptance test (qp.KKT_TOL)
     Av = A @ v
     eq = (u - l) <= 1e-14 * (1.0 + np.abs(u))
     upper = eq | ((u < 1e29) & (u - Av < y))
@@ -70,10 +70,13 @@ def polish(
         upper[blk.sum_row] = not centred and slack < max(y[blk.sum_row], 0.0) + feas_tol
         _t_rows_from_gap(blk, v, upper, lower)
     seen: set[bytes] = set()
+    careful = False  # after a cycle: change one row per round (the worst offender)
     for _ in range(max_rounds):
         key = np.packbits(upper).tobytes() + np.packbits(lower).tobytes()
         if key in seen:
-            return None  # the guesses cycle: leave it to the iterative solvers
+            if careful:
+                return None  # the guesses cycle even one at a time: leave it to the solvers
+            careful = True
         seen.add(key)
         keep_var = np.ones(n, dtype=bool)
         use = upper | lower
@@ -101,6 +104,8 @@ def polish(
         wrong = use & ~eq & ((upper & (y_new < -ytol)) | (lower & (y_new > ytol)))
         if not over.any() and not under.any() and not wrong.any():
             return v_new, y_new, ActiveSet(upper & use, lower & use, keep_var)
+        if careful:
+            over, under, wrong = _worst(over, under, wrong, Av_new - u, l - Av_new, y_new)
         upper = (upper & ~wrong) | over
         lower = (lower & ~wrong) | under
         for blk in blocks:
@@ -108,6 +113,26 @@ def polish(
                 _t_rows_from_gap(blk, v_new, upper, lower)
         v = v_new
     return None
+
+
+def _worst(
+    over: np.ndarray, under: np.ndarray, wrong: np.ndarray, above: np.ndarray,
+    below: np.ndarray, y: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Keep only the single worst change: the wrong-signed multiplier largest in size, or
+    else the most violated bound."""
+    keep = [np.zeros_like(over), np.zeros_like(under), np.zeros_like(wrong)]
+    if wrong.any():
+        i = int(np.argmax(np.where(wrong, np.abs(y), -1.0)))
+        keep[2][i] = True
+    else:
+        viol = np.where(over, above, -np.inf)
+        viol2 = np.where(under, below, -np.inf)
+        if viol.max(initial=-np.inf) >= viol2.max(initial=-np.inf):
+            keep[0][int(np.argmax(viol))] = True
+        else:
+            keep[1][int(np.argmax(viol2))] = True
+    return keep[0], keep[1], keep[2]
 
 
 class KKT:
@@ -162,7 +187,7 @@ class _Factor:
 
 
 class _DenseFactor(_Factor):
-    """Dense LU with one step of iterative refinement; refuses a singular matrix."""
+    """Dense LU with iterative refinement; refuses a singular matrix."""
 
     def __init__(self, K: np.ndarray) -> None:
         self.K = K
@@ -172,10 +197,20 @@ class _DenseFactor(_Factor):
         d = np.abs(np.diag(self.lu[0]))
         if d.size and d.min() <= 1e-13 * d.max():
             raise np.linalg.LinAlgError("singular KKT system")
+        self.norm = float(np.abs(K).sum(axis=1).max(initial=0.0))
 
     def solve(self, rhs: np.ndarray) -> np.ndarray | None:
         x = sla.lu_solve(self.lu, rhs, check_finite=False)
-        x = x + sla.lu_solve(self.lu, rhs - self.K @ x, check_finite=False)
+        last = np.inf
+        for _ in range(6):
+            r = rhs - self.K @ x
+            res = float(np.abs(r).max(initial=0))
+            if res <= 1e-15 * (float(np.abs(rhs).max(initial=0)) + self.norm * float(
+                np.abs(x).max(initial=0)
+            )) or res > 0.5 * last:
+                break
+            last = res
+            x = x + sla.lu_solve(self.lu, r, check_finite=False)
         return x if np.all(np.isfinite(x)) else None
 
 
@@ -198,7 +233,7 @@ class _LDLFactor(_Factor):
             r = rhs - self.K @ x
             res = float(np.abs(r).max(initial=0))
             scale = float(np.abs(rhs).max(initial=0)) + self.norm * float(np.abs(x).max(initial=0))
-            if res <= 1e-14 * scale:
+            if res <= 1e-15 * scale:
                 break
             if res > 0.5 * last:  # stalled: keep the better iterate and judge it below
                 break
