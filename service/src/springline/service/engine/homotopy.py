@@ -78,6 +78,7 @@ def walk(
     scale = 1.0 + float(np.abs(v).max(initial=0)) + float(np.abs(y).max(initial=0))
     tiny = 1e-13 * scale
     dropped = [b for b in blocks if not keep[b.t_cols[0]]]
+    flat = _Dropped(dropped)
     for _ in range(MAX_EVENTS):
         use = upper | lower
         for b in dropped:
@@ -92,8 +93,9 @@ def walk(
         dv[cols] = sol[: len(cols)]
         dy = np.zeros(m)
         dy[rows] = sol[len(cols) :]
-        for b in dropped:
-            dv[b.t_cols] = _sign_ahead(v[b.z_cols] - b.e, dv[b.z_cols]) * dv[b.z_cols]
+        g_all, dg_all = v[flat.z] - flat.e, dv[flat.z]
+        ahead = _sign_ahead(g_all, dg_all)
+        dv[flat.t] = ahead * dg_all
         if not (np.abs(dv).max(initial=0) > 0 or np.abs(dy).max(initial=0) > 0):
             yield Piece(total, np.inf, v, dv, y, dy, "end")
             return
@@ -121,17 +123,19 @@ def walk(
             i = int(np.argmin(arr)) if len(arr) else 0
             if len(arr) and np.isfinite(arr[i]):
                 candidates.append((max(float(arr[i]), 0.0), 1, kind, i))
-        for bi, b in enumerate(dropped):
-            g, dg = v[b.z_cols] - b.e, dv[b.z_cols]
+        if dropped:
+            nb = len(dropped)
             with np.errstate(divide="ignore", invalid="ignore"):
-                cross = np.where(g * dg < 0, -g / dg, np.inf)
-            slack = u[b.sum_row] - float(np.abs(g).sum())
-            rate = float((_sign_ahead(g, dg) * dg).sum()) - du[b.sum_row]
-            if rate > 0:
-                candidates.append((max(slack / rate, 0.0), 1, "activate", bi))
+                cross = np.where(g_all * dg_all < 0, -g_all / dg_all, np.inf)
+                slack = u[flat.sums] - np.bincount(flat.seg, np.abs(g_all), minlength=nb)
+                rate = np.bincount(flat.seg, ahead * dg_all, minlength=nb) - du[flat.sums]
+                hit = np.where(rate > 0, np.maximum(slack / rate, 0.0), np.inf)
+            bi = int(np.argmin(hit))
+            if np.isfinite(hit[bi]):
+                candidates.append((float(hit[bi]), 1, "activate", bi))
             c = float(cross.min(initial=np.inf))
             if np.isfinite(c):
-                candidates.append((c, 2, "cross", bi))
+                candidates.append((c, 2, "cross", -1))
         step, _, kind, idx = min(candidates, default=(np.inf, 9, "end", -1))
         if total + step >= s_max:
             yield Piece(total, s_max, v, dv, y, dy, "end")
@@ -154,6 +158,7 @@ def walk(
             lower[idx] = True
         elif kind == "activate":
             b = dropped.pop(idx)
+            flat = _Dropped(dropped)
             keep[b.t_cols] = True
             g = v[b.z_cols] - b.e
             v[b.t_cols] = np.abs(g)
@@ -187,6 +192,22 @@ def u_upper_step(
     except WalkFailed:
         return None
     return None
+
+
+class _Dropped:
+    """The eliminated L1 balls of a walk, flattened for vectorised ratio tests."""
+
+    def __init__(self, blocks: list) -> None:
+        empty = np.zeros(0, dtype=np.int64)
+        self.z = np.concatenate([b.z_cols for b in blocks]) if blocks else empty
+        self.t = np.concatenate([b.t_cols for b in blocks]) if blocks else empty
+        self.e = np.concatenate([b.e for b in blocks]) if blocks else np.zeros(0)
+        self.seg = (
+            np.concatenate([np.full(len(b.z_cols), i) for i, b in enumerate(blocks)])
+            if blocks
+            else empty
+        )
+        self.sums = np.array([b.sum_row for b in blocks], dtype=np.int64)
 
 
 def _sign_ahead(g: np.ndarray, dg: np.ndarray) -> np.ndarray:

@@ -116,8 +116,12 @@ def polish(
 
 
 def _worst(
-    over: np.ndarray, under: np.ndarray, wrong: np.ndarray, above: np.ndarray,
-    below: np.ndarray, y: np.ndarray,
+    over: np.ndarray,
+    under: np.ndarray,
+    wrong: np.ndarray,
+    above: np.ndarray,
+    below: np.ndarray,
+    y: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Keep only the single worst change: the wrong-signed multiplier largest in size, or
     else the most violated bound."""
@@ -205,9 +209,12 @@ class _DenseFactor(_Factor):
         for _ in range(6):
             r = rhs - self.K @ x
             res = float(np.abs(r).max(initial=0))
-            if res <= 1e-15 * (float(np.abs(rhs).max(initial=0)) + self.norm * float(
-                np.abs(x).max(initial=0)
-            )) or res > 0.5 * last:
+            if (
+                res
+                <= 1e-15
+                * (float(np.abs(rhs).max(initial=0)) + self.norm * float(np.abs(x).max(initial=0)))
+                or res > 0.5 * last
+            ):
                 break
             last = res
             x = x + sla.lu_solve(self.lu, r, check_finite=False)
