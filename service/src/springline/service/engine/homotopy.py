@@ -109,7 +109,7 @@ def walk(
             candidates.append((lam / -dlam, 0, "target", -1))
         others = use & ~eq
         others[target_rows] = False
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             su = np.where(others & upper & (dy < 0), -y / dy, np.inf)
             sl = np.where(others & lower & (dy > 0), -y / dy, np.inf)
             Av, Adv = A @ v, A @ dv
@@ -125,7 +125,7 @@ def walk(
                 candidates.append((max(float(arr[i]), 0.0), 1, kind, i))
         if dropped:
             nb = len(dropped)
-            with np.errstate(divide="ignore", invalid="ignore"):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 cross = np.where(g_all * dg_all < 0, -g_all / dg_all, np.inf)
                 slack = u[flat.sums] - np.bincount(flat.seg, np.abs(g_all), minlength=nb)
                 rate = np.bincount(flat.seg, ahead * dg_all, minlength=nb) - du[flat.sums]
