@@ -1,0 +1,1 @@
+"""Robot descriptions shipped as package data (URDF files), one per supported robot."""

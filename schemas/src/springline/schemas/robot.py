@@ -1,0 +1,228 @@
+"""Robot messages: execute requests, plans, joint commands and states, status (API.md).
+
+Shaped so that a ROS user maps them one to one: `JointState` is `sensor_msgs/JointState`,
+`JointCommand` is a `trajectory_msgs/JointTrajectoryPoint` with its joint names, `Plan` is a
+`trajectory_msgs/JointTrajectory`. Joint names come from the robot's URDF; units are SI
+(metres, radians, seconds); `stamp` is seconds since the Unix epoch and `seq` counts up per
+publisher, on every message.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from ._base import FiniteFloat, LocatedErrors, Model, OpenModel, matrix_errors
+
+Vector = list[FiniteFloat]
+
+
+class Stamped(Model):
+    """Common header: wall-clock stamp (s since the Unix epoch) and per-publisher counter."""
+
+    stamp: FiniteFloat = Field(default=0.0, ge=0, description="Seconds since the Unix epoch.")
+    seq: int = Field(default=0, ge=0, description="Counts up per publisher.")
+
+
+class QuaternionPath(Model):
+    """One tool orientation per node, as unit quaternions (x, y, z, w), ROS ordering."""
+
+    quaternions: list[Vector] = Field(description="n x 4 quaternions (x, y, z, w).")
+
+    @model_validator(mode="after")
+    def _check(self) -> QuaternionPath:
+        errors = LocatedErrors("QuaternionPath")
+        for i, q in enumerate(self.quaternions):
+            if len(q) != 4:
+                errors.add(("quaternions", i), f"a quaternion has 4 values, got {len(q)}")
+            elif math.sqrt(sum(v * v for v in q)) < 1e-6:
+                errors.add(("quaternions", i), "a quaternion must not be zero")
+        if not self.quaternions:
+            errors.add(("quaternions",), "needs at least one quaternion")
+        errors.raise_if_any()
+        return self
+
+
+class StoredReproduction(Model):
+    """A reproduction stored with a skill in the service's skill store."""
+
+    skill: str = Field(min_length=1, description="Skill id.")
+    reproduction_id: str = Field(min_length=1, description="Stored reproduction id.")
+
+
+class ExecuteRequest(Model):
+    """Query to the bridge: execute (or plan) a Cartesian tool path on one robot."""
+
+    reproduction: list[Vector] | StoredReproduction = Field(
+        description="Tool path, n x 3 (metres, robot base frame), or a stored reproduction."
+    )
+    orientation: Literal["hold", "free"] | QuaternionPath = Field(
+        default="hold",
+        description="`hold` keeps the tool orientation of the start, `free` is position only, "
+        "or one quaternion per node.",
+    )
+    speed_scale: FiniteFloat = Field(
+        default=0.5, gt=0, le=1, description="Fraction of the velocity, acceleration, jerk limits."
+    )
+    rate_hz: FiniteFloat = Field(default=100.0, ge=10, le=1000, description="Stream rate (Hz).")
+    dry_run: bool = Field(default=False, description="Plan and reply; move nothing.")
+    initial_position: Vector | None = Field(
+        default=None,
+        description="Joint configuration to plan from when planning without a robot "
+        "(radians); ignored when a robot reports its state.",
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> ExecuteRequest:
+        errors = LocatedErrors("ExecuteRequest")
+        if isinstance(self.reproduction, list):
+            width = matrix_errors(errors, ("reproduction",), self.reproduction, min_rows=1)
+            if width is not None and width != 3:
+                errors.add(("reproduction",), f"a tool path has 3 columns (x, y, z), got {width}")
+            n = len(self.reproduction)
+            if (
+                isinstance(self.orientation, QuaternionPath)
+                and len(self.orientation.quaternions) != n
+            ):
+                errors.add(
+                    ("orientation", "quaternions"),
+                    f"needs one quaternion per node: {len(self.orientation.quaternions)} "
+                    f"quaternions, {n} nodes",
+                )
+        errors.raise_if_any()
+        return self
+
+
+class Plan(OpenModel):
+    """The reply to `execute` and `plan`: the joint trajectory the bridge will stream.
+
+    `joint_path` holds one configuration per node (JointTrajectory.points[i].positions) and
+    `times` the time from start at which the trajectory passes through it.
+    """
+
+    stamp: float = 0.0
+    seq: int = 0
+    execution: str
+    robot: str = ""
+    duration: float = Field(description="Duration of the trajectory (s), start and end at rest.")
+    joint_names: list[str]
+    joint_path: list[list[float]] = Field(description="n x n_joints configurations (rad).")
+    times: list[float] = Field(default_factory=list, description="Time of each node (s).")
+    start_position: list[float] = Field(
+        default_factory=list, description="The configuration the trajectory starts from (rad)."
+    )
+    max_ik_residual: float = Field(description="Largest tool position residual of the IK (m).")
+    ik_residuals: list[float] = Field(default_factory=list, description="Per node (m).")
+    ik_rotation_residuals: list[float] = Field(default_factory=list, description="Per node (rad).")
+    path_deviation: float = Field(
+        default=0.0, description="Largest joint-space distance from the straight segments (rad)."
+    )
+    peak_velocity_ratio: float = Field(default=0.0, description="max |v| / limit over joints.")
+    speed_scale: float = 1.0
+    rate_hz: float = 100.0
+    dry_run: bool = False
+    planning_ms: float = Field(default=0.0, description="IK plus time law wall time (ms).")
+
+
+class JointCommand(Stamped):
+    """Bridge -> driver, at the stream rate: the setpoint of one period (JointTrajectoryPoint).
+
+    `velocity` is what a velocity-controlled arm executes (it includes the bridge's position
+    feedback); `position` and `acceleration` are the reference at this instant.
+    """
+
+    execution: str = ""
+    name: list[str]
+    position: Vector
+    velocity: Vector
+    acceleration: Vector = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _check(self) -> JointCommand:
+        _same_length(self, "JointCommand", ("position", "velocity", "acceleration"))
+        return self
+
+
+class JointState(Stamped):
+    """Driver or mock robot -> everyone, at a fixed rate (sensor_msgs/JointState)."""
+
+    name: list[str]
+    position: Vector
+    velocity: Vector = Field(default_factory=list)
+    effort: Vector = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _check(self) -> JointState:
+        _same_length(self, "JointState", ("position", "velocity", "effort"))
+        return self
+
+
+class Status(Stamped):
+    """Bridge -> everyone: state of the current (or last) execution on one robot."""
+
+    robot: str = ""
+    execution: str = ""
+    state: Literal["idle", "planned", "running", "done", "stopped", "fault"]
+    progress: FiniteFloat = Field(default=0.0, ge=0, le=1, description="Fraction of duration.")
+    tracking_error: FiniteFloat | None = Field(
+        default=None, ge=0, description="Tool distance between reference and measured (m)."
+    )
+    message: str = ""
+    estop: bool = Field(default=False, description="The emergency stop is latched.")
+    period_p50: FiniteFloat | None = Field(default=None, description="Stream period median (s).")
+    period_p99: FiniteFloat | None = Field(default=None, description="Stream period p99 (s).")
+    period_max: FiniteFloat | None = Field(default=None, description="Longest period (s).")
+    commands: int = Field(default=0, ge=0, description="Commands sent in this execution.")
+
+
+class Estop(Model):
+    """Emergency stop: any payload latches it; `{"reset": true}` clears it."""
+
+    reset: bool = False
+    stamp: FiniteFloat = 0.0
+    seq: int = 0
+    source: str = ""
+
+
+class CancelRequest(Model):
+    """Query to the bridge: controlled stop of the running execution (of `execution`, if set)."""
+
+    execution: str | None = None
+
+
+class CommandRefusal(Stamped):
+    """Driver or mock robot -> everyone: a joint command refused instead of executed."""
+
+    robot: str = ""
+    command_seq: int = Field(ge=0, description="`seq` of the refused command.")
+    execution: str = ""
+    reason: str
+
+
+def _same_length(model: Model, title: str, fields: tuple[str, ...]) -> None:
+    """Every non-empty vector field has one entry per joint name (first must be non-empty)."""
+    errors = LocatedErrors(title)
+    n = len(model.name)  # type: ignore[attr-defined]
+    if n == 0:
+        errors.add(("name",), "needs at least one joint name")
+    for i, f in enumerate(fields):
+        values = getattr(model, f)
+        if (i == 0 or values) and len(values) != n:
+            errors.add((f,), f"needs one value per joint: {len(values)} values, {n} names")
+    errors.raise_if_any()
+
+
+EXPORT = [
+    "ExecuteRequest",
+    "QuaternionPath",
+    "StoredReproduction",
+    "Plan",
+    "JointCommand",
+    "JointState",
+    "Status",
+    "Estop",
+    "CancelRequest",
+    "CommandRefusal",
+]
