@@ -1,0 +1,187 @@
+"""The mock robot: a process that behaves like a velocity-controlled arm on zenoh.
+
+It integrates the latest joint command's velocity at a fixed rate, within the model's limits:
+a command that breaks a limit (velocity beyond the limit, a step out of the joint range,
+non-finite, wrong joints) is refused, reported on `.../refusals` and not executed (the arm
+stops instead). It stops when commands stop for longer than `command_timeout`, halts at once
+on `.../estop` (latched until `{"reset": true}`), publishes `joint_state` at its own fixed
+rate, and declares the liveliness token `springline/v1/alive/robot/<robot>`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import signal
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import zenoh
+
+from springline.schemas.robot import CommandRefusal, JointCommand, JointState
+
+from .keys import ESTOP, JOINT_COMMAND, JOINT_STATE, REFUSALS, alive_key, robot_key
+from .model import RobotModel
+from .safety import check_command
+from .stream import wait_until
+
+
+@dataclass(frozen=True)
+class MockOptions:
+    """Rate (Hz) of integration and publication, command staleness bound (s), start pose."""
+
+    rate_hz: float = 100.0
+    command_timeout: float = 0.05
+    initial_position: tuple[float, ...] | None = None
+
+
+class MockRobot:
+    """The arm's state and its reaction to commands; `run()` is the fixed-rate loop."""
+
+    def __init__(self, session: zenoh.Session, robot_name: str, options: MockOptions) -> None:
+        self.model = RobotModel(robot_name)
+        self.robot = robot_name
+        self.opts = options
+        q0 = options.initial_position or tuple(self.model.rest)
+        if len(q0) != self.model.nq:
+            raise ValueError(f"initial position needs {self.model.nq} values, got {len(q0)}")
+        self.q = np.array(q0, dtype=float)
+        if not self.model.within_limits(self.q):
+            raise ValueError("initial position is outside the joint limits")
+        self.v = np.zeros(self.model.nq)
+        self._lock = threading.Lock()
+        self._command: tuple[JointCommand, float] | None = None
+        self._last_seq = -1
+        self._estop = False
+        self._stop = threading.Event()
+        self.session = session
+        self._state_pub = session.declare_publisher(
+            robot_key(robot_name, JOINT_STATE),
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
+        )
+        self._refusal_pub = session.declare_publisher(
+            robot_key(robot_name, REFUSALS), encoding=zenoh.Encoding.APPLICATION_JSON
+        )
+        self._subs = [
+            session.declare_subscriber(robot_key(robot_name, JOINT_COMMAND), self._on_command),
+            session.declare_subscriber(robot_key(robot_name, ESTOP), self._on_estop),
+        ]
+        self._token = session.liveliness().declare_token(alive_key("robot", robot_name))
+        self._seq = 0
+        self._refusal_seq = 0
+        self.refusals = 0
+
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        try:
+            cmd = JointCommand.model_validate_json(sample.payload.to_bytes())
+        except Exception as exc:  # refuse, never crash the callback thread
+            self._refuse(-1, "", f"invalid joint command: {exc}")
+            return
+        with self._lock:
+            if cmd.seq <= self._last_seq and cmd.seq != 0:
+                return  # stale or reordered
+            self._last_seq = cmd.seq
+            self._command = (cmd, time.monotonic())
+
+    def _on_estop(self, sample: zenoh.Sample) -> None:
+        reset = False
+        try:
+            body = json.loads(sample.payload.to_bytes() or b"{}")
+            reset = isinstance(body, dict) and body.get("reset") is True
+        except ValueError:
+            pass
+        with self._lock:
+            self._estop = not reset
+            if not reset:
+                self.v = np.zeros(self.model.nq)
+                self._command = None
+
+    def _refuse(self, seq: int, execution: str, reason: str) -> None:
+        self.refusals += 1
+        self._refusal_seq += 1
+        msg = CommandRefusal(
+            stamp=time.time(),
+            seq=self._refusal_seq,
+            robot=self.robot,
+            command_seq=max(seq, 0),
+            execution=execution,
+            reason=reason,
+        )
+        self._refusal_pub.put(msg.model_dump_json())
+
+    def step(self, dt: float, now: float) -> None:
+        """Integrate one period of length `dt` with the command valid at monotonic `now`."""
+        with self._lock:
+            command, estop = self._command, self._estop
+            if command is not None and now - command[1] > self.opts.command_timeout:
+                self._command = command = None
+        if estop or command is None:
+            self.v = np.zeros(self.model.nq)
+        else:
+            cmd = command[0]
+            v = np.array(cmd.velocity, dtype=float)
+            reason = (
+                f"joint names {cmd.name} differ from the model's"
+                if cmd.name != self.model.joint_names
+                else check_command(self.q, v, self.model.limits, dt)
+            )
+            if reason is not None:
+                with self._lock:
+                    self._command = None
+                self._refuse(cmd.seq, cmd.execution, reason)
+                self.v = np.zeros(self.model.nq)
+            else:
+                self.v = v
+        self.q = np.clip(self.q + self.v * dt, self.model.limits.lower, self.model.limits.upper)
+
+    def publish(self) -> None:
+        """Publish the current joint state."""
+        self._seq += 1
+        msg = JointState(
+            stamp=time.time(),
+            seq=self._seq,
+            name=self.model.joint_names,
+            position=self.q.tolist(),
+            velocity=self.v.tolist(),
+            effort=[0.0] * self.model.nq,
+        )
+        self._state_pub.put(msg.model_dump_json())
+
+    def run(self) -> None:
+        """Fixed-rate loop until `stop()` (or SIGTERM/SIGINT when run as a process)."""
+        period = 1.0 / self.opts.rate_hz
+        t0 = time.monotonic()
+        last = t0
+        k = 0
+        self.publish()
+        while not self._stop.is_set():
+            k += 1
+            now = wait_until(t0 + k * period, 0.0003)
+            self.step(min(now - last, 2 * period), now)
+            last = now
+            self.publish()
+
+    def stop(self) -> None:
+        """End `run()`."""
+        self._stop.set()
+
+    def close(self) -> None:
+        """Undeclare everything (the session stays the caller's)."""
+        for entity in (*self._subs, self._state_pub, self._refusal_pub, self._token):
+            with contextlib.suppress(Exception):
+                entity.undeclare()
+
+
+def serve(session: zenoh.Session, robot: str, options: MockOptions) -> None:
+    """Run a mock robot on `session` until SIGTERM or SIGINT."""
+    mock = MockRobot(session, robot, options)
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: mock.stop())
+    try:
+        mock.run()
+    finally:
+        mock.close()

@@ -1,0 +1,302 @@
+"""The bridge process: zenoh queryables `execute`, `plan`, `cancel` for one robot.
+
+`execute` plans (IK + time law) and, unless `dry_run`, streams the plan to the driver on a
+dedicated thread; `plan` only plans. Both reply with the `Plan` or a problem document
+(`reply_err`). Motion is refused while no robot is alive, while the emergency stop is latched,
+or while another execution runs on the same robot. `estop` latches from any payload and clears
+on `{"reset": true}`. Status goes out on `.../status`; the bridge's liveliness token is
+`springline/v1/alive/bridge/<robot>`. Query handling runs on a worker thread, never on the
+zenoh callback thread (ROBOTICS.md 1.3).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import json
+import os
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+import zenoh
+from pydantic import BaseModel, ValidationError
+
+from springline.schemas.errors import TYPE_BASE, ErrorItem, ProblemDocument, validation_problem
+from springline.schemas.robot import CancelRequest, ExecuteRequest, Status, StoredReproduction
+
+from .drivers.base import Driver
+from .keys import CANCEL, ESTOP, EXECUTE, PLAN, STATUS, alive_key, robot_key
+from .keys import skill_reproduction_key as _skill_key
+from .model import RobotModel
+from .planner import PlannedExecution, PlanningError, plan_execution
+from .stream import Execution, StreamOptions
+
+
+class Refusal(Exception):
+    """A request the bridge refuses: carries its problem document."""
+
+    def __init__(self, problem: ProblemDocument) -> None:
+        super().__init__(problem.detail)
+        self.problem = problem
+
+
+def problem(kind: str, title: str, status: int, detail: str, loc: list | None = None) -> Refusal:
+    """A refusal of type `<base>/<kind>` (with one located error when `loc` is given)."""
+    errors = [ErrorItem(loc=loc, msg=detail)] if loc is not None else []
+    return Refusal(
+        ProblemDocument(
+            type=TYPE_BASE + kind, title=title, status=status, detail=detail, errors=errors
+        )
+    )
+
+
+@dataclass(frozen=True)
+class BridgeOptions:
+    """Stream options and how long to wait for the service to resolve a stored reproduction."""
+
+    stream: StreamOptions = field(default_factory=StreamOptions)
+    store_timeout: float = 5.0
+
+
+class Bridge:
+    """Serves one robot through one driver on an open zenoh session."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        robot: str,
+        driver: Driver,
+        options: BridgeOptions | None = None,
+    ) -> None:
+        self.session = session
+        self.robot_name = robot
+        self.model = RobotModel(robot)
+        self.driver = driver
+        self.opts = options or BridgeOptions()
+        self.estop = threading.Event()
+        self._lock = threading.Lock()
+        self._current: Execution | None = None
+        self._thread: threading.Thread | None = None
+        self._ids = itertools.count(1)
+        self._prefix = f"{os.getpid():x}"
+        self._status_seq = itertools.count(1)
+        self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="bridge-query")
+        self._status_pub = session.declare_publisher(
+            robot_key(robot, STATUS), encoding=zenoh.Encoding.APPLICATION_JSON
+        )
+        self._queryables = [
+            session.declare_queryable(robot_key(robot, name), self._dispatch(name), complete=True)
+            for name in (EXECUTE, PLAN, CANCEL)
+        ]
+        self._estop_sub = session.declare_subscriber(robot_key(robot, ESTOP), self._on_estop)
+        self._token = session.liveliness().declare_token(alive_key("bridge", robot))
+        self.publish_status(Status(robot=robot, state="idle", message="bridge ready"))
+
+    # -- zenoh plumbing ---------------------------------------------------------------------
+
+    def _dispatch(self, name: str):
+        handler = {EXECUTE: self._execute, PLAN: self._plan, CANCEL: self._cancel}[name]
+
+        def callback(query: zenoh.Query) -> None:
+            self._pool.submit(self._answer, query, handler)
+
+        return callback
+
+    def _answer(self, query: zenoh.Query, handler) -> None:
+        with query:
+            try:
+                payload = query.payload.to_bytes() if query.payload is not None else b""
+                reply = handler(payload)
+                query.reply(
+                    query.key_expr,
+                    reply.model_dump_json() if isinstance(reply, BaseModel) else json.dumps(reply),
+                    encoding=zenoh.Encoding.APPLICATION_JSON,
+                )
+            except Refusal as exc:
+                query.reply_err(
+                    exc.problem.model_dump_json(exclude_none=True),
+                    encoding=zenoh.Encoding.APPLICATION_JSON,
+                )
+            except Exception as exc:  # report, never leave the querier waiting
+                doc = ProblemDocument(
+                    type=TYPE_BASE + "internal",
+                    title="Internal error",
+                    status=500,
+                    detail=repr(exc),
+                )
+                query.reply_err(doc.model_dump_json(), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+    def publish_status(self, status: Status) -> None:
+        """Publish a status (re-numbered by this bridge so `seq` counts up per publisher)."""
+        status = status.model_copy(
+            update={"seq": next(self._status_seq), "stamp": status.stamp or time.time()}
+        )
+        self._status_pub.put(status.model_dump_json())
+
+    def _on_estop(self, sample: zenoh.Sample) -> None:
+        reset = False
+        try:
+            body = json.loads(sample.payload.to_bytes() or b"{}")
+            reset = isinstance(body, dict) and body.get("reset") is True
+        except ValueError:
+            pass
+        if reset:
+            self.estop.clear()
+        else:
+            self.estop.set()
+            self.driver.halt()
+        state = "stopped" if not reset else "idle"
+        msg = "emergency stop reset" if reset else "emergency stop latched"
+        self.publish_status(
+            Status(robot=self.robot_name, state=state, estop=not reset, message=msg)
+        )
+
+    # -- handlers ---------------------------------------------------------------------------
+
+    def _request(self, payload: bytes) -> ExecuteRequest:
+        try:
+            return ExecuteRequest.model_validate_json(payload or b"{}")
+        except ValidationError as exc:
+            raise Refusal(validation_problem(exc)) from exc
+
+    def _plan(self, payload: bytes):
+        request = self._request(payload)
+        return self._make_plan(request, moving=False).plan
+
+    def _execute(self, payload: bytes):
+        request = self._request(payload)
+        if request.dry_run:
+            return self._make_plan(request, moving=False).plan
+        with self._lock:
+            if self._thread is not None and self._thread.is_alive():
+                raise problem(
+                    "busy",
+                    "Robot busy",
+                    409,
+                    f"execution {self._current.execution if self._current else '?'} is running "
+                    f"on {self.robot_name}; one execution at a time",
+                )
+            if self.estop.is_set():
+                raise problem(
+                    "estop", "Emergency stop latched", 409, 'publish {"reset": true} on estop'
+                )
+            if not self.driver.alive():
+                raise problem("no-robot", "No robot", 503, f"no {self.robot_name} robot is alive")
+            planned = self._make_plan(request, moving=True)
+            run = Execution(
+                self.model, self.driver, planned, self.publish_status, self.estop, self.opts.stream
+            )
+            self._current = run
+            self._thread = threading.Thread(target=run.run, name="bridge-stream", daemon=True)
+            self.publish_status(
+                Status(robot=self.robot_name, execution=run.execution, state="planned")
+            )
+            self._thread.start()
+        return planned.plan
+
+    def _cancel(self, payload: bytes):
+        try:
+            req = CancelRequest.model_validate_json(payload or b"{}")
+        except ValidationError as exc:
+            raise Refusal(validation_problem(exc)) from exc
+        with self._lock:
+            run, thread = self._current, self._thread
+        if run is None or thread is None or not thread.is_alive():
+            return {"cancelled": False, "execution": None, "message": "nothing is running"}
+        if req.execution is not None and req.execution != run.execution:
+            raise problem(
+                "not-found",
+                "Unknown execution",
+                404,
+                f"{req.execution} is not running",
+                ["execution"],
+            )
+        run.cancel()
+        return {"cancelled": True, "execution": run.execution}
+
+    def _make_plan(self, request: ExecuteRequest, moving: bool) -> PlannedExecution:
+        state = self.driver.state()
+        if state is not None:
+            q0 = state.position
+        elif moving:
+            raise problem("no-robot", "No robot", 503, "no joint state from the robot yet")
+        elif request.initial_position is not None:
+            q0 = np.array(request.initial_position)
+            if len(q0) != self.model.nq:
+                raise problem(
+                    "invalid-input",
+                    "Invalid input",
+                    422,
+                    f"needs {self.model.nq} joint values",
+                    ["initial_position"],
+                )
+        else:
+            q0 = self.model.rest
+        points = self._points(request)
+        execution = f"e-{self._prefix}-{next(self._ids)}"
+        try:
+            return plan_execution(self.model, request, points, q0, execution)
+        except PlanningError as exc:
+            titles = {
+                "unreachable": "Unreachable waypoint",
+                "joint-jump": "Joint jump",
+                "limits": "Joint limits",
+            }
+            loc = ["reproduction", exc.node] if exc.node is not None else None
+            raise problem(exc.kind, titles[exc.kind], 422, exc.detail, loc) from exc
+
+    def _points(self, request: ExecuteRequest) -> np.ndarray:
+        if isinstance(request.reproduction, list):
+            return np.array(request.reproduction, dtype=float)
+        return self._stored(request.reproduction)
+
+    def _stored(self, ref: StoredReproduction) -> np.ndarray:
+        """Fetch a stored reproduction from the service (its nodes must be 3-D)."""
+        key = _skill_key(ref.skill, ref.reproduction_id)
+        for reply in self.session.get(key, timeout=self.opts.store_timeout):
+            if reply.ok is None:
+                continue
+            body = json.loads(reply.ok.payload.to_bytes())
+            while isinstance(body, dict) and "reproduction" in body:
+                body = body["reproduction"]
+            pts = np.array(body, dtype=float)
+            if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+                raise problem(
+                    "invalid-input",
+                    "Invalid input",
+                    422,
+                    f"stored reproduction is not an n x 3 tool path (shape {pts.shape})",
+                    ["reproduction"],
+                )
+            return pts
+        raise problem(
+            "not-found",
+            "Stored reproduction not found",
+            404,
+            f"no service answered for {key}",
+            ["reproduction"],
+        )
+
+    # -- lifecycle --------------------------------------------------------------------------
+
+    def wait(self) -> None:
+        """Block until the running execution (if any) ends."""
+        thread = self._thread
+        if thread is not None:
+            thread.join()
+
+    def close(self) -> None:
+        """Stop any motion, then undeclare everything (the session stays the caller's)."""
+        with self._lock:
+            run, thread = self._current, self._thread
+        if run is not None and thread is not None and thread.is_alive():
+            run.cancel()
+            thread.join(timeout=5.0)
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for entity in (*self._queryables, self._estop_sub, self._status_pub, self._token):
+            with contextlib.suppress(Exception):
+                entity.undeclare()
+        self.driver.close()
