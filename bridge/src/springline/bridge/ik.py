@@ -137,22 +137,27 @@ def solve_one(
             ep, er = float(np.linalg.norm(err)), 0.0
         else:
             iMd = oMf.actInv(goal)
-            err6 = pin.log6(iMd).vector
+            err = pin.log6(iMd).vector
             ep = float(np.linalg.norm(target - oMf.translation))
-            er = float(np.linalg.norm(err6[3:]))
-        if (ep <= opts.position_tol and er <= opts.rotation_tol) or k == max_iterations:
+            er = float(np.linalg.norm(err[3:]))
+        converged = ep <= opts.position_tol and er <= opts.rotation_tol
+        if (converged and k > 0) or k == max_iterations:
             return q, ep, er, k
         if goal is None:
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
             dq = J.T @ np.linalg.solve(J @ J.T + _damping(err, opts) * eye, err)
         else:
-            J = pin.Jlog6(iMd.inverse()) @ pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
-            J = -J
-            dq = -J.T @ np.linalg.solve(J @ J.T + _damping(err6, opts) * eye, err6)
-        if k == 0 and opts.posture_gain > 0.0:
-            # One posture step per waypoint, in the exact null space of the task Jacobian.
-            null = np.eye(robot.nq) - np.linalg.pinv(J) @ J
-            dq = dq + null @ (opts.posture_gain * (robot.rest - q))
+            J = -pin.Jlog6(iMd.inverse()) @ pin.computeFrameJacobian(
+                model, data, q, fid, pin.LOCAL
+            )
+            dq = -J.T @ np.linalg.solve(J @ J.T + _damping(err, opts) * eye, err)
+        if k == 0:
+            if opts.posture_gain > 0.0:
+                # One posture step per waypoint, in the exact null space of the task Jacobian.
+                null = np.eye(robot.nq) - np.linalg.pinv(J) @ J
+                dq = dq + null @ (opts.posture_gain * (robot.rest - q))
+            elif converged:
+                return q, ep, er, 0
         norm = float(np.max(np.abs(dq)))
         if norm > opts.max_step:
             dq *= opts.max_step / norm

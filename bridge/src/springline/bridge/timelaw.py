@@ -81,9 +81,9 @@ class JointTrajectory:
         return np.array(p), np.array(v), np.array(a)
 
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Sampled every `dt` from 0 to duration (inclusive): t (m,), q, v, a (m, n_joints)."""
-        ts = np.arange(0.0, self.duration + 0.5 * dt, dt)
-        ts[-1] = min(ts[-1], self.duration)
+        """Sampled every `dt` from 0, plus the end: t (m,), q, v, a (m, n_joints)."""
+        ts = np.arange(0.0, self.duration, dt)
+        ts = np.append(ts, self.duration)  # the end itself, exactly
         out = [self.at(float(t)) for t in ts]
         return ts, *(np.array([o[k] for o in out]) for k in range(3))
 
