@@ -56,6 +56,16 @@ def box_opening(recordings: list[Recording]) -> tuple[np.ndarray, np.ndarray]:
     return rec.positions[douglas_peucker(rec.positions, 50)], rec.joints[0]
 
 
+@pytest.fixture(scope="module")
+def module_stacks(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., Stack]]:
+    """Like `start_stack`, shared by the tests of one module (started once, cleaned up after)."""
+    start, cleanup = start_stack_factory(tmp_path_factory.mktemp("stack"))
+    try:
+        yield start
+    finally:
+        cleanup()
+
+
 @pytest.fixture
 def start_stack(tmp_path: Path) -> Iterator[Callable[..., Stack]]:
     """Factory: start a bridge (and a mock robot) on fresh ports; everything is cleaned up."""

@@ -61,7 +61,8 @@ def test_null_space_steers_toward_rest_without_moving_the_tool(model) -> None:
 
 def test_unreachable_waypoint_is_refused_with_its_index(model) -> None:
     p = model.fk_position(model.rest)
-    path = np.array([p, p + [0.01, 0, 0], p + [0.02, 0, 0], [2.0, 0.0, 0.5]])
+    dx = np.array([0.01, 0.0, 0.0])
+    path = np.array([p, p + dx, p + 2 * dx, [2.0, 0.0, 0.5]])
     with pytest.raises(IKError) as info:
         solve_path(model, path, model.rest)
     assert info.value.index == 3 and "unreachable" in str(info.value)
@@ -69,7 +70,7 @@ def test_unreachable_waypoint_is_refused_with_its_index(model) -> None:
 
 def test_joint_jump_is_refused_with_its_index(model) -> None:
     p = model.fk_position(model.rest)
-    path = np.array([p, p + [0.0, 0.0, 0.01], p + [-0.3, 0.3, -0.2]])
+    path = np.array([p, p + np.array([0.0, 0.0, 0.01]), p + np.array([-0.3, 0.3, -0.2])])
     with pytest.raises(IKError) as info:
         solve_path(model, path, model.rest)
     assert info.value.index == 2 and "jump" in info.value.reason

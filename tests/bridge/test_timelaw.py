@@ -1,4 +1,4 @@
-"""Time law: every limit holds at every 1 kHz sample, through every waypoint, at rest at the ends."""
+"""Time law: every limit holds at every 1 kHz sample, through every waypoint, rest at both ends."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def test_recorded_dense_path_holds_every_limit(recordings) -> None:
 
 
 def test_slower_scale_takes_longer() -> None:
-    w = np.array([MODEL.rest, MODEL.rest + 0.5, MODEL.rest + [0.5, 0, 0.5, 0, 0.5, 0, 0]])
+    w = np.array([MODEL.rest, MODEL.rest + 0.5, MODEL.rest + np.array([0.5, 0, 0.5, 0, 0.5, 0, 0])])
     fast = plan_trajectory(w, MODEL.limits.scaled(1.0)).duration
     slow = plan_trajectory(w, MODEL.limits.scaled(0.25)).duration
     assert slow > 2 * fast > 0

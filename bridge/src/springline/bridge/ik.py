@@ -147,9 +147,7 @@ def solve_one(
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
             dq = J.T @ np.linalg.solve(J @ J.T + _damping(err, opts) * eye, err)
         else:
-            J = -pin.Jlog6(iMd.inverse()) @ pin.computeFrameJacobian(
-                model, data, q, fid, pin.LOCAL
-            )
+            J = -pin.Jlog6(iMd.inverse()) @ pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
             dq = -J.T @ np.linalg.solve(J @ J.T + _damping(err, opts) * eye, err)
         if k == 0:
             if opts.posture_gain > 0.0:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 
@@ -22,7 +24,7 @@ def douglas_peucker(points: np.ndarray, count: int) -> np.ndarray:
     while len(keep) < count:
         keep.sort()
         best, best_i = -1.0, -1
-        for a, b in zip(keep[:-1], keep[1:], strict=True):
+        for a, b in itertools.pairwise(keep):
             if b - a < 2:
                 continue
             seg = pts[a + 1 : b]
