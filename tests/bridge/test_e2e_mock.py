@@ -54,9 +54,11 @@ def check_commands(cmds: list[dict]) -> None:
     assert np.all(np.isfinite(v))
     assert np.all(np.abs(v) <= MODEL.limits.velocity)
     dv = np.abs(np.diff(v, axis=0))
-    # every step of the stream respects the acceleration bound, except the final zero of an
-    # emergency stop (which is meant to be abrupt)
-    assert np.all(dv[:-1] <= MODEL.limits.acceleration * PERIOD + 1e-9)
+    # every step of the stream respects the acceleration bound (commands are sent with
+    # congestion control DROP, so compare only consecutive numbers), except the final zero of
+    # an emergency stop, which is meant to be abrupt
+    consecutive = np.diff(seq)[:-1] == 1
+    assert np.all(dv[:-1][consecutive] <= MODEL.limits.acceleration * PERIOD + 1e-9)
     assert all(c["name"] == MODEL.joint_names for c in cmds)
 
 
