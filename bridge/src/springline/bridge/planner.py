@@ -18,6 +18,9 @@ from .ik import IKError, IKOptions, solve_path
 from .model import RobotModel, rotation_from_xyzw
 from .timelaw import JointTrajectory, TimeLawError, TimeLawOptions, plan_trajectory
 
+STATS_DT = 0.02
+"""Sampling step (s) of the plan's reported peak velocity and path deviation (cheap, coarse)."""
+
 
 class PlanningError(ValueError):
     """A refused plan: `kind` is `unreachable`, `joint-jump` or `limits`; `node` its index."""
@@ -68,7 +71,7 @@ def plan_execution(
         node = max(exc.index, 0)
         raise PlanningError("limits", node, f"node {node}: {exc.reason}") from exc
     planning_ms = (time.perf_counter() - t_start) * 1e3
-    _, _, v, _ = traj.sample(1.0 / request.rate_hz)
+    ts, qs, v, _ = traj.sample(STATS_DT)
     peak = float(np.max(np.abs(v) / robot.limits.velocity)) if len(v) else 0.0
     plan = Plan(
         stamp=time.time(),
@@ -82,7 +85,7 @@ def plan_execution(
         max_ik_residual=ik.max_residual,
         ik_residuals=ik.position_residuals.tolist(),
         ik_rotation_residuals=ik.rotation_residuals.tolist(),
-        path_deviation=traj.path_deviation(),
+        path_deviation=traj.deviation_of(ts, qs),
         peak_velocity_ratio=peak,
         speed_scale=request.speed_scale,
         rate_hz=request.rate_hz,

@@ -99,16 +99,21 @@ class JointTrajectory:
 
     def path_deviation(self, dt: float = 0.01) -> float:
         """Largest joint-space distance (rad) of the trajectory from its straight segments."""
-        worst = 0.0
-        for i, seg in enumerate(self.segments):
-            a, b = self.waypoints[i], self.waypoints[i + 1]
-            d = b - a
-            dd = float(d @ d)
-            for t in np.arange(0.0, seg.duration, dt):
-                p = np.array(seg.at_time(float(t))[0])
-                s = 0.0 if dd == 0.0 else min(max(float((p - a) @ d) / dd, 0.0), 1.0)
-                worst = max(worst, float(np.linalg.norm(p - (a + s * d))))
-        return worst
+        ts, q, _, _ = self.sample(dt)
+        return self.deviation_of(ts, q)
+
+    def deviation_of(self, ts: np.ndarray, q: np.ndarray) -> float:
+        """Largest distance of samples `q` (shape (m, n_joints)) at times `ts` from the polyline
+        segment each falls in (vectorised)."""
+        if not self.segments:
+            return 0.0
+        i = np.clip(np.searchsorted(self.times, ts, side="right") - 1, 0, len(self.segments) - 1)
+        a, b = self.waypoints[i], self.waypoints[i + 1]
+        d = b - a
+        dd = np.einsum("ij,ij->i", d, d)
+        s = np.where(dd > 0, np.einsum("ij,ij->i", q - a, d) / np.where(dd > 0, dd, 1.0), 0.0)
+        s = np.clip(s, 0.0, 1.0)
+        return float(np.max(np.linalg.norm(q - (a + s[:, None] * d), axis=1)))
 
 
 def plan_trajectory(

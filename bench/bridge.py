@@ -1,0 +1,338 @@
+"""Benchmark of the robot bridge: FK accuracy, IK per waypoint, time law and plan per path,
+streaming period jitter at 100 Hz, latency from execute to first command, resident memory.
+
+Usage: `uv run python bench/bridge.py [--seconds 10] [--load auto|engine|numpy|none]`.
+
+The streaming part starts a mock robot and a bridge as their own processes on loopback (zenoh
+peers, multicast off, explicit endpoints), executes a path, and reads the jitter the bridge
+measured from its final status. `--load` keeps the other core busy meanwhile: with the engine
+solving a problem in a loop when it is available (`engine`), else a numpy busy loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = REPO.parent / "shared" / "data"
+TARGETS = {
+    "fk_mean_mm": 1.0,
+    "fk_max_mm": 2.0,
+    "ik_ms_per_waypoint": 0.5,
+    "plan_100_ms": 50.0,
+    "period_p99_dev_ms": 1.0,
+    "rss_mb": 200.0,
+}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def recordings() -> list[tuple[np.ndarray, np.ndarray]]:
+    """(joints, positions) of both Jaco2 recordings, or [] when the data folder is absent."""
+    files = [DATA / "jaco_box_pushing.h5", DATA / "jaco_box_reaching.h5"]
+    if not all(f.is_file() for f in files):
+        return []
+    import h5py
+
+    out = []
+    for f in files:
+        with h5py.File(f, "r") as h:
+            out.append(
+                (
+                    np.array(h["joint_state_info/joint_positions"]),
+                    np.array(h["cartesian_info/positions"]),
+                )
+            )
+    return out
+
+
+def arc(model, n: int, radius: float = 0.1) -> np.ndarray:
+    """A smooth tool path of n nodes from the rest posture (an arc of a circle)."""
+    p = model.fk_position(model.rest)
+    a = np.linspace(0, 1.5 * np.pi, n)
+    return p + radius * np.stack([np.zeros(n), np.sin(a), 1 - np.cos(a)], axis=1)
+
+
+def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
+    from springline.bridge.ik import solve_path
+    from springline.bridge.model import RobotModel
+    from springline.bridge.planner import plan_execution
+    from springline.bridge.timelaw import plan_trajectory
+    from springline.schemas.robot import ExecuteRequest
+
+    model = RobotModel("jaco2")
+    recs = recordings()
+    if recs:
+        err = np.concatenate([np.linalg.norm(model.fk_path(q) - p, axis=1) for q, p in recs])
+        rows.append(("FK error vs recordings, mean (mm)", f"{err.mean() * 1e3:.3f}", "fk_mean_mm"))
+        rows.append(("FK error vs recordings, max (mm)", f"{err.max() * 1e3:.3f}", "fk_max_mm"))
+        n = 0
+        t = time.perf_counter()
+        for q, p in recs:
+            solve_path(model, p, q[0])
+            n += len(p)
+        ik_ms = (time.perf_counter() - t) * 1e3 / n
+        rows.append((f"IK per waypoint, recorded paths ({n} wp) (ms)", f"{ik_ms:.3f}", None))
+    path = arc(model, 100)
+    times = []
+    for _ in range(20):
+        t = time.perf_counter()
+        solve_path(model, path, model.rest)
+        times.append((time.perf_counter() - t) * 1e3 / len(path))
+    rows.append(("IK per waypoint, warm-started arc (ms)", f"{np.median(times):.3f}", "ik_ms"))
+    ik = solve_path(model, path, model.rest)
+    waypoints = np.vstack([model.rest, ik.joint_path])
+    tl = []
+    for _ in range(20):
+        t = time.perf_counter()
+        traj = plan_trajectory(waypoints, model.limits.scaled(0.5))
+        tl.append((time.perf_counter() - t) * 1e3)
+    rows.append(("time law, 100 waypoints (ms)", f"{np.median(tl):.2f}", None))
+    rows.append(("  trajectory duration (s)", f"{traj.duration:.2f}", None))
+    req = ExecuteRequest(reproduction=path.tolist(), orientation="hold", speed_scale=0.5)
+    plans = []
+    for _ in range(20):
+        planned = plan_execution(model, req, path, model.rest, "bench")
+        plans.append(planned.plan.planning_ms)
+    rows.append(
+        ("plan (IK hold + time law), 100 waypoints (ms)", f"{np.median(plans):.2f}", "plan")
+    )
+
+
+def load_process(kind: str) -> tuple[subprocess.Popen | None, str]:
+    """A process that keeps one core busy until killed, and what it runs."""
+    if kind == "none":
+        return None, "none"
+    engine = (
+        "import numpy as np\n"
+        "from springline.schemas import Problem\n"
+        "from springline.service.engine import solve\n"
+        "t = np.linspace(0, 1, 200)\n"
+        "demo = np.stack([t, np.sin(3 * t), np.cos(2 * t)], 1).tolist()\n"
+        "p = Problem.model_validate({'demonstrations': [{'points': demo}], 'nodes': 200,\n"
+        "    'constraints': [{'node': 0, 'center': demo[0]}, {'node': -1, 'center': demo[-1]}]})\n"
+        "solve(p)\n"
+        "print('engine', flush=True)\n"
+        "while True:\n"
+        "    solve(p)\n"
+    )
+    busy = (
+        "import numpy as np\nprint('numpy', flush=True)\na = np.random.rand(300, 300)\n"
+        "while True:\n    a = np.tanh(a @ a.T / 300)\n"
+    )
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    if kind in ("auto", "engine"):
+        proc = subprocess.Popen(
+            [sys.executable, "-c", engine],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            env=env,
+        )
+        line = proc.stdout.readline().strip() if proc.stdout else ""
+        if line == "engine":
+            return proc, "engine solve loop"
+        proc.kill()
+        proc.wait()
+        if kind == "engine":
+            raise SystemExit("the engine is not available (springline.service.engine.solve)")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", busy], stdout=subprocess.PIPE, text=True, env=env
+    )
+    proc.stdout.readline()
+    return proc, "numpy busy loop (engine not available)"
+
+
+def rss_mb(pid: int) -> float:
+    """Resident set size of a process (MB), from /proc."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def children_rss(pid: int) -> float:
+    """Largest RSS among `pid` and its descendants (the CLI may run under a wrapper)."""
+    best = rss_mb(pid)
+    for child in Path("/proc").glob("[0-9]*"):
+        try:
+            stat = (child / "stat").read_text().split()
+            if int(stat[3]) == pid:
+                best = max(best, children_rss(int(child.name)))
+        except (OSError, ValueError, IndexError):
+            continue
+    return best
+
+
+def bench_streaming(rows: list, seconds: float, load: str) -> None:
+    from springline.bridge.model import RobotModel
+    from springline.bridge.zenoh_config import open_session
+
+    model = RobotModel("jaco2")
+    bp, mp, tp = free_port(), free_port(), free_port()
+    cli = [sys.executable, "-c", "from springline.cli.main import app; app()"]
+    devnull = subprocess.DEVNULL
+    bridge = subprocess.Popen(
+        [*cli, "bridge", "--robot", "jaco2", "--driver", "mock", "--listen", f"tcp/127.0.0.1:{bp}"],
+        stdout=devnull,
+        stderr=devnull,
+    )
+    mock = subprocess.Popen(
+        [
+            *cli,
+            "mock-robot",
+            "--robot",
+            "jaco2",
+            "--listen",
+            f"tcp/127.0.0.1:{mp}",
+            "--connect",
+            f"tcp/127.0.0.1:{bp}",
+        ],
+        stdout=devnull,
+        stderr=devnull,
+    )
+    session = open_session([f"tcp/127.0.0.1:{tp}"], [f"tcp/127.0.0.1:{bp}"])
+    lock = threading.Lock()
+    first_command: list[float] = []
+    status: list[dict] = []
+
+    def on_command(sample) -> None:
+        with lock:
+            if not first_command:
+                first_command.append(time.perf_counter())
+
+    def on_status(sample) -> None:
+        with lock:
+            status.append(json.loads(sample.payload.to_bytes()))
+
+    subs = [
+        session.declare_subscriber("springline/v1/robots/jaco2/joint_command", on_command),
+        session.declare_subscriber("springline/v1/robots/jaco2/status", on_status),
+    ]
+    loader = None
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            alive = {
+                str(r.ok.key_expr)
+                for r in session.liveliness().get("springline/v1/alive/**", timeout=1.0)
+                if r.ok is not None
+            }
+            if {"springline/v1/alive/bridge/jaco2", "springline/v1/alive/robot/jaco2"} <= alive:
+                break
+            if time.monotonic() > deadline:
+                raise SystemExit("bridge and mock robot did not come up")
+            time.sleep(0.2)
+        time.sleep(1.0)
+        loader, what = load_process(load)
+        rows.append(("load on the other core: " + what, "", None))
+        # A back-and-forth sweep long enough to stream for about `seconds`.
+        p = model.fk_position(model.rest)
+        s = np.concatenate([np.linspace(0, 1, 25), np.linspace(1, 0, 25)[1:]])
+        path = p + np.outer(s, [0.0, 0.12, -0.08])
+        reps = max(1, round(seconds / 20))  # one sweep streams for about 20 s
+        path = np.vstack([path] + [path[1:]] * (reps - 1))
+        body = json.dumps({"reproduction": path.tolist(), "orientation": "hold", "speed_scale": 1})
+        t_query = time.perf_counter()
+        replies = list(session.get("springline/v1/robots/jaco2/execute", payload=body, timeout=30))
+        t_reply = time.perf_counter()
+        if not replies or replies[0].ok is None:
+            raise SystemExit(f"execute refused: {replies[0].err.payload.to_string()}")
+        plan = json.loads(replies[0].ok.payload.to_bytes())
+        rss_bridge, rss_mock = 0.0, 0.0
+        while True:
+            rss_bridge = max(rss_bridge, children_rss(bridge.pid))
+            rss_mock = max(rss_mock, children_rss(mock.pid))
+            with lock:
+                final = [
+                    m
+                    for m in status
+                    if m.get("execution") == plan["execution"]
+                    and m["state"] in ("done", "stopped", "fault")
+                ]
+            if final:
+                break
+            time.sleep(0.25)
+        f = final[0]
+        rows.append(
+            ("streamed execution (s), state", f"{plan['duration']:.1f}, {f['state']}", None)
+        )
+        rows.append(("execute -> reply (ms)", f"{(t_reply - t_query) * 1e3:.2f}", None))
+        with lock:
+            latency = (first_command[0] - t_query) * 1e3 if first_command else float("nan")
+        rows.append(("execute -> first command (ms)", f"{latency:.2f}", None))
+        rows.append(("  of which planning in the bridge (ms)", f"{plan['planning_ms']:.2f}", None))
+        for key, name in (("period_p50", "p50"), ("period_p99", "p99"), ("period_max", "max")):
+            target = "period" if name == "p99" else None
+            rows.append((f"stream period {name} at 100 Hz (ms)", f"{f[key] * 1e3:.3f}", target))
+        rows.append(("tracking error at the end (mm)", f"{f['tracking_error'] * 1e3:.4f}", None))
+        rows.append(("bridge RSS while streaming (MB)", f"{rss_bridge:.0f}", "rss"))
+        rows.append(("mock robot RSS while streaming (MB)", f"{rss_mock:.0f}", "rss"))
+    finally:
+        if loader is not None:
+            loader.kill()
+            loader.wait()
+        for sub in subs:
+            sub.undeclare()
+        session.close()
+        for proc in (bridge, mock):
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def verdict(label: str, value: str, target: str | None) -> str:
+    """`ok` / `MISSED` with the ratio to the target, for the rows that have one."""
+    if target is None:
+        return ""
+    v = float(value)
+    if target == "period":
+        dev = abs(v - 10.0)
+        limit = TARGETS["period_p99_dev_ms"]
+        return (
+            f"{'ok' if dev <= limit else 'MISSED'} (|p99 - 10| = {dev:.3f} ms, target <= {limit})"
+        )
+    key = {
+        "ik_ms": "ik_ms_per_waypoint",
+        "plan": "plan_100_ms",
+        "rss": "rss_mb",
+    }.get(target, target)
+    limit = TARGETS[key]
+    return f"{'ok' if v <= limit else 'MISSED'} ({v / limit:.2f} x target {limit})"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0, help="streaming duration")
+    parser.add_argument("--load", default="auto", choices=["auto", "engine", "numpy", "none"])
+    parser.add_argument("--no-stream", action="store_true", help="skip the streaming part")
+    args = parser.parse_args()
+    rows: list[tuple[str, str, str | None]] = []
+    bench_kinematics(rows)
+    if not args.no_stream:
+        bench_streaming(rows, args.seconds, args.load)
+    width = max(len(r[0]) for r in rows)
+    print(f"{'measure'.ljust(width)}  {'value':>12}  against target")
+    for label, value, target in rows:
+        print(f"{label.ljust(width)}  {value:>12}  {verdict(label, value, target)}")
+
+
+if __name__ == "__main__":
+    main()
