@@ -118,6 +118,8 @@ def test_box_opening_through_the_kinova_driver(start_stack, stub_library, tmp_pa
     stack = start_stack(
         driver="kinova", mock=False, env=env, bridge_args=("--kinova-lib", str(stub_library))
     )
+    _, err = stack.query("execute", {"reproduction": path.tolist(), "rate_hz": 50})
+    assert err["status"] == 422 and err["errors"][0]["loc"] == ["rate_hz"]
     since = time.monotonic()
     plan, err = stack.query(
         "execute", {"reproduction": path.tolist(), "orientation": "free", "speed_scale": 1.0}

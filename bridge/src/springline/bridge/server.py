@@ -185,6 +185,15 @@ class Bridge:
                 )
             if not self.driver.alive():
                 raise problem("no-robot", "No robot", 503, f"no {self.robot_name} robot is alive")
+            rate = getattr(self.driver, "required_rate_hz", None)
+            if rate is not None and request.rate_hz != rate:
+                raise problem(
+                    "invalid-input",
+                    "Invalid input",
+                    422,
+                    f"this driver streams at exactly {rate:g} Hz, not {request.rate_hz:g}",
+                    ["rate_hz"],
+                )
             planned = self._make_plan(request, moving=True)
             run = Execution(
                 self.model, self.driver, planned, self.publish_status, self.estop, self.opts.stream

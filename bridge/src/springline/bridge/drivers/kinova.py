@@ -52,6 +52,9 @@ def sdk_velocity_to_radians(degrees_per_s: list[float]) -> np.ndarray:
 class KinovaDriver:
     """A Jaco2 through the SDK library found at `library` (a path or a name for the loader)."""
 
+    required_rate_hz = 100.0
+    """The arm's DSP loops every 10 ms: velocity points must arrive at exactly 100 Hz."""
+
     def __init__(
         self,
         robot: str,
