@@ -231,6 +231,16 @@ def start_stack_factory(tmp_path: Path) -> tuple[Callable[..., Stack], Callable[
     return start, cleanup
 
 
+def wait_moving(stack: Stack, since: float, timeout: float = 30.0) -> None:
+    """Wait until the arm reports motion (a joint moved by more than 5 mrad since `since`)."""
+
+    def moved() -> bool:
+        q = np.array([m["position"] for m in stack.recorder.get("joint_state", since)])
+        return len(q) > 1 and float(np.ptp(q, axis=0).max()) > 0.005
+
+    wait_for(moved, timeout, "the arm to move")
+
+
 def assert_states_within_limits(states: list[dict]) -> None:
     """No received joint state breaks a position or velocity limit of the model."""
     from springline.bridge.model import shared_model

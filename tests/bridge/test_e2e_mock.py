@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from bridge_support import assert_states_within_limits, wait_for
+from bridge_support import assert_states_within_limits, wait_for, wait_moving
 
 from springline.bridge.model import RobotModel
 
@@ -127,7 +127,7 @@ def test_one_execution_at_a_time_and_cancel_is_a_controlled_stop(stack) -> None:
     body = {"reproduction": out_and_back(stack), "orientation": "hold", "speed_scale": 1.0}
     plan, err = stack.query("execute", body)
     assert err is None, err
-    wait_for(lambda: len(commands_of(stack, plan["execution"])) > 60, 30, "motion")
+    wait_moving(stack, since)
     _, busy = stack.query("execute", body)
     assert busy["status"] == 409 and busy["type"].endswith("busy")
     reply, err = stack.query("cancel", {})
@@ -148,7 +148,7 @@ def test_emergency_stop_halts_within_one_period_and_latches(stack) -> None:
     plan, err = stack.query("execute", body)
     assert err is None, err
     execution = plan["execution"]
-    wait_for(lambda: len(commands_of(stack, execution)) > 60, 30, "motion")
+    wait_moving(stack, since)
     t_estop = time.time()
     stack.put("estop", {"source": "test"})
     final = stack.wait_done(execution, timeout=10)
@@ -172,9 +172,13 @@ def test_emergency_stop_halts_within_one_period_and_latches(stack) -> None:
         10,
         "estop reset",
     )
+    since = time.monotonic()
     plan, err = stack.query("execute", {**body, "reproduction": body["reproduction"][:5]})
     assert err is None, err
-    assert stack.wait_done(plan["execution"], timeout=30)["state"] == "done"
+    final = stack.wait_done(plan["execution"], timeout=30)
+    assert final["state"] == "done" and final["message"] == "", final
+    assert final["tracking_error"] < 1e-3
+    wait_moving(stack, since)
 
 
 def test_out_of_limit_command_is_refused_by_the_mock_robot(stack) -> None:

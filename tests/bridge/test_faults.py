@@ -7,7 +7,7 @@ import signal
 import time
 
 import numpy as np
-from bridge_support import wait_for
+from bridge_support import wait_for, wait_moving
 
 from springline.bridge.model import RobotModel
 
@@ -29,7 +29,7 @@ def test_hung_robot_trips_the_watchdog_then_a_killed_robot_faults(start_stack) -
     # 1. the robot freezes (SIGSTOP): states stop, the liveliness token stays -> watchdog
     plan, err = stack.query("execute", body)
     assert err is None, err
-    wait_for(lambda: len(stack.recorder.get("joint_command")) > 30, 30, "motion")
+    wait_moving(stack, time.monotonic())
     mock.send_signal(signal.SIGSTOP)
     try:
         final = stack.wait_done(plan["execution"], timeout=30)
@@ -46,9 +46,8 @@ def test_hung_robot_trips_the_watchdog_then_a_killed_robot_faults(start_stack) -
     # 2. the robot is killed mid-run: the bridge stops and reports a fault
     plan, err = stack.query("execute", body)
     assert err is None, err
-    wait_for(
-        lambda: len([c for c in stack.recorder.get("joint_command", since)]) > 30, 30, "motion"
-    )
+
+    wait_moving(stack, since)
     mock.kill()
     mock.wait(timeout=10)
     final = stack.wait_done(plan["execution"], timeout=30)

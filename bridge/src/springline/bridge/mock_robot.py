@@ -53,7 +53,7 @@ class MockRobot:
         self.v = np.zeros(self.model.nq)
         self._lock = threading.Lock()
         self._command: tuple[JointCommand, float] | None = None
-        self._last_seq = -1
+        self._last: JointCommand | None = None
         self._estop = False
         self._stop = threading.Event()
         self.session = session
@@ -82,9 +82,10 @@ class MockRobot:
             self._refuse(-1, "", f"invalid joint command: {exc}")
             return
         with self._lock:
-            if cmd.seq <= self._last_seq and cmd.seq != 0:
-                return  # stale or reordered
-            self._last_seq = cmd.seq
+            last = self._last
+            if last is not None and cmd.execution == last.execution and cmd.seq <= last.seq:
+                return  # stale or reordered within one stream
+            self._last = cmd
             self._command = (cmd, time.monotonic())
 
     def _on_estop(self, sample: zenoh.Sample) -> None:

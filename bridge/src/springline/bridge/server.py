@@ -83,6 +83,7 @@ class Bridge:
         self._ids = itertools.count(1)
         self._prefix = f"{os.getpid():x}"
         self._status_seq = itertools.count(1)
+        self._command_seq = itertools.count(1)
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="bridge-query")
         self._status_pub = session.declare_publisher(
             robot_key(robot, STATUS), encoding=zenoh.Encoding.APPLICATION_JSON
@@ -196,7 +197,13 @@ class Bridge:
                 )
             planned = self._make_plan(request, moving=True)
             run = Execution(
-                self.model, self.driver, planned, self.publish_status, self.estop, self.opts.stream
+                self.model,
+                self.driver,
+                planned,
+                self.publish_status,
+                self.estop,
+                self.opts.stream,
+                self._command_seq,
             )
             self._current = run
             self._thread = threading.Thread(target=run.run, name="bridge-stream", daemon=True)

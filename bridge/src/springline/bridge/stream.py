@@ -11,10 +11,11 @@ Progress, tracking error and the measured period jitter go out as `Status`.
 
 from __future__ import annotations
 
+import itertools
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,7 +95,11 @@ def period_stats(ticks: list[float]) -> tuple[float | None, float | None, float 
 
 
 class Execution:
-    """Streams one planned execution to a driver; `run()` blocks until it ends."""
+    """Streams one planned execution to a driver; `run()` blocks until it ends.
+
+    `command_seq` numbers the commands: the bridge passes one counter for all its executions,
+    so `seq` counts up per publisher, across executions.
+    """
 
     def __init__(
         self,
@@ -104,6 +109,7 @@ class Execution:
         on_status: Callable[[Status], None],
         estop: threading.Event,
         options: StreamOptions | None = None,
+        command_seq: Iterator[int] | None = None,
     ) -> None:
         self.robot = robot
         self.driver = driver
@@ -114,7 +120,7 @@ class Execution:
         self.execution = planned.plan.execution
         self.period = 1.0 / planned.plan.rate_hz
         self._cancel = threading.Event()
-        self._seq = 0
+        self._seq = command_seq if command_seq is not None else itertools.count(1)
         self._status_seq = 0
         self.ticks: list[float] = []
         self.final: Status | None = None
@@ -129,11 +135,10 @@ class Execution:
     # -- messages ---------------------------------------------------------------------------
 
     def _command(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
-        self._seq += 1
         self.driver.send(
             JointCommand(
                 stamp=time.time(),
-                seq=self._seq,
+                seq=next(self._seq),
                 execution=self.execution,
                 name=self.robot.joint_names,
                 position=q.tolist(),

@@ -55,7 +55,8 @@ class ZenohDriver:
             self.rejected_states += 1
             return
         with self._lock:
-            if self._state is None or s.seq > self._state.seq or s.seq == 0:
+            last = self._state
+            if last is None or s.seq > last.seq or s.stamp > last.stamp:  # a restarted robot
                 self._state = s
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
