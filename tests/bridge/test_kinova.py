@@ -8,6 +8,7 @@ so the ctypes ABI path is exercised for real.
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
 import shutil
 import subprocess
 import time
@@ -18,6 +19,7 @@ import pytest
 from bridge_support import assert_states_within_limits, wait_for
 
 from springline.bridge.drivers import kinova_sdk as sdk
+from springline.bridge.drivers.base import DriverError
 from springline.bridge.drivers.kinova import (
     KinovaDriver,
     sdk_to_radians,
@@ -170,3 +172,11 @@ def test_box_opening_through_the_kinova_driver(start_stack, stub_library, tmp_pa
     after = [s for s in stack.recorder.get("joint_state") if s["stamp"] > t_estop + 2 * PERIOD]
     q = np.array([s["position"] for s in after])
     assert len(q) > 3 and np.ptp(q, axis=0).max() < 1e-6
+
+
+def test_missing_or_foreign_library_is_a_clear_driver_error(tmp_path) -> None:
+    with pytest.raises(DriverError, match="not loadable"):
+        KinovaDriver("jaco2", MODEL.joint_names, str(tmp_path / "USBCommandLayerUbuntu.so"))
+    libm = ctypes.util.find_library("m")
+    with pytest.raises(DriverError, match="lacks a Kinova SDK function"):
+        KinovaDriver("jaco2", MODEL.joint_names, libm)

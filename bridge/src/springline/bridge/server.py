@@ -17,15 +17,23 @@ import json
 import os
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import zenoh
 from pydantic import BaseModel, ValidationError
 
 from springline.schemas.errors import TYPE_BASE, ErrorItem, ProblemDocument, validation_problem
-from springline.schemas.robot import CancelRequest, ExecuteRequest, Status, StoredReproduction
+from springline.schemas.robot import (
+    CancelRequest,
+    ExecuteRequest,
+    Plan,
+    Status,
+    StoredReproduction,
+)
 
 from .drivers.base import Driver
 from .keys import CANCEL, ESTOP, EXECUTE, PLAN, STATUS, alive_key, robot_key
@@ -33,6 +41,9 @@ from .keys import skill_reproduction_key as _skill_key
 from .model import RobotModel
 from .planner import PlannedExecution, PlanningError, plan_execution
 from .stream import Execution, StreamOptions
+
+Handler = Callable[[bytes], BaseModel | dict[str, Any]]
+"""A query handler: request payload in, reply model (or JSON-able dict) out; raises Refusal."""
 
 
 class Refusal(Exception):
@@ -84,6 +95,7 @@ class Bridge:
         self._prefix = f"{os.getpid():x}"
         self._status_seq = itertools.count(1)
         self._command_seq = itertools.count(1)
+        self._plan_seq = itertools.count(1)
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="bridge-query")
         self._status_pub = session.declare_publisher(
             robot_key(robot, STATUS), encoding=zenoh.Encoding.APPLICATION_JSON
@@ -98,7 +110,7 @@ class Bridge:
 
     # -- zenoh plumbing ---------------------------------------------------------------------
 
-    def _dispatch(self, name: str):
+    def _dispatch(self, name: str) -> Callable[[zenoh.Query], None]:
         handler = {EXECUTE: self._execute, PLAN: self._plan, CANCEL: self._cancel}[name]
 
         def callback(query: zenoh.Query) -> None:
@@ -106,7 +118,7 @@ class Bridge:
 
         return callback
 
-    def _answer(self, query: zenoh.Query, handler) -> None:
+    def _answer(self, query: zenoh.Query, handler: Handler) -> None:
         with query:
             try:
                 payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -163,11 +175,11 @@ class Bridge:
         except ValidationError as exc:
             raise Refusal(validation_problem(exc)) from exc
 
-    def _plan(self, payload: bytes):
+    def _plan(self, payload: bytes) -> Plan:
         request = self._request(payload)
         return self._make_plan(request, moving=False).plan
 
-    def _execute(self, payload: bytes):
+    def _execute(self, payload: bytes) -> Plan:
         request = self._request(payload)
         if request.dry_run:
             return self._make_plan(request, moving=False).plan
@@ -213,7 +225,7 @@ class Bridge:
             self._thread.start()
         return planned.plan
 
-    def _cancel(self, payload: bytes):
+    def _cancel(self, payload: bytes) -> dict[str, Any]:
         try:
             req = CancelRequest.model_validate_json(payload or b"{}")
         except ValidationError as exc:
@@ -254,7 +266,9 @@ class Bridge:
         points = self._points(request)
         execution = f"e-{self._prefix}-{next(self._ids)}"
         try:
-            return plan_execution(self.model, request, points, q0, execution)
+            planned = plan_execution(self.model, request, points, q0, execution)
+            plan = planned.plan.model_copy(update={"seq": next(self._plan_seq)})
+            return PlannedExecution(plan, planned.trajectory, planned.targets)
         except PlanningError as exc:
             titles = {
                 "unreachable": "Unreachable waypoint",
