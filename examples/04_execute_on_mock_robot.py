@@ -79,8 +79,8 @@ def tool_path(demo: np.ndarray, sigma: float) -> tuple[np.ndarray, str]:
         )
         result = solve(problem)
         return np.array(result.reproduction), f"engine reproduction (sigma = {sigma})"
-    except (ImportError, NotImplementedError) as exc:
-        return nodes, f"demonstration nodes (engine not available: {type(exc).__name__})"
+    except Exception as exc:  # engine absent, not implemented yet, or refusing: say which
+        return nodes, f"demonstration nodes (engine not available: {type(exc).__name__} {exc})"
 
 
 def main(limit: int | None, sigma: float, speed_scale: float) -> int:

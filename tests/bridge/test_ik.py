@@ -79,3 +79,16 @@ def test_joint_jump_is_refused_with_its_index(model) -> None:
 def test_bad_targets_are_refused(model) -> None:
     with pytest.raises(ValueError):
         solve_path(model, np.zeros((3, 2)), model.rest)
+
+
+def test_null_space_part_is_the_exact_projection() -> None:
+    from springline.bridge.ik import null_space_part
+
+    rng = np.random.default_rng(4)
+    for rank in (3, 2):
+        J = rng.normal(size=(3, 7))
+        if rank == 2:
+            J[2] = J[0] + J[1]  # rank deficient: the solve is singular, pinv takes over
+        x = rng.normal(size=7)
+        np.testing.assert_allclose(null_space_part(J, x), np.linalg.pinv(J) @ J @ x, atol=1e-9)
+        np.testing.assert_allclose(J @ (x - null_space_part(J, x)), 0, atol=1e-9)

@@ -11,6 +11,7 @@ one rotation per waypoint.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,12 +135,12 @@ def solve_one(
         oMf = data.oMf[fid]
         if goal is None:
             err = target - oMf.translation
-            ep, er = float(np.linalg.norm(err)), 0.0
+            ep, er = math.sqrt(err @ err), 0.0
         else:
             iMd = oMf.actInv(goal)
             err = pin.log6(iMd).vector
-            ep = float(np.linalg.norm(target - oMf.translation))
-            er = float(np.linalg.norm(err[3:]))
+            dp = target - oMf.translation
+            ep, er = math.sqrt(dp @ dp), math.sqrt(err[3:] @ err[3:])
         converged = ep <= opts.position_tol and er <= opts.rotation_tol
         if (converged and k > 0) or k == max_iterations:
             return q, ep, er, k
@@ -152,8 +153,8 @@ def solve_one(
         if k == 0:
             if opts.posture_gain > 0.0:
                 # One posture step per waypoint, in the exact null space of the task Jacobian.
-                null = np.eye(robot.nq) - np.linalg.pinv(J) @ J
-                dq = dq + null @ (opts.posture_gain * (robot.rest - q))
+                posture = opts.posture_gain * (robot.rest - q)
+                dq = dq + posture - null_space_part(J, posture)
             elif converged:
                 return q, ep, er, 0
         norm = float(np.max(np.abs(dq)))
@@ -161,6 +162,24 @@ def solve_one(
             dq *= opts.max_step / norm
         q = np.clip(q + dq, lo, hi)
     return q, ep, er, max_iterations  # pragma: no cover (the loop always returns)
+
+
+def null_space_part(J: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """`pinv(J) @ J @ x`: the part of `x` (shape (n,)) that moves the task (J: (m, n)).
+
+    `x - null_space_part(J, x)` is the exact null-space projection (I - pinv(J) J) x. For a
+    well-conditioned J this is `J^T (J J^T)^-1 J x` (one small solve); near a singularity it
+    falls back to the SVD pseudo-inverse, which drops the singular directions.
+    """
+    JJt = J @ J.T
+    y = J @ x
+    try:
+        z = np.linalg.solve(JJt, y)
+    except np.linalg.LinAlgError:
+        z = None
+    if z is None or not np.all(np.isfinite(z)) or np.abs(z).max() > 1e6 * (np.abs(y).max() + 1):
+        return np.linalg.pinv(J) @ y
+    return J.T @ z
 
 
 def _damping(err: np.ndarray, opts: IKOptions) -> float:
