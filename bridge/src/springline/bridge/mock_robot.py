@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import json
 import signal
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -25,16 +26,18 @@ from springline.schemas.robot import CommandRefusal, JointCommand, JointState
 from .keys import ESTOP, JOINT_COMMAND, JOINT_STATE, REFUSALS, alive_key, robot_key
 from .model import RobotModel
 from .safety import check_command
-from .stream import wait_until
+from .stream import raise_priority, wait_until
 
 
 @dataclass(frozen=True)
 class MockOptions:
-    """Rate (Hz) of integration and publication, command staleness bound (s), start pose."""
+    """Rate (Hz) of integration and publication, command staleness bound (s), start pose, and
+    whether the loop asks for real-time scheduling."""
 
     rate_hz: float = 100.0
     command_timeout: float = 0.05
     initial_position: tuple[float, ...] | None = None
+    realtime: bool = True
 
 
 class MockRobot:
@@ -155,6 +158,9 @@ class MockRobot:
     def run(self) -> None:
         """Fixed-rate loop until `stop()` (or SIGTERM/SIGINT when run as a process)."""
         period = 1.0 / self.opts.rate_hz
+        if self.opts.realtime:  # an arm's controller is real-time; so is its stand-in
+            raise_priority()
+            sys.setswitchinterval(0.0005)
         t0 = time.monotonic()
         last = t0
         k = 0
