@@ -128,6 +128,9 @@ def test_one_execution_at_a_time_and_cancel_is_a_controlled_stop(stack) -> None:
     plan, err = stack.query("execute", body)
     assert err is None, err
     wait_moving(stack, since)
+    for _ in range(3):  # planning while streaming (separate models, no interference)
+        other, err = stack.query("plan", body)
+        assert err is None and other["execution"] != plan["execution"]
     _, busy = stack.query("execute", body)
     assert busy["status"] == 409 and busy["type"].endswith("busy")
     reply, err = stack.query("cancel", {})

@@ -84,7 +84,11 @@ class Bridge:
     ) -> None:
         self.session = session
         self.robot_name = robot
+        # Pinocchio data is not thread-safe: planning (query threads, one at a time under
+        # `_plan_lock`) and streaming (its own thread) each get their own model.
         self.model = RobotModel(robot)
+        self._stream_model = RobotModel(robot)
+        self._plan_lock = threading.Lock()
         self.driver = driver
         self.opts = options or BridgeOptions()
         self.estop = threading.Event()
@@ -209,7 +213,7 @@ class Bridge:
                 )
             planned = self._make_plan(request, moving=True)
             run = Execution(
-                self.model,
+                self._stream_model,
                 self.driver,
                 planned,
                 self.publish_status,
@@ -266,7 +270,8 @@ class Bridge:
         points = self._points(request)
         execution = f"e-{self._prefix}-{next(self._ids)}"
         try:
-            planned = plan_execution(self.model, request, points, q0, execution)
+            with self._plan_lock:
+                planned = plan_execution(self.model, request, points, q0, execution)
             plan = planned.plan.model_copy(update={"seq": next(self._plan_seq)})
             return PlannedExecution(plan, planned.trajectory, planned.targets)
         except PlanningError as exc:
