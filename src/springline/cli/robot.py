@@ -56,7 +56,7 @@ def fk(
         bool, typer.Option("--position-only", help="Rows of x, y, z only.")
     ] = False,
 ) -> None:
-    """Forward kinematics: joint rows in, tool rows out ([x, y, z, qx, qy, qz, qw], SI)."""
+    """Forward kinematics: joint rows in, tool rows out (x, y, z, qx, qy, qz, qw; SI units)."""
     import numpy as np
 
     from springline.bridge.model import RobotModel, quaternion_xyzw
@@ -80,7 +80,7 @@ def fk(
 
 def ik(
     source: Annotated[
-        str, typer.Argument(help="JSON rows [x, y, z] or [x, y, z, qx, qy, qz, qw], or -.")
+        str, typer.Argument(help="JSON rows of x, y, z (or x, y, z, qx, qy, qz, qw), or -.")
     ],
     robot: RobotOpt = "jaco2",
     start: Annotated[
