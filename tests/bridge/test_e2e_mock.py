@@ -203,3 +203,31 @@ def test_out_of_limit_command_is_refused_by_the_mock_robot(stack) -> None:
     states = stack.recorder.get("joint_state", since)
     assert not any(moving(s) for s in states)
     np.testing.assert_allclose(states[-1]["position"], q)
+
+
+def test_mock_robot_stops_when_commands_stop(stack) -> None:
+    since = time.monotonic()
+    q = current_q(stack)
+    v = np.zeros(7)
+    v[6] = 0.2  # joint 7, well inside its range
+    cmd = {
+        "stamp": time.time(),
+        "seq": 1,
+        "execution": "test-timeout",
+        "name": MODEL.joint_names,
+        "position": q.tolist(),
+        "velocity": v.tolist(),
+        "acceleration": [0.0] * 7,
+    }
+    stack.put("joint_command", cmd)  # one command, then silence
+    wait_for(lambda: any(moving(s) for s in stack.recorder.get("joint_state", since)), 10, "motion")
+    wait_for(
+        lambda: not moving(stack.recorder.get("joint_state", since)[-1]), 10, "the robot to stop"
+    )
+    time.sleep(0.1)
+    states = stack.recorder.get("joint_state", since)
+    assert not moving(states[-1])
+    moved = states[-1]["position"][6] - q[6]
+    # it ran on the command for at most the command timeout (0.05 s) plus two of its periods
+    assert 0.0 < moved <= 0.2 * (0.05 + 2 * PERIOD) + 1e-9
+    np.testing.assert_allclose(states[-1]["position"][:6], q[:6])
