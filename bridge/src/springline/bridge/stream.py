@@ -1,8 +1,8 @@
 """The streaming loop: one execution, at a fixed rate on the monotonic clock.
 
 Every period it reads the latest joint state, checks the watchdog, the emergency stop and
-cancel, samples the trajectory, adds position feedback against the reference at the state's
-own time, clamps and checks the command, stamps and numbers it, and sends it. After the
+cancel, samples the trajectory, adds position feedback against the reference at the time the
+state arrived, clamps and checks the command, stamps and numbers it, and sends it. After the
 trajectory it holds the last node until the tool has settled. A controlled stop (cancel, lost
 feedback) ramps the velocity to zero with Ruckig's velocity interface under the robot's
 acceleration and jerk limits; an emergency stop sends zero at once and halts the driver.
@@ -195,7 +195,6 @@ class Execution:
         v_prev = zeros.copy()
         q_last = traj.waypoints[0].copy()
         t0 = time.monotonic()
-        wall0 = time.time()
         phase = "track"
         settle_start = 0.0
         stop_otg: tuple[ruckig.Ruckig, ruckig.InputParameter, ruckig.OutputParameter] | None = None
@@ -254,7 +253,9 @@ class Execution:
             else:
                 q_r, v_ff, a_r = final_q, zeros, zeros
             assert state is not None  # fresh
-            q_ref_state = traj.at(state.stamp - wall0)[0] if phase == "track" else final_q
+            # The reference at the moment the state was received (monotonic clock of this
+            # process: no clock synchronisation with the robot needed).
+            q_ref_state = traj.at(state.received - t0)[0] if phase == "track" else final_q
             v = v_ff + opts.gain * (q_ref_state - state.position)
             self._send_checked(q_r, v, a_r, state.position, v_prev)
             v_prev = self._last_v
