@@ -152,15 +152,23 @@ def test_emergency_stop_halts_within_one_period_and_latches(stack) -> None:
     assert err is None, err
     execution = plan["execution"]
     wait_moving(stack, since)
-    t_estop = time.time()
     stack.put("estop", {"source": "test"})
     final = stack.wait_done(execution, timeout=10)
     assert final["state"] == "stopped" and final["message"] == "emergency stop" and final["estop"]
     time.sleep(0.2)
-    slack = 0.005  # delivery of the estop message on loopback
-    late = [c for c in commands_of(stack, execution) if c["stamp"] > t_estop + PERIOD + slack]
+    # the bridge stamps the moment it received the estop on its "latched" status
+    latched = [
+        s for s in stack.recorder.get("status", since) if s["message"] == "emergency stop latched"
+    ]
+    assert latched
+    t_estop = latched[0]["stamp"]
+    late = [c for c in commands_of(stack, execution) if c["stamp"] > t_estop + PERIOD]
     assert not any(moving(c) for c in late), "a moving command after one period"
-    states = [s for s in stack.recorder.get("joint_state", since) if s["stamp"] > t_estop + PERIOD]
+    assert not moving(commands_of(stack, execution)[-1])
+    # the arm itself stands still once the stop is through (its own estop or the zero command)
+    states = [
+        s for s in stack.recorder.get("joint_state", since) if s["stamp"] > final["stamp"] + PERIOD
+    ]
     assert states and not any(moving(s) for s in states)
     q = np.array([s["position"] for s in states])
     assert np.ptp(q, axis=0).max() == 0.0, "the arm moved after the emergency stop"

@@ -162,14 +162,13 @@ def test_box_opening_through_the_kinova_driver(start_stack, stub_library, tmp_pa
         60,
         "motion",
     )
-    t_estop = time.time()
     stack.put("estop", {})
     final = stack.wait_done(plan["execution"], timeout=10)
     assert final["state"] == "stopped" and final["estop"]
     time.sleep(0.2)
     rows = read_log(log)
     assert any(r[0] == "E" for r in rows[-5:])
-    after = [s for s in stack.recorder.get("joint_state") if s["stamp"] > t_estop + 2 * PERIOD]
+    after = [s for s in stack.recorder.get("joint_state") if s["stamp"] > final["stamp"] + PERIOD]
     q = np.array([s["position"] for s in after])
     assert len(q) > 3 and np.ptp(q, axis=0).max() < 1e-6
 

@@ -154,6 +154,7 @@ class Bridge:
         self._status_pub.put(status.model_dump_json())
 
     def _on_estop(self, sample: zenoh.Sample) -> None:
+        received = time.time()  # the status below is stamped with the moment of receipt
         reset = False
         try:
             body = json.loads(sample.payload.to_bytes() or b"{}")
@@ -168,7 +169,7 @@ class Bridge:
         state = "stopped" if not reset else "idle"
         msg = "emergency stop reset" if reset else "emergency stop latched"
         self.publish_status(
-            Status(robot=self.robot_name, state=state, estop=not reset, message=msg)
+            Status(stamp=received, robot=self.robot_name, state=state, estop=not reset, message=msg)
         )
 
     # -- handlers ---------------------------------------------------------------------------
