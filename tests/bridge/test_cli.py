@@ -49,3 +49,25 @@ def test_fk_refuses_bad_rows() -> None:
     assert out.returncode == 2 and json.loads(out.stderr)["errors"][0]["loc"] == [0]
     out = run("fk", "--robot", "nope", "-", stdin="[[1, 2, 3]]")
     assert out.returncode == 2
+
+
+def test_bridge_refuses_to_start_without_the_kinova_library(tmp_path) -> None:
+    from bridge_support import endpoint, free_port
+
+    out = subprocess.run(
+        springline(
+            "bridge",
+            "--driver",
+            "kinova",
+            "--kinova-lib",
+            str(tmp_path / "missing.so"),
+            "--listen",
+            endpoint(free_port()),
+        ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 1
+    doc = json.loads(out.stderr.strip().splitlines()[-1])
+    assert doc["type"].endswith("driver") and "not loadable" in doc["detail"]
