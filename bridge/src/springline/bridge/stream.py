@@ -216,7 +216,10 @@ class Execution:
                 return self._finish("stopped", progress, error, "emergency stop")
             if not self.driver.alive():
                 self.driver.halt()
-                return self._finish("fault", progress, error, "robot is gone (liveliness lost)")
+                gone = "robot is gone (liveliness lost)"
+                if phase == "stopping" and stop_state == "fault":  # keep the first cause
+                    gone = f"{stop_message}; then {gone}"
+                return self._finish("fault", progress, error, gone)
 
             fresh = state is not None and now - state.received <= opts.watchdog
             if phase != "stopping" and (not fresh or self._cancel.is_set()):
