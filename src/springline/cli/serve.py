@@ -2,8 +2,111 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to `app`."""
+    app.command()(serve)
+
+
+def serve(
+    host: Annotated[
+        str | None, typer.Option(help="HTTP bind address (default: 127.0.0.1).")
+    ] = None,
+    port: Annotated[int | None, typer.Option(help="HTTP port (default: 8700).")] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Solver processes (default: every core).")
+    ] = None,
+    store: Annotated[
+        str | None,
+        typer.Option(help="Skill store: SQLAlchemy URL (default: sqlite:///springline.db)."),
+    ] = None,
+    token: Annotated[
+        str | None, typer.Option(help="Bearer token for REST (better: SPRINGLINE_TOKEN).")
+    ] = None,
+    auth: Annotated[
+        str | None,
+        typer.Option(help="auto | required | disabled (default: auto: token off loopback)."),
+    ] = None,
+    time_limit: Annotated[
+        float | None, typer.Option(help="Seconds per solve (default: 30).")
+    ] = None,
+    max_nodes: Annotated[int | None, typer.Option(help="Largest N (default: 10000).")] = None,
+    max_dimensions: Annotated[int | None, typer.Option(help="Largest d (default: 16).")] = None,
+    max_demonstrations: Annotated[int | None, typer.Option(help="Most demonstrations.")] = None,
+    max_samples: Annotated[int | None, typer.Option(help="Most sensitivity samples.")] = None,
+    max_body_bytes: Annotated[int | None, typer.Option(help="Largest request body.")] = None,
+    max_queue: Annotated[int | None, typer.Option(help="Solves waiting before 503.")] = None,
+    instance: Annotated[str | None, typer.Option(help="Instance id (default: random).")] = None,
+    zenoh: Annotated[
+        bool | None,
+        typer.Option("--zenoh/--no-zenoh", help="Run the zenoh front end (default: on)."),
+    ] = None,
+    mode: Annotated[
+        str | None, typer.Option(help="zenoh mode: peer | client (default: peer).")
+    ] = None,
+    connect: Annotated[
+        list[str] | None, typer.Option(help="zenoh endpoint to connect to (repeat).")
+    ] = None,
+    listen: Annotated[
+        list[str] | None,
+        typer.Option(help="zenoh endpoint to listen on (default: tcp/127.0.0.1:7448)."),
+    ] = None,
+    zenoh_config: Annotated[
+        Path | None, typer.Option(help="zenoh JSON5 config file (TLS, access control).")
+    ] = None,
+    log_level: Annotated[str | None, typer.Option(help="Log level (default: info).")] = None,
+) -> None:
+    """Serve the REST API and the zenoh queryables (every option also reads SPRINGLINE_<NAME>)."""
+    import logging
+
+    import uvicorn
+    from pydantic import ValidationError
+
+    from springline.service.http import create_app
+    from springline.service.settings import Settings
+
+    given = {
+        "host": host,
+        "port": port,
+        "workers": workers,
+        "store": store,
+        "token": token,
+        "auth": auth,
+        "time_limit": time_limit,
+        "max_nodes": max_nodes,
+        "max_dimensions": max_dimensions,
+        "max_demonstrations": max_demonstrations,
+        "max_samples": max_samples,
+        "max_body_bytes": max_body_bytes,
+        "max_queue": max_queue,
+        "instance": instance,
+        "zenoh": zenoh,
+        "zenoh_mode": mode,
+        "zenoh_connect": connect or None,
+        "zenoh_listen": listen or None,
+        "zenoh_config": zenoh_config,
+        "log_level": log_level,
+    }
+    try:
+        settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    except ValidationError as exc:
+        for err in exc.errors(include_url=False):
+            where = ".".join(map(str, err["loc"])) or "settings"
+            typer.echo(f"springline serve: {where}: {err['msg']}", err=True)
+        raise typer.Exit(2) from None
+    logging.basicConfig(
+        level=settings.log_level.upper(), format="%(levelname)s %(name)s: %(message)s"
+    )
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level,
+        access_log=False,
+        timeout_graceful_shutdown=10,
+    )

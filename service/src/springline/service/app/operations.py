@@ -1,0 +1,113 @@
+"""The three engine operations behind one function, shared by REST, zenoh and the CLI."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from pydantic import BaseModel
+
+from springline.schemas import (
+    FamilyRequest,
+    FamilyResult,
+    Problem,
+    Reproduction,
+    SensitivityRequest,
+    SensitivityResult,
+)
+from springline.schemas.service import Limits
+from springline.service import engine
+
+from .limits import check_limits
+from .problems import Outcome, outcome_for
+
+OperationName = Literal["reproduce", "sensitivity", "family"]
+
+
+@dataclass(frozen=True, slots=True)
+class Operation:
+    """One engine verb: its request and result models and the engine function."""
+
+    name: str
+    request: type[BaseModel]
+    result: type[BaseModel]
+    run: Callable[..., BaseModel]
+
+
+OPERATIONS: dict[str, Operation] = {
+    "reproduce": Operation(
+        "reproduce", Problem, Reproduction, lambda r, **kw: engine.solve(r, **kw)
+    ),
+    "sensitivity": Operation(
+        "sensitivity",
+        SensitivityRequest,
+        SensitivityResult,
+        lambda r, **kw: engine.sensitivity(r, **kw),
+    ),
+    "family": Operation(
+        "family", FamilyRequest, FamilyResult, lambda r, **kw: engine.family(r, **kw)
+    ),
+}
+
+
+def parse_request(
+    name: OperationName,
+    payload: bytes | str | dict[str, Any] | BaseModel,
+    limits: Limits | None = None,
+) -> BaseModel:
+    """Validate `payload` (JSON bytes or text, a dict, or a model) as the request of `name`.
+
+    Raises pydantic's ValidationError (located) or OperationError (a limit, located).
+    """
+    op = OPERATIONS[name]
+    if isinstance(payload, op.request):
+        request = payload
+    elif isinstance(payload, bytes | str):
+        request = op.request.model_validate_json(payload)
+    elif isinstance(payload, BaseModel):
+        request = op.request.model_validate(payload.model_dump())
+    else:
+        request = op.request.model_validate(payload)
+    if limits is not None:
+        check_limits(request, limits)
+    return request
+
+
+def serialize(result: BaseModel) -> bytes:
+    """The one JSON encoding of a result, identical on every transport."""
+    return result.model_dump_json(exclude_none=True).encode()
+
+
+def run_operation(
+    name: OperationName,
+    payload: bytes | str | dict[str, Any] | BaseModel,
+    *,
+    limits: Limits | None = None,
+    time_limit: float | None = None,
+) -> bytes:
+    """Validate, solve and serialise one request; the JSON bytes of the result.
+
+    `name` is `reproduce`, `sensitivity` or `family`. Raises `OperationError` (carrying the
+    problem document) for every refusal, or the engine's own exceptions; `problem_for(exc)`
+    maps any of them to the one problem document.
+    """
+    if name not in OPERATIONS:
+        raise KeyError(f"unknown operation {name!r} (one of {', '.join(OPERATIONS)})")
+    request = parse_request(name, payload, limits)
+    result = OPERATIONS[name].run(request, time_limit=time_limit)
+    return serialize(result)
+
+
+def answer(
+    name: OperationName,
+    payload: bytes | str | dict[str, Any] | BaseModel,
+    *,
+    limits: Limits | None = None,
+    time_limit: float | None = None,
+) -> Outcome:
+    """`run_operation` that never raises: the status and the result or problem bytes."""
+    try:
+        return Outcome(200, run_operation(name, payload, limits=limits, time_limit=time_limit))
+    except Exception as exc:
+        return outcome_for(exc)

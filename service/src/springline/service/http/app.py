@@ -1,0 +1,89 @@
+"""The FastAPI application: routes, problem-document errors, auth, metrics and limits."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+from springline.schemas import (
+    Demonstration,
+    FamilyRequest,
+    Problem,
+    ProblemDocument,
+    SensitivityRequest,
+)
+from springline.schemas.service import ProblemParameters, SkillCreate
+
+from ..runtime import Runtime
+from ..settings import Settings
+from . import errors
+from . import skills as _skills  # noqa: F401  (registers the skill routes on v1)
+from .middleware import BodyLimitMiddleware, MetricsMiddleware
+from .routes import health, v1
+
+_BODY_MODELS = (
+    Problem,
+    SensitivityRequest,
+    FamilyRequest,
+    SkillCreate,
+    ProblemParameters,
+    Demonstration,
+    ProblemDocument,
+)
+
+
+def create_app(settings: Settings | None = None, runtime: Runtime | None = None) -> FastAPI:
+    """The service app; its lifespan starts the solver pool, the store and zenoh."""
+    settings = settings or Settings()
+    rt = runtime or Runtime(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        rt.start()
+        try:
+            yield
+        finally:
+            rt.close()
+
+    app = FastAPI(
+        title="Springline",
+        version=rt.version,
+        summary="Confidence-based skill reproduction through perturbation analysis.",
+        description="Every refusal is an RFC 9457 problem document (`application/problem+json`) "
+        "naming the offending input. The same JSON travels over REST, zenoh and the CLI.",
+        lifespan=lifespan,
+    )
+    app.state.runtime = rt
+    app.state.token = settings.auth_token
+    errors.install(app)
+    app.include_router(v1)
+    app.include_router(health)
+    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(MetricsMiddleware, metrics=rt.metrics)
+    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
+    return app
+
+
+def _openapi(app: FastAPI) -> dict[str, Any]:
+    """FastAPI's document plus the JSON Schema of the raw-body request models."""
+    if app.openapi_schema:
+        return app.openapi_schema
+    doc = get_openapi(
+        title=app.title,
+        version=app.version,
+        summary=app.summary,
+        description=app.description,
+        routes=app.routes,
+    )
+    components = doc.setdefault("components", {}).setdefault("schemas", {})
+    for model in _BODY_MODELS:
+        schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+        for name, sub in schema.pop("$defs", {}).items():
+            components.setdefault(name, sub)
+        components[model.__name__] = schema
+    app.openapi_schema = doc
+    return doc

@@ -1,0 +1,81 @@
+"""HTTP refusals as problem documents: the exception handlers of the FastAPI app."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from springline.schemas import ErrorItem, ProblemDocument
+from springline.schemas.errors import INVALID, NOT_FOUND
+
+from ..app.problems import HTTP_ERROR, PROBLEM_JSON, TOO_LARGE, OperationError, problem_for
+
+
+class BodyTooLarge(Exception):
+    """The request body passed the configured limit."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        super().__init__(f"the request body exceeds {limit} bytes")
+
+
+def problem_response(doc: ProblemDocument, headers: dict[str, str] | None = None) -> Response:
+    """A response carrying a problem document with its own status."""
+    return Response(
+        doc.model_dump_json(exclude_none=True),
+        status_code=doc.status,
+        media_type=PROBLEM_JSON,
+        headers=headers,
+    )
+
+
+def too_large(limit: int) -> ProblemDocument:
+    """413 for a body past the limit."""
+    return ProblemDocument(
+        type=TOO_LARGE,
+        title="Payload too large",
+        status=413,
+        detail=f"the request body exceeds the limit of {limit} bytes",
+        errors=[ErrorItem(loc=["body"], msg=f"more than {limit} bytes")],
+    )
+
+
+def install(app: FastAPI) -> None:
+    """Register the handlers that turn every refusal into a problem document."""
+
+    @app.exception_handler(OperationError)
+    async def _operation(_: Request, exc: OperationError) -> Response:
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+        return problem_response(exc.problem, headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_: Request, exc: RequestValidationError) -> Response:
+        items = [
+            ErrorItem(loc=list(e.get("loc", ())), msg=str(e.get("msg", ""))) for e in exc.errors()
+        ]
+        first = items[0] if items else None
+        detail = f"{'.'.join(map(str, first.loc))}: {first.msg}" if first else "invalid request"
+        return problem_response(
+            ProblemDocument(
+                type=INVALID, title="Invalid input", status=422, detail=detail, errors=items
+            )
+        )
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_: Request, exc: StarletteHTTPException) -> Response:
+        kind = NOT_FOUND if exc.status_code == 404 else f"{HTTP_ERROR}-{exc.status_code}"
+        title = {404: "Not found", 405: "Method not allowed"}.get(exc.status_code, "HTTP error")
+        return problem_response(
+            ProblemDocument(type=kind, title=title, status=exc.status_code, detail=str(exc.detail)),
+            dict(exc.headers) if exc.headers else None,
+        )
+
+    @app.exception_handler(BodyTooLarge)
+    async def _too_large(_: Request, exc: BodyTooLarge) -> Response:
+        return problem_response(too_large(exc.limit))
+
+    @app.exception_handler(Exception)
+    async def _unexpected(_: Request, exc: Exception) -> Response:
+        return problem_response(problem_for(exc))

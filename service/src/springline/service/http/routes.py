@@ -1,0 +1,148 @@
+"""REST routes for the engine operations, limits and health."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import Response
+
+from springline.schemas import FamilyResult, ProblemDocument, Reproduction, SensitivityResult
+from springline.schemas.service import Health, Limits
+
+from ..app.problems import JSON
+from ..runtime import Runtime
+from . import examples
+from .auth import require_token
+
+v1 = APIRouter(prefix="/v1", dependencies=[Depends(require_token)])
+health = APIRouter()
+
+
+def problem_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI entries for the problem documents a route may answer with."""
+    samples = {
+        401: None,
+        404: None,
+        409: None,
+        413: None,
+        422: {"invalid": {"value": examples.INVALID}, "infeasible": {"value": examples.INFEASIBLE}},
+        503: {"timeout": {"value": examples.TIMEOUT}},
+    }
+    out: dict[int | str, dict[str, Any]] = {}
+    for s in statuses:
+        content: dict[str, Any] = {"schema": {"$ref": "#/components/schemas/ProblemDocument"}}
+        if samples.get(s):
+            content["examples"] = samples[s]
+        out[s] = {"model": ProblemDocument, "content": {"application/problem+json": content}}
+    return out
+
+
+def body_spec(schema: str, example: dict[str, Any]) -> dict[str, Any]:
+    """An OpenAPI requestBody naming a component schema, with an example."""
+    return {
+        "requestBody": {
+            "required": True,
+            "content": {
+                "application/json": {
+                    "schema": {"$ref": f"#/components/schemas/{schema}"},
+                    "example": example,
+                }
+            },
+        }
+    }
+
+
+def runtime(request: Request) -> Runtime:
+    """The service runtime of the app serving `request`."""
+    return request.app.state.runtime
+
+
+async def _operate(request: Request, name: str) -> Response:
+    """Hand the raw body to the solver pool; the worker validates, solves and serialises."""
+    body = await request.body()
+    outcome = await asyncio.wrap_future(runtime(request).pool.submit(name, body))
+    return Response(outcome.body, status_code=outcome.status, media_type=outcome.media_type)
+
+
+_ERRORS = problem_responses(401, 413, 422, 503)
+
+
+@v1.post(
+    "/reproduce",
+    summary="Solve a problem",
+    description="Reproduce the demonstrations under the constraints: the reproduction, every "
+    "dual, the confidence and the clearance.",
+    response_model=Reproduction,
+    responses={200: {"content": {JSON: {"example": examples.REPRODUCTION}}}, **_ERRORS},
+    openapi_extra=body_spec("Problem", examples.PROBLEM),
+)
+async def reproduce(request: Request) -> Response:
+    """POST /v1/reproduce."""
+    return await _operate(request, "reproduce")
+
+
+@v1.post(
+    "/sensitivity",
+    summary="Perturbation analysis of one constraint",
+    response_model=SensitivityResult,
+    responses=_ERRORS,
+    openapi_extra=body_spec("SensitivityRequest", examples.SENSITIVITY),
+)
+async def sensitivity(request: Request) -> Response:
+    """POST /v1/sensitivity."""
+    return await _operate(request, "sensitivity")
+
+
+@v1.post(
+    "/family",
+    summary="Reproductions at several obstacle confidence levels",
+    response_model=FamilyResult,
+    responses=_ERRORS,
+    openapi_extra=body_spec("FamilyRequest", examples.FAMILY),
+)
+async def family(request: Request) -> Response:
+    """POST /v1/family."""
+    return await _operate(request, "family")
+
+
+@v1.get("/limits", summary="The limits this service enforces", response_model=Limits)
+async def limits(request: Request) -> Response:
+    """GET /v1/limits."""
+    return Response(runtime(request).limits.model_dump_json(), media_type=JSON)
+
+
+@health.get("/healthz", summary="Liveness (never waits for the solver)", response_model=Health)
+async def healthz(request: Request) -> Response:
+    """The process answers; the pool's state is reported, never waited for."""
+    return Response(runtime(request).health().model_dump_json(exclude_none=True), media_type=JSON)
+
+
+@health.get(
+    "/readyz",
+    summary="Readiness: every solver worker up and the store reachable",
+    response_model=Health,
+    responses={503: {"model": Health, "description": "Not ready yet."}},
+)
+async def readyz(request: Request) -> Response:
+    """200 when ready to serve solves, 503 otherwise."""
+    rt = runtime(request)
+    state = await asyncio.to_thread(rt.health, check_store=True)
+    return Response(
+        state.model_dump_json(exclude_none=True),
+        status_code=200 if state.ready else 503,
+        media_type=JSON,
+    )
+
+
+@health.get(
+    "/metrics",
+    summary="Prometheus metrics",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}}}},
+)
+async def metrics(request: Request) -> Response:
+    """Request counts, latencies, solve times, queue depth."""
+    m = runtime(request).metrics
+    return Response(m.render(), media_type=m.content_type)

@@ -1,0 +1,154 @@
+"""REST routes for the skill store (`/v1/skills`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Annotated
+
+import anyio.to_thread
+from fastapi import Header, Path, Query, Request
+from fastapi.responses import Response
+
+from springline.schemas.service import ReproductionPage, Skill, SkillPage, StoredReproduction
+
+from ..app.problems import Outcome
+from ..app.skills import SkillService
+from . import examples
+from .routes import body_spec, problem_responses, v1
+
+SkillId = Annotated[str, Path(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_-]+$")]
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias="Idempotency-Key",
+        min_length=1,
+        max_length=200,
+        description="A retried request with the same key stores once and returns the first result.",
+    ),
+]
+Offset = Annotated[int, Query(ge=0, le=10**9)]
+Limit = Annotated[int, Query(ge=1, le=500)]
+
+
+def _skills(request: Request) -> SkillService:
+    return request.app.state.runtime.skills
+
+
+async def _run(call: Callable[[], Outcome], created: bool = False) -> Response:
+    outcome = await anyio.to_thread.run_sync(call)
+    status = outcome.status
+    if created and outcome.ok:
+        status = 201
+    return Response(outcome.body, status_code=status, media_type=outcome.media_type)
+
+
+@v1.post(
+    "/skills",
+    status_code=201,
+    summary="Create a skill",
+    response_model=Skill,
+    responses=problem_responses(401, 409, 413, 422),
+    openapi_extra=body_spec("SkillCreate", examples.SKILL),
+)
+async def create_skill(request: Request, idempotency_key: IdempotencyKey = None) -> Response:
+    """POST /v1/skills: a named set of demonstrations with default parameters."""
+    body = await request.body()
+    return await _run(lambda: _skills(request).create(body, idempotency_key), created=True)
+
+
+@v1.get(
+    "/skills",
+    summary="List skills (newest first, paginated)",
+    response_model=SkillPage,
+    responses=problem_responses(401, 422),
+)
+async def list_skills(request: Request, offset: Offset = 0, limit: Limit = 50) -> Response:
+    """GET /v1/skills?offset=&limit=."""
+    return await _run(lambda: _skills(request).list(offset, limit))
+
+
+@v1.get(
+    "/skills/{skill_id}",
+    summary="Get a skill",
+    response_model=Skill,
+    responses=problem_responses(401, 404, 422),
+)
+async def get_skill(request: Request, skill_id: SkillId) -> Response:
+    """GET /v1/skills/{id}."""
+    return await _run(lambda: _skills(request).get(skill_id))
+
+
+@v1.delete(
+    "/skills/{skill_id}",
+    status_code=204,
+    summary="Delete a skill with its demonstrations and reproductions",
+    response_class=Response,
+    responses=problem_responses(401, 404, 422),
+)
+async def delete_skill(request: Request, skill_id: SkillId) -> Response:
+    """DELETE /v1/skills/{id}."""
+    outcome = await anyio.to_thread.run_sync(lambda: _skills(request).delete(skill_id))
+    if outcome.ok:
+        return Response(status_code=204)
+    return Response(outcome.body, status_code=outcome.status, media_type=outcome.media_type)
+
+
+@v1.post(
+    "/skills/{skill_id}/demonstrations",
+    summary="Add demonstrations to a skill",
+    responses=problem_responses(401, 404, 413, 422),
+    openapi_extra=body_spec("Demonstration", examples.DEMO),
+)
+async def add_demonstrations(request: Request, skill_id: SkillId) -> Response:
+    """POST /v1/skills/{id}/demonstrations: one Demonstration or a list of them."""
+    body = await request.body()
+    return await _run(lambda: _skills(request).add_demonstrations(skill_id, body))
+
+
+@v1.post(
+    "/skills/{skill_id}/reproduce",
+    status_code=201,
+    summary="Reproduce a skill and store the result",
+    description="The body holds the rest of a Problem (constraints, obstacles, ...); its fields "
+    "override the skill's defaults.",
+    response_model=StoredReproduction,
+    responses=problem_responses(401, 404, 409, 413, 422, 503),
+    openapi_extra=body_spec("ProblemParameters", examples.SKILL_REPRODUCE),
+)
+async def reproduce_skill(
+    request: Request, skill_id: SkillId, idempotency_key: IdempotencyKey = None
+) -> Response:
+    """POST /v1/skills/{id}/reproduce."""
+    body = await request.body()
+    return await _run(
+        lambda: _skills(request).reproduce(skill_id, body, idempotency_key), created=True
+    )
+
+
+@v1.get(
+    "/skills/{skill_id}/reproductions",
+    summary="List a skill's stored reproductions (newest first, paginated)",
+    response_model=ReproductionPage,
+    responses=problem_responses(401, 404, 422),
+)
+async def list_reproductions(
+    request: Request,
+    skill_id: SkillId,
+    offset: Offset = 0,
+    limit: Annotated[int, Query(ge=1, le=100)] = 20,
+) -> Response:
+    """GET /v1/skills/{id}/reproductions."""
+    return await _run(lambda: _skills(request).reproductions(skill_id, offset, limit))
+
+
+@v1.get(
+    "/skills/{skill_id}/reproductions/{reproduction_id}",
+    summary="Get one stored reproduction",
+    response_model=StoredReproduction,
+    responses=problem_responses(401, 404, 422),
+)
+async def get_reproduction(
+    request: Request, skill_id: SkillId, reproduction_id: SkillId
+) -> Response:
+    """GET /v1/skills/{id}/reproductions/{reproduction_id}."""
+    return await _run(lambda: _skills(request).reproduction(skill_id, reproduction_id))

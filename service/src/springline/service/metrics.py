@@ -1,0 +1,72 @@
+"""Prometheus metrics: requests, latencies, solve times, queue depth (one registry per service)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+
+LATENCY_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30)
+
+
+class Metrics:
+    """The service's metrics; `render()` is the `/metrics` body."""
+
+    content_type = "text/plain; version=0.0.4; charset=utf-8"
+
+    def __init__(self) -> None:
+        self.registry = CollectorRegistry()
+        self.requests = Counter(
+            "springline_requests",
+            "Requests answered, by transport, route and status.",
+            ["transport", "route", "status"],
+            registry=self.registry,
+        )
+        self.latency = Histogram(
+            "springline_request_seconds",
+            "Time from request to response, by transport and route.",
+            ["transport", "route"],
+            buckets=LATENCY_BUCKETS,
+            registry=self.registry,
+        )
+        self.solve = Histogram(
+            "springline_solve_seconds",
+            "Time a solver worker spent on one operation.",
+            ["operation", "status"],
+            buckets=LATENCY_BUCKETS,
+            registry=self.registry,
+        )
+        self.queue_depth = Gauge(
+            "springline_queue_depth", "Solves waiting for a worker.", registry=self.registry
+        )
+        self.busy = Gauge(
+            "springline_workers_busy", "Solver workers at work.", registry=self.registry
+        )
+        self.workers = Gauge("springline_workers", "Solver workers.", registry=self.registry)
+        self.demonstrations = Counter(
+            "springline_demonstrations_received",
+            "Demonstrations published on zenoh, by outcome.",
+            ["outcome"],
+            registry=self.registry,
+        )
+
+    def observe_request(self, transport: str, route: str, status: int, seconds: float) -> None:
+        """Count one answered request."""
+        self.requests.labels(transport, route, str(status)).inc()
+        self.latency.labels(transport, route).observe(seconds)
+
+    def observe_solve(self, operation: str, status: int, seconds: float) -> None:
+        """Record one solve (called by the pool)."""
+        self.solve.labels(operation, str(status)).observe(seconds)
+
+    def track_pool(
+        self, queued: Callable[[], float], busy: Callable[[], float], workers: int
+    ) -> None:
+        """Read the pool's queue depth and busy count at scrape time."""
+        self.queue_depth.set_function(queued)
+        self.busy.set_function(busy)
+        self.workers.set(workers)
+
+    def render(self) -> bytes:
+        """The Prometheus text exposition."""
+        return generate_latest(self.registry)

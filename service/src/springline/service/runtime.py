@@ -1,0 +1,82 @@
+"""Everything one service process runs: the solver pool, the store, the zenoh front end, metrics."""
+
+from __future__ import annotations
+
+import logging
+from importlib.metadata import PackageNotFoundError, version
+
+from springline.schemas.service import Health
+
+from .app.skills import SkillService
+from .metrics import Metrics
+from .pool import SolverPool
+from .settings import Settings
+from .store import SkillStore
+
+log = logging.getLogger("springline.service")
+
+
+def _version() -> str:
+    try:
+        return version("springline-service")
+    except PackageNotFoundError:  # pragma: no cover - not installed
+        return "0"
+
+
+class Runtime:
+    """The parts of a running service, started and stopped together."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.limits = settings.limits()
+        self.metrics = Metrics()
+        self.pool = SolverPool(
+            settings.workers,
+            self.limits,
+            max_queue=settings.max_queue,
+            on_solve=self.metrics.observe_solve,
+        )
+        self.store: SkillStore | None = None
+        self.skills: SkillService | None = None
+        self.zenoh = None
+        self.version = _version()
+
+    def start(self) -> Runtime:
+        """Start the pool (in the background), open the store and the zenoh session."""
+        self.pool.start()
+        self.metrics.track_pool(
+            lambda: self.pool.queue_depth, lambda: self.pool.status().busy, self.pool.workers
+        )
+        self.store = SkillStore(self.settings.store)
+        self.skills = SkillService(self.store, self.pool.run, self.limits)
+        if self.settings.zenoh:
+            from .zenoh_front import ZenohFrontEnd
+
+            self.zenoh = ZenohFrontEnd(self.settings, self).start()
+        return self
+
+    def close(self) -> None:
+        """Stop everything (zenoh first, so no new query arrives)."""
+        if self.zenoh is not None:
+            self.zenoh.close()
+            self.zenoh = None
+        self.pool.close()
+        if self.store is not None:
+            self.store.close()
+
+    def health(self, *, check_store: bool = False) -> Health:
+        """The process's health; `ready` needs every worker up (and the store, when checked)."""
+        ready = self.pool.ready
+        store_ok = None
+        if check_store and self.store is not None:
+            store_ok = self.store.ping()
+            ready = ready and store_ok
+        return Health(
+            status="ok" if ready else "starting",
+            ready=ready,
+            instance=self.settings.instance,
+            version=self.version,
+            pool=self.pool.status(),
+            store=None if self.store is None else self.store.backend,
+            zenoh=self.zenoh is not None if self.settings.zenoh else None,
+        )

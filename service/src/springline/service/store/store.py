@@ -1,0 +1,373 @@
+"""Skills, their demonstrations and reproductions, and idempotent writes, in one SQL store.
+
+Every write is one transaction: a skill with all its demonstrations, or a reproduction with
+its idempotency record, is stored entirely or not at all.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import Connection, Engine, delete, func, insert, select
+from sqlalchemy.exc import IntegrityError, OperationalError, ProgrammingError
+
+from springline.schemas import Demonstration
+from springline.schemas.service import (
+    ReproductionPage,
+    Skill,
+    SkillCreate,
+    SkillPage,
+    SkillSummary,
+    StoredReproduction,
+)
+
+from .engine import is_sqlite, make_engine
+from .tables import demonstrations, idempotency, metadata, reproductions, skills
+
+
+class IdempotencyConflict(Exception):
+    """The Idempotency-Key was used before with a different request."""
+
+
+class SkillNotFound(KeyError):
+    """No skill with this id."""
+
+
+@dataclass(frozen=True, slots=True)
+class StoredResponse:
+    """The response of an idempotent write: the first one for its key when `replayed`."""
+
+    status: int
+    body: bytes
+    replayed: bool = False
+
+
+def fingerprint(*parts: bytes | str) -> str:
+    """A stable digest of a request, to tell a retry from a different request."""
+    h = hashlib.sha256()
+    for p in parts:
+        h.update(p.encode() if isinstance(p, str) else p)
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def new_id(prefix: str) -> str:
+    """A fresh id that is also a valid zenoh key chunk."""
+    return f"{prefix}{uuid.uuid4().hex}"
+
+
+class SkillStore:
+    """The store behind REST and zenoh (thread-safe; share one per process)."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.engine: Engine = make_engine(url)
+        self._create_tables()
+
+    def _create_tables(self) -> None:
+        for attempt in range(5):
+            try:
+                metadata.create_all(self.engine)
+                return
+            except (IntegrityError, ProgrammingError, OperationalError):
+                if attempt == 4:  # another process may be creating the same tables
+                    raise
+                time.sleep(0.2 * (attempt + 1))
+
+    @property
+    def backend(self) -> str:
+        """`sqlite` or `postgresql`."""
+        return self.engine.dialect.name
+
+    def close(self) -> None:
+        """Release every connection."""
+        self.engine.dispose()
+
+    def ping(self) -> bool:
+        """True when the database answers."""
+        try:
+            with self.engine.connect() as conn:
+                conn.execute(select(1))
+            return True
+        except Exception:
+            return False
+
+    def _write(self) -> Any:
+        conn = self.engine.connect()
+        if is_sqlite(self.engine):
+            conn = conn.execution_options(write=True)
+        return conn
+
+    # -- idempotency ----------------------------------------------------------------------------
+
+    def idempotent(
+        self,
+        scope: str,
+        key: str | None,
+        request_fingerprint: str,
+        write: Callable[[Connection], tuple[int, bytes]],
+    ) -> StoredResponse:
+        """Run `write` in one transaction, once per (scope, key); a retry gets the first answer.
+
+        Raises IdempotencyConflict when `key` was used with a different request.
+        """
+        if key is not None:
+            earlier = self.replay(scope, key, request_fingerprint)
+            if earlier is not None:
+                return earlier
+        try:
+            with self._write() as conn, conn.begin():
+                status, body = write(conn)
+                if key is not None:
+                    conn.execute(
+                        insert(idempotency).values(
+                            scope=scope,
+                            key=key,
+                            fingerprint=request_fingerprint,
+                            status=status,
+                            body=body.decode(),
+                            created_at=time.time(),
+                        )
+                    )
+        except IntegrityError:
+            if key is None:
+                raise
+            earlier = self.replay(scope, key, request_fingerprint)
+            if earlier is None:
+                raise
+            return earlier
+        return StoredResponse(status, body)
+
+    def replay(self, scope: str, key: str, request_fingerprint: str) -> StoredResponse | None:
+        """The stored response for (scope, key), or None; conflict on a different request."""
+        with self.engine.connect() as conn:
+            row = conn.execute(
+                select(idempotency.c.fingerprint, idempotency.c.status, idempotency.c.body).where(
+                    idempotency.c.scope == scope, idempotency.c.key == key
+                )
+            ).first()
+        if row is None:
+            return None
+        if row.fingerprint != request_fingerprint:
+            raise IdempotencyConflict(key)
+        return StoredResponse(row.status, row.body.encode(), replayed=True)
+
+    # -- skills -----------------------------------------------------------------------------------
+
+    def insert_skill(self, conn: Connection, create: SkillCreate) -> Skill:
+        """Insert a skill with its demonstrations inside the caller's transaction."""
+        now = time.time()
+        skill_id = new_id("sk")
+        defaults = create.defaults.set_fields()
+        conn.execute(
+            insert(skills).values(
+                id=skill_id,
+                name=create.name,
+                description=create.description,
+                dim=create.demonstrations[0].dim,
+                defaults=json.dumps(defaults),
+                created_at=now,
+            )
+        )
+        conn.execute(
+            insert(demonstrations),
+            [
+                {
+                    "skill_id": skill_id,
+                    "body": d.model_dump_json(exclude_none=True),
+                    "created_at": now,
+                }
+                for d in create.demonstrations
+            ],
+        )
+        return Skill(
+            id=skill_id,
+            name=create.name,
+            description=create.description,
+            dim=create.demonstrations[0].dim,
+            demonstrations=list(create.demonstrations),
+            defaults=defaults,
+            reproductions=0,
+            created_at=now,
+        )
+
+    def create_skill(self, create: SkillCreate) -> Skill:
+        """Store a new skill (not idempotent; see `idempotent`)."""
+        with self._write() as conn, conn.begin():
+            return self.insert_skill(conn, create)
+
+    def get_skill(self, skill_id: str) -> Skill:
+        """A skill with every demonstration; raises SkillNotFound."""
+        with self.engine.connect() as conn, conn.begin():
+            row = conn.execute(select(skills).where(skills.c.id == skill_id)).first()
+            if row is None:
+                raise SkillNotFound(skill_id)
+            demos = conn.execute(
+                select(demonstrations.c.body)
+                .where(demonstrations.c.skill_id == skill_id)
+                .order_by(demonstrations.c.id)
+            ).scalars()
+            demo_list = [Demonstration.model_validate_json(b) for b in demos]
+            count = conn.execute(
+                select(func.count()).where(reproductions.c.skill_id == skill_id)
+            ).scalar_one()
+        return Skill(
+            id=row.id,
+            name=row.name,
+            description=row.description,
+            dim=row.dim,
+            demonstrations=demo_list,
+            defaults=json.loads(row.defaults),
+            reproductions=count,
+            created_at=row.created_at,
+        )
+
+    def list_skills(self, offset: int = 0, limit: int = 50) -> SkillPage:
+        """One page of skills, newest first."""
+        demo_count = (
+            select(func.count())
+            .where(demonstrations.c.skill_id == skills.c.id)
+            .scalar_subquery()
+            .label("n_demos")
+        )
+        repro_count = (
+            select(func.count())
+            .where(reproductions.c.skill_id == skills.c.id)
+            .scalar_subquery()
+            .label("n_repros")
+        )
+        with self.engine.connect() as conn, conn.begin():
+            total = conn.execute(select(func.count()).select_from(skills)).scalar_one()
+            rows = conn.execute(
+                select(skills, demo_count, repro_count)
+                .order_by(skills.c.created_at.desc(), skills.c.id.desc())
+                .offset(offset)
+                .limit(limit)
+            ).all()
+        items = [
+            SkillSummary(
+                id=r.id,
+                name=r.name,
+                description=r.description,
+                dim=r.dim,
+                demonstrations=r.n_demos,
+                reproductions=r.n_repros,
+                created_at=r.created_at,
+            )
+            for r in rows
+        ]
+        nxt = offset + len(items) if offset + len(items) < total else None
+        return SkillPage(items=items, total=total, offset=offset, limit=limit, next_offset=nxt)
+
+    def delete_skill(self, skill_id: str) -> bool:
+        """Delete a skill with its demonstrations and reproductions; False when absent."""
+        with self._write() as conn, conn.begin():
+            conn.execute(delete(reproductions).where(reproductions.c.skill_id == skill_id))
+            conn.execute(delete(demonstrations).where(demonstrations.c.skill_id == skill_id))
+            gone = conn.execute(delete(skills).where(skills.c.id == skill_id)).rowcount
+        return gone > 0
+
+    def add_demonstrations(self, skill_id: str, demos: list[Demonstration]) -> int:
+        """Append demonstrations to a skill (all or none); the skill's new count.
+
+        Raises SkillNotFound, or ValueError when a demonstration has the wrong dimension.
+        """
+        with self._write() as conn, conn.begin():
+            dim = conn.execute(select(skills.c.dim).where(skills.c.id == skill_id)).scalar()
+            if dim is None:
+                raise SkillNotFound(skill_id)
+            for i, d in enumerate(demos):
+                if d.dim != dim:
+                    raise ValueError(f"demonstration {i} has {d.dim} dimensions, the skill {dim}")
+            now = time.time()
+            conn.execute(
+                insert(demonstrations),
+                [
+                    {
+                        "skill_id": skill_id,
+                        "body": d.model_dump_json(exclude_none=True),
+                        "created_at": now,
+                    }
+                    for d in demos
+                ],
+            )
+            return conn.execute(
+                select(func.count()).where(demonstrations.c.skill_id == skill_id)
+            ).scalar_one()
+
+    # -- reproductions ----------------------------------------------------------------------------
+
+    def insert_reproduction(
+        self, conn: Connection, skill_id: str, request: dict[str, Any], result_json: bytes
+    ) -> bytes:
+        """Store a reproduction inside the caller's transaction; the StoredReproduction JSON."""
+        exists = conn.execute(select(skills.c.id).where(skills.c.id == skill_id)).scalar()
+        if exists is None:
+            raise SkillNotFound(skill_id)
+        rid = new_id("rp")
+        now = time.time()
+        request_json = json.dumps(request, separators=(",", ":"))
+        conn.execute(
+            insert(reproductions).values(
+                id=rid,
+                skill_id=skill_id,
+                request=request_json,
+                result=result_json.decode(),
+                created_at=now,
+            )
+        )
+        return _stored_json(rid, skill_id, now, request_json, result_json.decode())
+
+    def get_reproduction(self, skill_id: str, reproduction_id: str) -> bytes:
+        """One stored reproduction's JSON; raises SkillNotFound (for either id)."""
+        with self.engine.connect() as conn:
+            row = conn.execute(
+                select(reproductions).where(
+                    reproductions.c.id == reproduction_id, reproductions.c.skill_id == skill_id
+                )
+            ).first()
+        if row is None:
+            raise SkillNotFound(reproduction_id)
+        return _stored_json(row.id, row.skill_id, row.created_at, row.request, row.result)
+
+    def list_reproductions(
+        self, skill_id: str, offset: int = 0, limit: int = 20
+    ) -> ReproductionPage:
+        """One page of a skill's reproductions, newest first; raises SkillNotFound."""
+        with self.engine.connect() as conn, conn.begin():
+            if conn.execute(select(skills.c.id).where(skills.c.id == skill_id)).scalar() is None:
+                raise SkillNotFound(skill_id)
+            total = conn.execute(
+                select(func.count()).where(reproductions.c.skill_id == skill_id)
+            ).scalar_one()
+            rows = conn.execute(
+                select(reproductions)
+                .where(reproductions.c.skill_id == skill_id)
+                .order_by(reproductions.c.created_at.desc(), reproductions.c.id.desc())
+                .offset(offset)
+                .limit(limit)
+            ).all()
+        items = [
+            StoredReproduction.model_validate_json(
+                _stored_json(r.id, r.skill_id, r.created_at, r.request, r.result)
+            )
+            for r in rows
+        ]
+        nxt = offset + len(items) if offset + len(items) < total else None
+        return ReproductionPage(
+            items=items, total=total, offset=offset, limit=limit, next_offset=nxt
+        )
+
+
+def _stored_json(rid: str, skill_id: str, created: float, request: str, result: str) -> bytes:
+    """StoredReproduction JSON assembled from stored JSON text (no re-encoding of the result)."""
+    head = json.dumps(
+        {"id": rid, "skill_id": skill_id, "created_at": created}, separators=(",", ":")
+    )[:-1]
+    return f'{head},"request":{request},"result":{result}}}'.encode()

@@ -1,0 +1,210 @@
+"""The zenoh front end: queryables for the operations and the skills, in the service process.
+
+Keys (ARCHITECTURE.md): `springline/v1/{reproduce,sensitivity,family}` and
+`springline/v1/skills/...` are declared `complete`, so with several instances on one network a
+querier using the default target gets one answer; every instance also serves the same keys under
+`springline/v1/instances/<instance>/...` so clients can pick one among the live instances that
+the liveliness tokens `springline/v1/alive/service/<instance>` report. Errors travel as
+`reply_err` carrying the problem document (`application/problem+json`).
+
+Callbacks run on zenoh threads and never block: solves go to the pool and are answered from its
+done-callback; store operations run on a small thread pool.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING, Any
+
+import zenoh
+
+from .app.problems import INVALID, OperationError, Outcome, not_found, outcome_for
+from .settings import Settings
+
+if TYPE_CHECKING:
+    from .runtime import Runtime
+
+log = logging.getLogger("springline.service.zenoh")
+
+PREFIX = "springline/v1"
+OPERATIONS = ("reproduce", "sensitivity", "family")
+JSON = zenoh.Encoding.APPLICATION_JSON
+PROBLEM = zenoh.Encoding("application/problem+json")
+
+
+def session_config(settings: Settings) -> zenoh.Config:
+    """The session config: a JSON5 file if given, else hermetic defaults (no multicast scouting)."""
+    if settings.zenoh_config is not None:
+        cfg = zenoh.Config.from_file(str(settings.zenoh_config))
+    else:
+        cfg = zenoh.Config()
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        cfg.insert_json5("scouting/gossip/enabled", "false")
+    cfg.insert_json5("mode", json.dumps(settings.zenoh_mode))
+    if settings.zenoh_connect:
+        cfg.insert_json5("connect/endpoints", json.dumps(settings.zenoh_connect))
+    if settings.zenoh_mode == "peer" or settings.zenoh_listen:
+        cfg.insert_json5("listen/endpoints", json.dumps(settings.zenoh_listen))
+    return cfg
+
+
+class ZenohFrontEnd:
+    """One zenoh session serving the service's keys until `close()`."""
+
+    def __init__(self, settings: Settings, runtime: Runtime) -> None:
+        self.settings = settings
+        self.rt = runtime
+        self.instance = settings.instance
+        self.session: zenoh.Session | None = None
+        self._entities: list[Any] = []
+        self._executor = ThreadPoolExecutor(max_workers=8, thread_name_prefix="springline-zenoh")
+
+    def start(self) -> ZenohFrontEnd:
+        """Open the session and declare every queryable, the subscriber and the token."""
+        self.session = s = zenoh.open(session_config(self.settings))
+        mine = f"{PREFIX}/instances/{self.instance}"
+        for name in OPERATIONS:
+            handler = self._operation_handler(name)
+            self._entities.append(s.declare_queryable(f"{PREFIX}/{name}", handler, complete=True))
+            self._entities.append(s.declare_queryable(f"{mine}/{name}", handler, complete=True))
+        for base in (PREFIX, mine):
+            self._entities.append(
+                s.declare_queryable(f"{base}/skills", self._on_skills, complete=True)
+            )
+            self._entities.append(
+                s.declare_queryable(f"{base}/skills/**", self._on_skills, complete=True)
+            )
+        self._entities.append(
+            s.declare_subscriber(f"{PREFIX}/skills/*/demonstrations", self._on_demonstrations)
+        )
+        self._entities.append(
+            s.liveliness().declare_token(f"{PREFIX}/alive/service/{self.instance}")
+        )
+        log.info("zenoh front end up as instance %s", self.instance)
+        return self
+
+    def close(self) -> None:
+        """Undeclare everything and close the session."""
+        for entity in reversed(self._entities):
+            with contextlib.suppress(Exception):  # already gone with the session
+                entity.undeclare()
+        self._entities.clear()
+        self._executor.shutdown(wait=True, cancel_futures=True)
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+    # -- replies --------------------------------------------------------------------------------
+
+    def _reply(self, query: zenoh.Query, outcome: Outcome, route: str, started: float) -> None:
+        try:
+            if outcome.ok:
+                query.reply(query.key_expr, outcome.body, encoding=JSON)
+            else:
+                query.reply_err(outcome.body, encoding=PROBLEM)
+        except Exception:
+            log.exception("zenoh reply on %s failed", query.key_expr)
+        finally:
+            query.drop()
+            self.rt.metrics.observe_request(
+                "zenoh", route, outcome.status, time.perf_counter() - started
+            )
+
+    # -- operations -----------------------------------------------------------------------------
+
+    def _operation_handler(self, name: str) -> Any:
+        def handler(query: zenoh.Query) -> None:
+            started = time.perf_counter()
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            future = self.rt.pool.submit(name, payload)
+            future.add_done_callback(lambda f: self._reply(query, f.result(), name, started))
+
+        return handler
+
+    # -- skills ---------------------------------------------------------------------------------
+
+    def _on_skills(self, query: zenoh.Query) -> None:
+        started = time.perf_counter()
+        try:
+            self._executor.submit(self._skills_query, query, started)
+        except RuntimeError:  # shutting down
+            query.drop()
+
+    def _skills_query(self, query: zenoh.Query, started: float) -> None:
+        key = str(query.key_expr)
+        parts = key.split("/skills", 1)[1].strip("/").split("/") if "/skills" in key else []
+        parts = [p for p in parts if p]
+        payload = query.payload.to_bytes() if query.payload is not None else None
+        route = "skills/" + "/".join(["{id}", *parts[1:2]]) if parts else "skills"
+        try:
+            outcome = self._skill_outcome(parts, payload, query.parameters)
+        except OperationError as exc:
+            outcome = outcome_for(exc)
+        except Exception as exc:
+            outcome = outcome_for(exc)
+        self._reply(query, outcome, route, started)
+
+    def _skill_outcome(self, parts: list[str], payload: bytes | None, params: Any) -> Outcome:
+        skills = self.rt.skills
+        assert skills is not None
+        key = params.get("idempotency_key")
+        if not parts:
+            if payload:
+                return skills.create(payload, key)
+            return skills.list(_int(params, "offset", 0, 0), _int(params, "limit", 50, 1, 500))
+        skill_id, rest = parts[0], parts[1:]
+        if not rest:
+            return skills.get(skill_id)
+        verb = rest[0]
+        if verb == "delete" and len(rest) == 1:
+            return skills.delete(skill_id)
+        if verb == "reproduce" and len(rest) == 1:
+            return skills.reproduce(skill_id, payload or b"{}", key)
+        if verb == "demonstrations" and len(rest) == 1:
+            return skills.add_demonstrations(skill_id, payload or b"")
+        if verb == "reproductions" and len(rest) == 1:
+            return skills.reproductions(
+                skill_id, _int(params, "offset", 0, 0), _int(params, "limit", 20, 1, 100)
+            )
+        if verb == "reproductions" and len(rest) == 2:
+            return skills.reproduction(skill_id, rest[1])
+        return outcome_for(not_found("skill operation", "/".join(parts)))
+
+    def _on_demonstrations(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        skill_id = key.split("/")[-2]
+        payload = sample.payload.to_bytes()
+        with contextlib.suppress(RuntimeError):
+            self._executor.submit(self._store_demonstrations, skill_id, payload)
+
+    def _store_demonstrations(self, skill_id: str, payload: bytes) -> None:
+        skills = self.rt.skills
+        assert skills is not None
+        outcome = skills.add_demonstrations(skill_id, payload)
+        self.rt.metrics.demonstrations.labels("stored" if outcome.ok else "refused").inc()
+        if not outcome.ok:
+            log.warning("demonstrations for %s refused: %s", skill_id, outcome.body.decode())
+
+
+def _int(params: Any, name: str, default: int, low: int, high: int | None = None) -> int:
+    raw = params.get(name)
+    if raw is None or raw == "":
+        return default
+    try:
+        value = int(raw)
+    except ValueError:
+        value = None
+    if value is None or value < low or (high is not None and value > high):
+        bound = f"{low}..{high}" if high is not None else f">= {low}"
+        raise OperationError.make(
+            422,
+            INVALID,
+            "Invalid input",
+            f"parameter {name} must be an integer {bound}",
+            [(("parameters", name), f"must be an integer {bound}, got {raw!r}")],
+        )
+    return value
