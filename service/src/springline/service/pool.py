@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
 
+from springline.schemas.errors import INTERNAL
 from springline.schemas.service import Limits, PoolStatus
 
 from .app.problems import OVERLOADED, UNAVAILABLE, OperationError, Outcome, outcome_for
@@ -254,7 +255,7 @@ class SolverPool:
             status, body, seconds = conn.recv()
         except (EOFError, OSError, BrokenPipeError):
             log.error("solver worker %s died during %s", proc.pid, task.name)
-            return _unavailable("the solver process died; it has been replaced", 500), False
+            return _crashed(), False
         if self.on_solve is not None:
             self.on_solve(task.name, status, seconds)
         return Outcome(status, body), True
@@ -274,5 +275,10 @@ def _timeout(limit: float) -> Outcome:
     return outcome_for(SolverTimeoutError(f"the solve ran past its time limit of {limit:g} s"))
 
 
-def _unavailable(detail: str, status: int = 503) -> Outcome:
-    return outcome_for(OperationError.make(status, UNAVAILABLE, "Service unavailable", detail))
+def _unavailable(detail: str) -> Outcome:
+    return outcome_for(OperationError.make(503, UNAVAILABLE, "Service unavailable", detail))
+
+
+def _crashed() -> Outcome:
+    detail = "the solver process died during this request; it has been replaced"
+    return outcome_for(OperationError.make(500, INTERNAL, "Solver process died", detail))

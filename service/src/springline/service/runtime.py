@@ -34,6 +34,7 @@ class Runtime:
             settings.workers,
             self.limits,
             max_queue=settings.max_queue,
+            grace=settings.kill_grace,
             on_solve=self.metrics.observe_solve,
         )
         self.store: SkillStore | None = None

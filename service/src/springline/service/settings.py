@@ -75,6 +75,9 @@ class Settings(BaseSettings):
     max_levels: int = Field(default=100, ge=1)
     max_body_bytes: int = Field(default=16 * 1024 * 1024, ge=1024)
     time_limit: float = Field(default=30.0, gt=0, description="Seconds per solve.")
+    kill_grace: float = Field(
+        default=0.5, gt=0, description="Seconds past the time limit before a worker is killed."
+    )
 
     @model_validator(mode="after")
     def _check_auth(self) -> Settings:

@@ -73,6 +73,12 @@ class ZenohFrontEnd:
             self._entities.append(s.declare_queryable(f"{mine}/{name}", handler, complete=True))
         for base in (PREFIX, mine):
             self._entities.append(
+                s.declare_queryable(f"{base}/limits", self._on_limits, complete=True)
+            )
+            self._entities.append(
+                s.declare_queryable(f"{base}/health", self._on_health, complete=True)
+            )
+            self._entities.append(
                 s.declare_queryable(f"{base}/skills", self._on_skills, complete=True)
             )
             self._entities.append(
@@ -124,6 +130,14 @@ class ZenohFrontEnd:
             future.add_done_callback(lambda f: self._reply(query, f.result(), name, started))
 
         return handler
+
+    def _on_limits(self, query: zenoh.Query) -> None:
+        body = self.rt.limits.model_dump_json().encode()
+        self._reply(query, Outcome(200, body), "limits", time.perf_counter())
+
+    def _on_health(self, query: zenoh.Query) -> None:
+        body = self.rt.health().model_dump_json(exclude_none=True).encode()
+        self._reply(query, Outcome(200, body), "health", time.perf_counter())
 
     # -- skills ---------------------------------------------------------------------------------
 

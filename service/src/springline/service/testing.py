@@ -1,0 +1,144 @@
+"""Helpers to run a real service in its own process (tests, benchmarks, examples).
+
+with ServiceProcess(store="sqlite:///tmp/s.db") as svc:
+    httpx.get(svc.url + "/healthz")
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class ServiceProcess:
+    """`python -m springline.service` on free loopback ports, ready when the block starts.
+
+    Keyword arguments are settings (`workers=2`, `token="t"`, `time_limit=1.0`, ...), passed as
+    SPRINGLINE_* environment variables.
+    """
+
+    def __init__(self, *, startup_timeout: float = 60.0, **settings: Any) -> None:
+        self.port = settings.pop("port", None) or free_port()
+        self.zenoh_port = settings.pop("zenoh_port", None) or free_port()
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        if "store" not in settings:
+            self._tmp = tempfile.TemporaryDirectory(prefix="springline-")
+            settings["store"] = f"sqlite:///{Path(self._tmp.name) / 'store.db'}"
+        settings.setdefault("zenoh_listen", f'["tcp/127.0.0.1:{self.zenoh_port}"]')
+        settings.setdefault("log_level", "warning")
+        self.settings = settings
+        self.startup_timeout = startup_timeout
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    @property
+    def url(self) -> str:
+        """The HTTP base URL."""
+        return f"http://127.0.0.1:{self.port}"
+
+    @property
+    def zenoh_endpoint(self) -> str:
+        """The zenoh endpoint the service listens on."""
+        return f"tcp/127.0.0.1:{self.zenoh_port}"
+
+    @property
+    def store(self) -> str:
+        """The store URL."""
+        return str(self.settings["store"])
+
+    def env(self) -> dict[str, str]:
+        """The environment of the service process."""
+        env = {k: v for k, v in os.environ.items() if not k.startswith("SPRINGLINE_")}
+        env.update({f"SPRINGLINE_{k.upper()}": str(v) for k, v in self.settings.items()})
+        env["SPRINGLINE_PORT"] = str(self.port)
+        env["SPRINGLINE_HOST"] = str(self.settings.get("host", "127.0.0.1"))
+        return env
+
+    def start(self) -> ServiceProcess:
+        """Start the process and wait for `/readyz`."""
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "springline.service"], env=self.env(), start_new_session=True
+        )
+        deadline = time.monotonic() + self.startup_timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"service exited with {self.proc.returncode} during startup")
+            try:
+                if httpx.get(self.url + "/readyz", timeout=1.0).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.05)
+        self.stop()
+        raise RuntimeError("service did not become ready")
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 15.0) -> int | None:
+        """Stop the process (SIGTERM, then SIGKILL); its exit status."""
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(timeout=timeout)
+        code = self.proc.returncode
+        self.proc = None
+        return code
+
+    def __enter__(self) -> ServiceProcess:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+
+
+def sample_problem(nodes: int = 100, dim: int = 3, *, obstacles: bool = True) -> dict[str, Any]:
+    """A feasible problem: one smooth demonstration of `nodes` samples, pinned ends, a via
+    point, and (when `obstacles`) a sphere and a box beside the path."""
+    pts = []
+    for i in range(nodes):
+        t = i / (nodes - 1)
+        row = [t, 0.2 * math.sin(math.pi * t), 0.1 * t] + [0.0] * max(0, dim - 3)
+        pts.append(row[:dim])
+    mid = nodes // 2
+    via = list(pts[mid])
+    if dim > 1:
+        via[1] += 0.05
+    problem: dict[str, Any] = {
+        "demonstrations": [{"points": pts}],
+        "nodes": nodes,
+        "constraints": [
+            {"id": "start", "node": 0, "center": pts[0]},
+            {"id": "via", "node": mid, "center": via, "radius": 0.01},
+            {"id": "goal", "node": -1, "center": pts[-1]},
+        ],
+    }
+    if obstacles and dim >= 2:
+        pad = [0.0] * (dim - 2)
+        problem["obstacles"] = [
+            {"id": "ball", "kind": "sphere", "center": [0.3, 0.25, *pad], "radius": 0.05},
+            {"id": "box", "kind": "box", "min": [0.6, -0.2, *[-1.0] * (dim - 2)],
+             "max": [0.7, 0.05, *[1.0] * (dim - 2)]},
+        ]  # fmt: skip
+        problem["obstacle_dims"] = [0, 1]
+    return problem

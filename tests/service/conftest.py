@@ -1,0 +1,72 @@
+"""Fixtures for the service tests: real service processes, SQLite and PostgreSQL stores."""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from springline.service.testing import ServiceProcess, sample_problem
+
+PG_ENV = "SPRINGLINE_TEST_PG_DSN"
+
+
+def _pg_dsn() -> str:
+    dsn = os.environ.get(PG_ENV)
+    if not dsn:
+        if os.environ.get("SPRINGLINE_TEST_PG_REQUIRED"):
+            pytest.fail(f"{PG_ENV} is required here but not set")
+        pytest.skip(f"PostgreSQL tests need {PG_ENV} (scripts/ci-services.sh sets it in CI)")
+    return dsn
+
+
+@pytest.fixture
+def pg_url() -> Iterator[str]:
+    """A fresh, empty PostgreSQL database (dropped afterwards), as a SQLAlchemy URL."""
+    import psycopg
+
+    dsn = _pg_dsn()
+    name = f"sl_{uuid.uuid4().hex[:12]}"
+    with psycopg.connect(dsn, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    base, _, _ = dsn.rpartition("/")
+    yield f"{base}/{name}"
+    with psycopg.connect(dsn, autocommit=True) as conn:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture
+def sqlite_url(tmp_path: Path) -> str:
+    """A SQLite file store in a temporary directory."""
+    return f"sqlite:///{tmp_path / 'store.db'}"
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def store_url(request: pytest.FixtureRequest) -> str:
+    """Each test runs on SQLite and on PostgreSQL."""
+    if request.param == "sqlite":
+        return request.getfixturevalue("sqlite_url")
+    return request.getfixturevalue("pg_url")
+
+
+@pytest.fixture(scope="session")
+def service() -> Iterator[ServiceProcess]:
+    """One service process (2 solver workers, SQLite) shared by the read-mostly tests."""
+    with ServiceProcess(workers=2, max_nodes=2000, max_body_bytes=2_000_000) as svc:
+        yield svc
+
+
+@pytest.fixture
+def problem() -> dict[str, Any]:
+    """A feasible 3-D problem of 100 nodes with two obstacles."""
+    return sample_problem(100)
+
+
+@pytest.fixture
+def small_problem() -> dict[str, Any]:
+    """A feasible 3-D problem of 20 nodes with two obstacles."""
+    return sample_problem(20)
