@@ -78,9 +78,7 @@ class ZenohFrontEnd:
             self._entities.append(
                 s.declare_queryable(f"{base}/health", self._on_health, complete=True)
             )
-            self._entities.append(
-                s.declare_queryable(f"{base}/skills", self._on_skills, complete=True)
-            )
+            # `skills/**` also matches `skills` itself (list and create).
             self._entities.append(
                 s.declare_queryable(f"{base}/skills/**", self._on_skills, complete=True)
             )
