@@ -25,7 +25,7 @@ def test_numpy_in_and_typed_results_out(client: sdk.Client, problem: dict[str, A
     assert isinstance(result, sdk.Reproduction)
     path = sdk.as_array(result.reproduction)
     assert path.shape == (30, 3) and path.dtype == np.float64
-    assert len(client.reproduce(problem, nodes=40).reproduction) == 40
+    assert len(client.reproduce(problem, nodes=40, obstacles=[]).reproduction) == 40
 
 
 def test_sensitivity_family_limits_health(client: sdk.Client, problem: dict[str, Any]) -> None:

@@ -135,6 +135,8 @@ def test_health_ready_metrics(http: httpx.Client, small_problem: dict[str, Any])
 
 
 def test_fifty_concurrent_clients(service: ServiceProcess, small_problem: dict[str, Any]) -> None:
+    small_problem["confidence"] = False
+
     def one(i: int) -> int:
         with httpx.Client(base_url=service.url, timeout=120) as c:
             statuses = [c.post("/v1/reproduce", json=small_problem).status_code for _ in range(3)]

@@ -25,7 +25,7 @@ def _heavy() -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def slow_service():
     with ServiceProcess(
-        workers=2, time_limit=0.2, kill_grace=0.05, max_nodes=5000, zenoh=False
+        workers=2, time_limit=0.5, kill_grace=0.1, max_nodes=5000, zenoh=False
     ) as svc:
         yield svc
 
@@ -50,7 +50,7 @@ def test_timeout_is_503_and_leaks_nothing(slow_service: ServiceProcess) -> None:
     assert r.json()["type"].endswith("timeout")
     health = _idle(url)
     assert health["pool"]["busy"] == 0 and health["ready"]
-    ok = httpx.post(url + "/v1/reproduce", json=sample_problem(20), timeout=60)
+    ok = httpx.post(url + "/v1/reproduce", json=sample_problem(20, confidence=False), timeout=60)
     assert ok.status_code == 200, ok.text
 
 

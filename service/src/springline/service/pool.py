@@ -28,6 +28,11 @@ from .app.problems import OVERLOADED, UNAVAILABLE, OperationError, Outcome, outc
 log = logging.getLogger("springline.service.pool")
 
 _READY = b"ready"
+_WARMUP = (
+    b'{"demonstrations": [{"points": [[0, 0], [0.5, 0.2], [1, 0], [1.5, 0.1]]}], "constraints": '
+    b'[{"node": 0, "center": [0, 0]}, {"node": 2, "center": [1, 0.1], "radius": 0.01}], '
+    b'"obstacles": [{"kind": "sphere", "center": [0.5, -0.3], "radius": 0.1}]}'
+)
 
 
 def _worker_main(conn: Connection, limits_json: str) -> None:
@@ -37,6 +42,7 @@ def _worker_main(conn: Connection, limits_json: str) -> None:
     from springline.service.app.operations import answer
 
     limits = Limits.model_validate_json(limits_json)
+    answer("reproduce", _WARMUP)  # load the solver's lazy imports before the first request
     conn.send_bytes(_READY)
     while True:
         try:

@@ -112,9 +112,12 @@ class ServiceProcess:
             self._tmp.cleanup()
 
 
-def sample_problem(nodes: int = 100, dim: int = 3, *, obstacles: bool = True) -> dict[str, Any]:
+def sample_problem(
+    nodes: int = 100, dim: int = 3, *, obstacles: bool = True, confidence: bool = True
+) -> dict[str, Any]:
     """A feasible problem: one smooth demonstration of `nodes` samples, pinned ends, a via
-    point, and (when `obstacles`) a sphere and a box beside the path."""
+    point, and (when `obstacles`) a sphere and a box beside the path; `confidence` as in the
+    Problem (false skips the u_upper re-solves)."""
     pts = []
     for i in range(nodes):
         t = i / (nodes - 1)
@@ -127,6 +130,7 @@ def sample_problem(nodes: int = 100, dim: int = 3, *, obstacles: bool = True) ->
     problem: dict[str, Any] = {
         "demonstrations": [{"points": pts}],
         "nodes": nodes,
+        "confidence": confidence,
         "constraints": [
             {"id": "start", "node": 0, "center": pts[0]},
             {"id": "via", "node": mid, "center": via, "radius": 0.01},
