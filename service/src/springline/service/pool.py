@@ -29,9 +29,9 @@ log = logging.getLogger("springline.service.pool")
 
 _READY = b"ready"
 _WARMUP = (
-    b'{"demonstrations": [{"points": [[0, 0], [0.5, 0.2], [1, 0], [1.5, 0.1]]}], "constraints": '
-    b'[{"node": 0, "center": [0, 0]}, {"node": 2, "center": [1, 0.1], "radius": 0.01}], '
-    b'"obstacles": [{"kind": "sphere", "center": [0.5, -0.3], "radius": 0.1}]}'
+    b'{"demonstrations": [{"points": [[0, 0], [0.5, 0.2], [1, 0.1], [1.5, 0.1], [2, 0]]}], '
+    b'"constraints": [{"node": 0, "center": [0, 0]}, {"node": 2, "center": [1, 0.2], '
+    b'"radius": 0.01}], "obstacles": [{"kind": "sphere", "center": [0.5, -0.3], "radius": 0.1}]}'
 )
 
 
@@ -89,7 +89,10 @@ class SolverPool:
         self._lock = threading.Lock()
         self._threads: list[threading.Thread] = []
         self._closed = threading.Event()
-        self._ctx = mp.get_context("spawn")
+        # A fork server imports the engine once; workers (and replacements for killed ones)
+        # fork from it, single-threaded, in milliseconds.
+        self._ctx = mp.get_context("forkserver")
+        self._ctx.set_forkserver_preload(["springline.service.app.operations"])
         self.restarts = 0
 
     # -- lifecycle ---------------------------------------------------------------------------

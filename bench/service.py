@@ -1,0 +1,306 @@
+"""Service benchmark: POST /v1/reproduce and the zenoh query for a 3-D, N = 100 problem with
+obstacle constraints, with 1, 8 and 32 concurrent clients, beside the engine's own time for the
+same problem in the same run; /healthz latency while the pool is saturated; memory over many
+requests.
+
+    uv run python bench/service.py                 # default problem (confidence on)
+    uv run python bench/service.py --no-confidence # the same without the u_upper re-solves
+    uv run python bench/service.py --requests 200 --memory 10000 --json out.json
+
+The clients run on the same machine as the service and share its cores; figures are what this
+machine does, ratios are against the in-process engine measured here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import httpx
+import zenoh
+
+from springline.schemas import Problem
+from springline.service import engine
+from springline.service.app import run_operation
+from springline.service.testing import ServiceProcess, sample_problem
+
+
+def pct(values: list[float], q: float) -> float:
+    """The q-th percentile (0..100) of `values`."""
+    ordered = sorted(values)
+    k = max(0, min(len(ordered) - 1, round(q / 100 * (len(ordered) - 1))))
+    return ordered[k]
+
+
+def in_process(payload: bytes, repeats: int) -> dict[str, float]:
+    """Engine alone (model in, model out) and the application layer (bytes in, bytes out)."""
+    problem = Problem.model_validate_json(payload)
+    engine.solve(problem)
+    solve_times, app_times = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        engine.solve(problem)
+        solve_times.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        run_operation("reproduce", payload)
+        app_times.append(time.perf_counter() - t)
+    return {
+        "engine_p50_ms": 1e3 * statistics.median(solve_times),
+        "app_p50_ms": 1e3 * statistics.median(app_times),
+    }
+
+
+def worker_seconds(url: str) -> tuple[float, float]:
+    """(sum, count) of the service's own solve time for successful reproduce calls."""
+    total = count = 0.0
+    for line in httpx.get(url + "/metrics").text.splitlines():
+        if 'operation="reproduce",status="200"' not in line:
+            continue
+        if line.startswith("springline_solve_seconds_sum"):
+            total = float(line.rsplit(" ", 1)[1])
+        elif line.startswith("springline_solve_seconds_count"):
+            count = float(line.rsplit(" ", 1)[1])
+    return total, count
+
+
+def load(
+    call: Callable[[], int], clients: int, requests: int, url: str | None = None
+) -> dict[str, float]:
+    """`requests` calls spread over `clients` threads: throughput, latency, errors; with `url`,
+    also the mean time the workers spent solving and the mean overhead around it."""
+    before = worker_seconds(url) if url else None
+    latencies: list[float] = []
+    errors = 0
+    lock = threading.Lock()
+    per_client = max(1, requests // clients)
+
+    def worker() -> None:
+        nonlocal errors
+        for _ in range(per_client):
+            t = time.perf_counter()
+            status = call()
+            dt = time.perf_counter() - t
+            with lock:
+                latencies.append(dt)
+                errors += status != 200
+
+    started = time.perf_counter()
+    with ThreadPoolExecutor(clients) as pool:
+        for f in [pool.submit(worker) for _ in range(clients)]:
+            f.result()
+    wall = time.perf_counter() - started
+    row = {
+        "clients": clients,
+        "requests": len(latencies),
+        "errors": errors,
+        "rps": len(latencies) / wall,
+        "p50_ms": 1e3 * pct(latencies, 50),
+        "p99_ms": 1e3 * pct(latencies, 99),
+    }
+    if url and before:
+        after = worker_seconds(url)
+        solved = max(1.0, after[1] - before[1])
+        row["worker_mean_ms"] = 1e3 * (after[0] - before[0]) / solved
+        row["overhead_mean_ms"] = 1e3 * statistics.fmean(latencies) - row["worker_mean_ms"]
+    return row
+
+
+def http_caller(url: str, payload: bytes) -> Callable[[], int]:
+    """One httpx client per thread, posting the same bytes."""
+    local = threading.local()
+
+    def call() -> int:
+        client = getattr(local, "client", None)
+        if client is None:
+            client = local.client = httpx.Client(base_url=url, timeout=120)
+        r = client.post(
+            "/v1/reproduce", content=payload, headers={"content-type": "application/json"}
+        )
+        return r.status_code
+
+    return call
+
+
+def zenoh_caller(session: zenoh.Session, payload: bytes) -> Callable[[], int]:
+    """Queries on springline/v1/reproduce over one shared session."""
+
+    def call() -> int:
+        for reply in session.get("springline/v1/reproduce", payload=payload, timeout=120):
+            return 200 if reply.ok is not None else 500
+        return 599
+
+    return call
+
+
+def rss_kib(pid: int) -> int:
+    """Resident memory of a process and its children, in KiB."""
+    total = 0
+    pids = [pid]
+    try:
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+        pids += [int(c) for c in children]
+        for c in list(pids[1:]):
+            grand = Path(f"/proc/{c}/task/{c}/children").read_text().split()
+            pids += [int(g) for g in grand]
+    except OSError:
+        pass
+    for p in pids:
+        try:
+            for line in Path(f"/proc/{p}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1])
+        except OSError:
+            pass
+    return total
+
+
+def healthz_under_load(url: str, payload: bytes, clients: int, seconds: float) -> dict[str, float]:
+    """/healthz latency while `clients` keep every solver worker busy."""
+    stop = threading.Event()
+    call = http_caller(url, payload)
+
+    def hammer() -> None:
+        while not stop.is_set():
+            call()
+
+    threads = [threading.Thread(target=hammer, daemon=True) for _ in range(clients)]
+    for t in threads:
+        t.start()
+    time.sleep(0.5)
+    latencies, busy = [], []
+    with httpx.Client(base_url=url, timeout=30) as c:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            t0 = time.perf_counter()
+            body = c.get("/healthz").json()
+            latencies.append(time.perf_counter() - t0)
+            busy.append(body["pool"]["busy"] == body["pool"]["workers"])
+            time.sleep(0.02)
+    stop.set()
+    for t in threads:
+        t.join(timeout=120)
+    return {
+        "samples": len(latencies),
+        "saturated_fraction": sum(busy) / len(busy),
+        "p50_ms": 1e3 * pct(latencies, 50),
+        "p99_ms": 1e3 * pct(latencies, 99),
+        "max_ms": 1e3 * max(latencies),
+    }
+
+
+def memory(url: str, pid: int, payload: bytes, requests: int) -> dict[str, float]:
+    """Resident memory after warm-up and after `requests` more requests (8 clients)."""
+    call = http_caller(url, payload)
+    load(call, 8, max(500, requests // 10))
+    before = rss_kib(pid)
+    load(call, 8, requests)
+    after = rss_kib(pid)
+    return {
+        "requests": requests,
+        "rss_before_mib": before / 1024,
+        "rss_after_mib": after / 1024,
+        "growth": (after - before) / before,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--nodes", type=int, default=100)
+    parser.add_argument("--confidence", action=argparse.BooleanOptionalAction, default=True)
+    parser.add_argument("--requests", type=int, default=0, help="Per level (default: by speed).")
+    parser.add_argument("--clients", type=int, nargs="+", default=[1, 8, 32])
+    parser.add_argument("--memory", type=int, default=2000, help="Requests for the memory check.")
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+
+    problem = sample_problem(args.nodes, confidence=args.confidence)
+    payload = json.dumps(problem).encode()
+    base = in_process(payload, 20)
+    engine_ms = base["engine_p50_ms"]
+    app_ms = base["app_p50_ms"]
+    # Enough requests for stable percentiles, bounded to about 20 s per level.
+    per_level = args.requests or max(64, min(2000, int(20_000 / max(engine_ms, 0.5))))
+    cores = len(os.sched_getaffinity(0))
+    report: dict[str, Any] = {
+        "problem": {"nodes": args.nodes, "dim": 3, "obstacles": 2, "confidence": args.confidence},
+        "cores": cores,
+        "in_process": base,
+    }
+    print(f"3-D N={args.nodes} with obstacles, confidence={args.confidence}, {cores} cores")
+    print(f"in-process: engine p50 {engine_ms:.2f} ms, application layer p50 {app_ms:.2f} ms")
+
+    with ServiceProcess(workers=cores, zenoh=True, max_queue=10_000) as svc:
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", '"peer"')
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+        cfg.insert_json5("listen/endpoints", "[]")
+        cfg.insert_json5("connect/endpoints", json.dumps([svc.zenoh_endpoint]))
+        with zenoh.open(cfg) as session:
+            time.sleep(0.5)
+            callers = {
+                "http": http_caller(svc.url, payload),
+                "zenoh": zenoh_caller(session, payload),
+            }
+            for name, call in callers.items():
+                load(call, 4, 40)  # warm-up
+                rows = []
+                for clients in args.clients:
+                    row = load(call, clients, max(per_level, clients * 2), svc.url)
+                    row["ratio_p50_vs_engine"] = row["p50_ms"] / engine_ms
+                    rows.append(row)
+                report[name] = rows
+            report["healthz_saturated"] = healthz_under_load(svc.url, payload, 32, 5.0)
+            small = json.dumps(sample_problem(20, confidence=False)).encode()
+            assert svc.proc is not None
+            report["memory"] = memory(svc.url, svc.proc.pid, small, args.memory)
+
+    after = in_process(payload, 20)
+    report["in_process_after"] = after
+    engine_ms = min(engine_ms, after["engine_p50_ms"])
+    print(f"in-process again after the service runs: engine p50 {after['engine_p50_ms']:.2f} ms")
+    for name in ("http", "zenoh"):
+        print(
+            f"\n{name}: POST /v1/reproduce"
+            if name == "http"
+            else "\nzenoh: springline/v1/reproduce"
+        )
+        print(
+            f"{'clients':>8} {'req/s':>9} {'p50 ms':>9} {'p99 ms':>9} {'p50/eng':>8} "
+            f"{'solve ms':>9} {'overhead':>9} {'errors':>7}"
+        )
+        for r in report[name]:
+            r["ratio_p50_vs_engine"] = r["p50_ms"] / engine_ms
+            print(
+                f"{r['clients']:>8} {r['rps']:>9.1f} {r['p50_ms']:>9.2f} {r['p99_ms']:>9.2f} "
+                f"{r['ratio_p50_vs_engine']:>8.2f} {r.get('worker_mean_ms', 0):>9.2f} "
+                f"{r.get('overhead_mean_ms', 0):>9.2f} {r['errors']:>7}"
+            )
+    print(
+        "\np50/eng: client p50 over the in-process engine p50 (best of the two measurements);"
+        "\nsolve ms: mean time the service's workers spent per request (from its /metrics);"
+        "\noverhead: mean client latency minus that (transport, queueing, validation, pipes)."
+    )
+    h = report["healthz_saturated"]
+    print(
+        f"\n/healthz with 32 clients saturating the pool ({h['saturated_fraction']:.0%} of samples "
+        f"saturated): p50 {h['p50_ms']:.2f} ms, p99 {h['p99_ms']:.2f} ms, max {h['max_ms']:.2f} ms"
+    )
+    m = report["memory"]
+    print(
+        f"memory over {m['requests']} requests after warm-up: {m['rss_before_mib']:.1f} MiB -> "
+        f"{m['rss_after_mib']:.1f} MiB ({m['growth']:+.1%})"
+    )
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
