@@ -53,7 +53,8 @@ def test_serve_runs_and_stops(tmp_path: Path) -> None:
         assert httpx.get(f"http://127.0.0.1:{port}/v1/limits").json()["max_nodes"] == 10_000
     finally:
         proc.terminate()
-        assert proc.wait(timeout=30) == 0
+        # uvicorn shuts down gracefully, then re-raises SIGTERM: -15 (or 0) is a clean exit.
+        assert proc.wait(timeout=30) in (0, -15)
 
 
 def test_documented_zenoh_security_config_loads() -> None:

@@ -163,3 +163,35 @@ def test_client_mode_through_a_router(small_problem: dict[str, Any]) -> None:
             ok, result, _ = query(client, "springline/v1/reproduce", small_problem)
             assert ok and len(result["reproduction"]) == 20
         del router
+
+
+def test_two_instances_answer_each_query_once(small_problem: dict[str, Any]) -> None:
+    """Shared keys are complete queryables: one instance runs each query, none runs it twice."""
+    from springline.service.testing import free_port
+
+    port = free_port()
+    connect = json.dumps([f"tcp/127.0.0.1:{port}"])
+    small_problem["confidence"] = False
+    body = small_problem
+    with (
+        ServiceProcess(workers=1, zenoh_port=port) as a,
+        ServiceProcess(workers=1, zenoh_connect=connect) as b,
+    ):
+        cfg = _config(a.zenoh_endpoint)
+        cfg.insert_json5("connect/endpoints", json.dumps([a.zenoh_endpoint, b.zenoh_endpoint]))
+        with zenoh.open(cfg) as s:
+            deadline = time.monotonic() + 20
+            while len(list(s.liveliness().get("springline/v1/alive/**", timeout=1))) < 2:
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
+            for _ in range(10):
+                ok, _, _ = query(s, "springline/v1/reproduce", body)
+                assert ok
+
+        def solves(url: str) -> float:
+            for line in httpx.get(url + "/metrics").text.splitlines():
+                if line.startswith('springline_solve_seconds_count{operation="reproduce"'):
+                    return float(line.rsplit(" ", 1)[1])
+            return 0.0
+
+        assert solves(a.url) + solves(b.url) == 10

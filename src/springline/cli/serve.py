@@ -87,8 +87,8 @@ def serve(
         "instance": instance,
         "zenoh": zenoh,
         "zenoh_mode": mode,
-        "zenoh_connect": connect or None,
-        "zenoh_listen": listen or None,
+        "zenoh_connect": [e for e in connect if e] if connect else None,
+        "zenoh_listen": [e for e in listen if e] if listen else None,
         "zenoh_config": zenoh_config,
         "log_level": log_level,
     }

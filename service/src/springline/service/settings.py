@@ -61,7 +61,9 @@ class Settings(BaseSettings):
     zenoh: bool = Field(default=True, description="Run the zenoh front end.")
     zenoh_mode: Literal["peer", "client"] = "peer"
     zenoh_connect: list[str] = Field(default_factory=list)
-    zenoh_listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7448"])
+    zenoh_listen: list[str] | None = Field(
+        default=None, description="Default: tcp/127.0.0.1:7448 in peer mode, none in client mode."
+    )
     zenoh_config: Path | None = Field(default=None, description="A zenoh JSON5 config file.")
 
     # limits
@@ -89,6 +91,13 @@ class Settings(BaseSettings):
                 "or --auth disabled to serve without authentication"
             )
         return self
+
+    @property
+    def listen_endpoints(self) -> list[str]:
+        """The zenoh endpoints to listen on."""
+        if self.zenoh_listen is not None:
+            return [e for e in self.zenoh_listen if e]
+        return ["tcp/127.0.0.1:7448"] if self.zenoh_mode == "peer" else []
 
     @property
     def auth_token(self) -> str | None:

@@ -37,18 +37,21 @@ PROBLEM = zenoh.Encoding("application/problem+json")
 
 
 def session_config(settings: Settings) -> zenoh.Config:
-    """The session config: a JSON5 file if given, else hermetic defaults (no multicast scouting)."""
-    if settings.zenoh_config is not None:
+    """The session config: hermetic defaults (no multicast or gossip scouting, explicit
+    endpoints), or a JSON5 file whose mode and endpoints only explicit settings override."""
+    from_file = settings.zenoh_config is not None
+    if from_file:
         cfg = zenoh.Config.from_file(str(settings.zenoh_config))
     else:
         cfg = zenoh.Config()
         cfg.insert_json5("scouting/multicast/enabled", "false")
         cfg.insert_json5("scouting/gossip/enabled", "false")
-    cfg.insert_json5("mode", json.dumps(settings.zenoh_mode))
+    if not from_file or "zenoh_mode" in settings.model_fields_set:
+        cfg.insert_json5("mode", json.dumps(settings.zenoh_mode))
     if settings.zenoh_connect:
         cfg.insert_json5("connect/endpoints", json.dumps(settings.zenoh_connect))
-    if settings.zenoh_mode == "peer" or settings.zenoh_listen:
-        cfg.insert_json5("listen/endpoints", json.dumps(settings.zenoh_listen))
+    if not from_file or settings.zenoh_listen is not None:
+        cfg.insert_json5("listen/endpoints", json.dumps(settings.listen_endpoints))
     return cfg
 
 
