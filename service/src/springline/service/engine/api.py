@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import time
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from springline.schemas import (
     ConstraintResult,
@@ -23,6 +27,26 @@ from . import geometry
 from .assembly import demos_of, elastic, energies, nearest_association, time_association
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
+
+F = TypeVar("F", bound=Callable)
+
+
+def single_threaded(fn: F) -> F:
+    """Run with one BLAS thread: the engine's systems are small and banded, and a threaded
+    BLAS competing for two cores with the solver (or a worker pool) is many times slower."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with _blas().limit(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """The process's thread pools, inspected once (inspection costs a fraction of a ms)."""
+    return ThreadpoolController()
 
 
 def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:
@@ -157,12 +181,14 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     )
 
 
+@single_threaded
 def solve(problem: Problem, *, time_limit: float | None = None) -> Reproduction:
     """Solve one problem: reproduction, every dual, confidence, clearance."""
     rep = compile_problem(problem, _deadline(time_limit))
     return reproduction(rep, rep.reproduce(), with_confidence=problem.confidence)
 
 
+@single_threaded
 def sensitivity(
     request: SensitivityRequest, *, time_limit: float | None = None
 ) -> SensitivityResult:
@@ -184,20 +210,16 @@ def sensitivity(
         u_max = uu + 0.25 * span if span > 0 else u_min + max(2 * con.radius, 1e-2 * c.scale)
     else:
         u_max = float(request.u_max)
-    base = state0.b[c.point_specs].copy()
     samples = []
     t0 = time.perf_counter()
-    for u in np.linspace(u_min, u_max, request.samples):
-        bp = base.copy()
-        bp[k] = con.radius + u
-        st = rep.reproduce(bp)
-        x = st.sol.x
+    us = np.linspace(u_min, u_max, request.samples)
+    for u, (x, dual) in zip(us, rep.sweep(k, state0, us), strict=True):
         obj = float(sum(energies(problem, c.demos, c.el.node_of, x).values()))
         samples.append(
             SensitivitySample(
                 u=float(u),
                 objective=obj,
-                dual=st.sol.duals[s][0],
+                dual=dual,
                 lower_bound=objective0 - dual0 * (float(u) - con.perturbation),
                 confidence=confidence(uu, float(u), con.radius) if dual0 > 0 else 0.0,
                 reproduction=x.tolist() if request.reproductions else None,
@@ -215,6 +237,7 @@ def sensitivity(
     )
 
 
+@single_threaded
 def family(request: FamilyRequest, *, time_limit: float | None = None) -> FamilyResult:
     """Reproductions at several obstacle confidence levels (set up once, warm-started)."""
     problem = request.problem

@@ -9,12 +9,22 @@ added) until the answer satisfies every KKT condition.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
+import qdldl
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+
+
+@dataclass(frozen=True)
+class ActiveSet:
+    """The active set of a polished answer: rows at their upper/lower bound, kept columns."""
+
+    upper: np.ndarray
+    lower: np.ndarray
+    keep_var: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -33,21 +43,21 @@ class L1Block:
 
 
 def polish(
-    P: sp.csr_matrix,
+    kkt: KKT,
     q: np.ndarray,
-    A: sp.csr_matrix,
     l: np.ndarray,
     u: np.ndarray,
     v: np.ndarray,
     y: np.ndarray,
     blocks: list[L1Block],
     *,
-    max_rounds: int = 10,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """Polished (v, y) from an approximate (v, y), or None when no consistent set is found."""
+    max_rounds: int = 60,
+) -> tuple[np.ndarray, np.ndarray, ActiveSet] | None:
+    """Polished (v, y) and its active set from an approximate (v, y), or None."""
+    A = kkt.A
     m, n = A.shape
     scale = 1.0 + _finite_max(l, u)
-    feas_tol = 1e-10 * scale
+    feas_tol = 1e-12 * scale  # below the acceptance test (qp.KKT_TOL)
     Av = A @ v
     eq = (u - l) <= 1e-14 * (1.0 + np.abs(u))
     upper = eq | ((u < 1e29) & (u - Av < y))
@@ -59,7 +69,15 @@ def polish(
         centred = bool(np.all(np.abs(gap) <= 1e-9 * (1.0 + np.abs(blk.e))))
         upper[blk.sum_row] = not centred and slack < max(y[blk.sum_row], 0.0) + feas_tol
         _t_rows_from_gap(blk, v, upper, lower)
+    seen: set[bytes] = set()
+    careful = False  # after a cycle: change one row per round (the worst offender)
     for _ in range(max_rounds):
+        key = np.packbits(upper).tobytes() + np.packbits(lower).tobytes()
+        if key in seen:
+            if careful:
+                return None  # the guesses cycle even one at a time: leave it to the solvers
+            careful = True
+        seen.add(key)
         keep_var = np.ones(n, dtype=bool)
         use = upper | lower
         for blk in blocks:
@@ -69,9 +87,7 @@ def polish(
         act = np.flatnonzero(use)
         cols = np.flatnonzero(keep_var)
         rhs_b = np.where(upper[act], u[act], l[act])
-        Aa = A[act][:, cols]
-        K = sp.bmat([[P[cols][:, cols], Aa.T], [Aa, None]], format="csc")
-        sol = _solve(K, np.concatenate([-q[cols], rhs_b]))
+        sol = kkt.solve(act, cols, np.concatenate([-q[cols], rhs_b]))
         if sol is None:
             return None
         v_new = np.zeros(n)
@@ -87,7 +103,9 @@ def polish(
         ytol = 1e-12 * (1.0 + float(np.abs(y_new).max(initial=0)))
         wrong = use & ~eq & ((upper & (y_new < -ytol)) | (lower & (y_new > ytol)))
         if not over.any() and not under.any() and not wrong.any():
-            return v_new, y_new
+            return v_new, y_new, ActiveSet(upper & use, lower & use, keep_var)
+        if careful:
+            over, under, wrong = _worst(over, under, wrong, Av_new - u, l - Av_new, y_new)
         upper = (upper & ~wrong) | over
         lower = (lower & ~wrong) | under
         for blk in blocks:
@@ -95,6 +113,136 @@ def polish(
                 _t_rows_from_gap(blk, v_new, upper, lower)
         v = v_new
     return None
+
+
+def _worst(
+    over: np.ndarray, under: np.ndarray, wrong: np.ndarray, above: np.ndarray,
+    below: np.ndarray, y: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Keep only the single worst change: the wrong-signed multiplier largest in size, or
+    else the most violated bound."""
+    keep = [np.zeros_like(over), np.zeros_like(under), np.zeros_like(wrong)]
+    if wrong.any():
+        i = int(np.argmax(np.where(wrong, np.abs(y), -1.0)))
+        keep[2][i] = True
+    else:
+        viol = np.where(over, above, -np.inf)
+        viol2 = np.where(under, below, -np.inf)
+        if viol.max(initial=-np.inf) >= viol2.max(initial=-np.inf):
+            keep[0][int(np.argmax(viol))] = True
+        else:
+            keep[1][int(np.argmax(viol2))] = True
+    return keep[0], keep[1], keep[2]
+
+
+class KKT:
+    """The full KKT matrix [[P, A^T], [A, 0]] of one QP, built once. Reduced systems (an
+    active set) are cut out of it by index and their factorizations cached, so a sweep
+    whose active set does not change costs one back-substitution per sample."""
+
+    DENSE_MAX = 250
+    CACHE = 8
+
+    def __init__(self, P: sp.spmatrix, A: sp.spmatrix) -> None:
+        self.P = P.tocsr()
+        self.A = A.tocsr()
+        self.m, self.n = A.shape
+        n = self.n
+        if self.m + n <= self.DENSE_MAX:
+            dense = np.zeros((n + self.m, n + self.m))
+            dense[:n, :n] = self.P.toarray()
+            a = self.A.toarray()
+            dense[n:, :n] = a
+            dense[:n, n:] = a.T
+            self._dense: np.ndarray | None = dense
+            self._full = None
+        else:
+            self._dense = None
+            self._full = sp.bmat([[self.P, self.A.T], [self.A, None]], format="csr")
+        self._factors: dict[bytes, _Factor | None] = {}
+
+    def solve(self, rows: np.ndarray, cols: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
+        """Solve [[P, A_rows^T], [A_rows, 0]] x = rhs over the kept columns (None: singular)."""
+        key = rows.tobytes() + b"|" + cols.tobytes()
+        if key not in self._factors:
+            if len(self._factors) >= self.CACHE:
+                self._factors.pop(next(iter(self._factors)))
+            self._factors[key] = self._factor(rows, cols)
+        f = self._factors[key]
+        return None if f is None else f.solve(rhs)
+
+    def _factor(self, rows: np.ndarray, cols: np.ndarray) -> _Factor | None:
+        idx = np.concatenate([cols, self.n + rows])
+        try:
+            if self._dense is not None:
+                return _DenseFactor(self._dense[np.ix_(idx, idx)])
+            return _LDLFactor(self._full[idx][:, idx].tocsc(), len(cols))
+        except (RuntimeError, ValueError, np.linalg.LinAlgError, sla.LinAlgWarning):
+            return None
+
+
+class _Factor:
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class _DenseFactor(_Factor):
+    """Dense LU with iterative refinement; refuses a singular matrix."""
+
+    def __init__(self, K: np.ndarray) -> None:
+        self.K = K
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", sla.LinAlgWarning)
+            self.lu = sla.lu_factor(K, check_finite=False)
+        d = np.abs(np.diag(self.lu[0]))
+        if d.size and d.min() <= 1e-13 * d.max():
+            raise np.linalg.LinAlgError("singular KKT system")
+        self.norm = float(np.abs(K).sum(axis=1).max(initial=0.0))
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        x = sla.lu_solve(self.lu, rhs, check_finite=False)
+        last = np.inf
+        for _ in range(6):
+            r = rhs - self.K @ x
+            res = float(np.abs(r).max(initial=0))
+            if res <= 1e-15 * (float(np.abs(rhs).max(initial=0)) + self.norm * float(
+                np.abs(x).max(initial=0)
+            )) or res > 0.5 * last:
+                break
+            last = res
+            x = x + sla.lu_solve(self.lu, r, check_finite=False)
+        return x if np.all(np.isfinite(x)) else None
+
+
+class _LDLFactor(_Factor):
+    """LDL' (QDLDL) of the quasi-definite [[P + dI, A'], [A, -dI]], which always factors,
+    with iterative refinement against the exact K: no convergence means K is singular."""
+
+    def __init__(self, K: sp.csc_matrix, n_primal: int) -> None:
+        self.K = K
+        m = K.shape[0]
+        delta = 1e-10 * max(float(np.abs(K.diagonal()).max(initial=1.0)), 1.0)
+        reg = np.concatenate([np.full(n_primal, delta), np.full(m - n_primal, -delta)])
+        self.ldl = qdldl.Solver((K + sp.diags(reg)).tocsc())
+        self.norm = float(abs(K).sum(axis=1).max())
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        x = self.ldl.solve(rhs)
+        last = np.inf
+        for _ in range(12):
+            r = rhs - self.K @ x
+            res = float(np.abs(r).max(initial=0))
+            scale = float(np.abs(rhs).max(initial=0)) + self.norm * float(np.abs(x).max(initial=0))
+            if res <= 1e-15 * scale:
+                break
+            if res > 0.5 * last:  # stalled: keep the better iterate and judge it below
+                break
+            last = res
+            x = x + self.ldl.solve(r)
+        r = rhs - self.K @ x
+        scale = float(np.abs(rhs).max(initial=0)) + self.norm * float(np.abs(x).max(initial=0))
+        ok = float(np.abs(r).max(initial=0)) <= 1e-11 * max(scale, 1e-300)
+        return x if ok and np.all(np.isfinite(x)) else None
 
 
 def _t_rows_from_gap(blk: L1Block, v: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> None:
@@ -105,26 +253,6 @@ def _t_rows_from_gap(blk: L1Block, v: np.ndarray, upper: np.ndarray, lower: np.n
     lower[blk.minus_rows] = False
     lower[blk.plus_rows] = gap <= tol  # z + t >= e is tight when z <= e
     upper[blk.plus_rows] = False
-
-
-def _solve(K: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray | None:
-    """Solve the KKT system exactly (dense LU when small, sparse LU otherwise), refined once."""
-    try:
-        if K.shape[0] <= 150:
-            Kd = K.toarray()
-            lu, piv = sla.lu_factor(Kd, check_finite=False)
-            d = np.abs(np.diag(lu))
-            if d.min() <= 1e-13 * d.max():
-                return None
-            x = sla.lu_solve((lu, piv), rhs, check_finite=False)
-            x = x + sla.lu_solve((lu, piv), rhs - Kd @ x, check_finite=False)
-        else:
-            f = spla.splu(K)
-            x = f.solve(rhs)
-            x = x + f.solve(rhs - K @ x)
-        return x if np.all(np.isfinite(x)) else None
-    except (RuntimeError, ValueError, np.linalg.LinAlgError):
-        return None
 
 
 def _finite_max(l: np.ndarray, u: np.ndarray) -> float:

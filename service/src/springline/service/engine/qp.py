@@ -15,7 +15,7 @@ import osqp
 import scipy.sparse as sp
 
 from .errors import SolverFailedError, SolverTimeoutError
-from .polish import L1Block, polish
+from .polish import KKT, L1Block, polish
 
 INF = 1e30  # OSQP's infinity
 KKT_TOL = 1e-11  # an exact (polished) answer; ADMM iterates alone never pass
@@ -72,6 +72,7 @@ class QP:
         self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, blocks: list[L1Block] = ()
     ) -> None:
         self.blocks = list(blocks)
+        self._kkt: KKT | None = None
         self.P = sp.triu(P, format="csc")
         self.P_full = P.tocsr()
         self.q = q
@@ -81,6 +82,13 @@ class QP:
         self._setup_ms = 0.0
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def kkt(self) -> KKT:
+        """The full KKT matrix, built on first use (polishing, homotopy)."""
+        if self._kkt is None:
+            self._kkt = KKT(self.P_full, self.A_csr)
+        return self._kkt
 
     @property
     def n(self) -> int:
@@ -99,11 +107,11 @@ class QP:
                 u,
                 verbose=False,
                 polishing=True,
-                eps_abs=1e-9,
-                eps_rel=1e-9,
+                eps_abs=1e-7,
+                eps_rel=1e-7,
                 eps_prim_inf=1e-7,
                 eps_dual_inf=1e-7,
-                max_iter=20000,
+                max_iter=10000,
                 polish_refine_iter=10,
                 delta=1e-8,
                 check_termination=10,
@@ -114,26 +122,47 @@ class QP:
             self._solver.update(l=l, u=u)
         return self._solver
 
-    def solve(self, l: np.ndarray, u: np.ndarray, deadline: float | None = None) -> QPResult:
-        """Solve for bounds l, u; warm-started from the previous answer."""
+    def solve(
+        self,
+        l: np.ndarray,
+        u: np.ndarray,
+        deadline: float | None = None,
+        guess: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> QPResult:
+        """Solve for bounds l, u.
+
+        First an exact active-set solve from the previous answer of this QP (or `guess`);
+        when that does not certify, OSQP (warm-started) and the exact polish; finally
+        Clarabel and the polish.
+        """
         if deadline is not None and time.perf_counter() > deadline:
             raise SolverTimeoutError("solver time limit reached")
         l = np.maximum(l, -INF)
         u = np.minimum(u, INF)
+        start = self._warm if self._warm is not None else guess
+        setup_ms = solve_ms = 0.0
+        if start is not None:
+            t0 = time.perf_counter()
+            v, y, kkt = self._polish(l, u, *start)
+            solve_ms = (time.perf_counter() - t0) * 1e3
+            if kkt <= KKT_TOL:
+                self._warm = (v, y)
+                return QPResult(v, y, "optimal", "active-set", 0, 0.0, solve_ms, kkt)
         solver = self._osqp(l, u)
         setup_ms, self._setup_ms = self._setup_ms, 0.0
         if deadline is not None:
             solver.update_settings(time_limit=max(deadline - time.perf_counter(), 1e-3))
-        if self._warm is not None:
-            solver.warm_start(x=self._warm[0], y=self._warm[1])
+        if start is not None:
+            solver.warm_start(x=start[0], y=start[1])
         t0 = time.perf_counter()
         res = solver.solve(raise_error=False)
-        solve_ms = (time.perf_counter() - t0) * 1e3
+        solve_ms += (time.perf_counter() - t0) * 1e3
         status = res.info.status
-        if status == "primal infeasible" or status == "primal infeasible inaccurate":
+        if status in ("primal infeasible", "primal infeasible inaccurate"):
             cert = np.asarray(res.prim_inf_cert, dtype=float).copy()
+            nan = np.full(self.n, np.nan)
             return QPResult(
-                np.full(self.n, np.nan),
+                nan,
                 np.zeros(len(l)),
                 "infeasible",
                 "osqp",
@@ -147,12 +176,9 @@ class QP:
             raise SolverTimeoutError("solver time limit reached")
         v = np.asarray(res.x, dtype=float).copy()
         y = np.asarray(res.y, dtype=float).copy()
-        kkt = (
-            kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
-            if np.all(np.isfinite(v)) and np.all(np.isfinite(y))
-            else np.inf
-        )
-        if kkt > KKT_TOL and np.all(np.isfinite(v)) and np.all(np.isfinite(y)):
+        finite = bool(np.all(np.isfinite(v)) and np.all(np.isfinite(y)))
+        kkt = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y) if finite else np.inf
+        if kkt > KKT_TOL and finite:
             t1 = time.perf_counter()
             v, y, kkt = self._polish(l, u, v, y)
             solve_ms += (time.perf_counter() - t1) * 1e3
@@ -171,12 +197,14 @@ class QP:
         self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """Exact active-set polish of (v, y); returns the better of the two answers."""
-        out = polish(self.P_full, self.q, self.A_csr, l, u, v, y, self.blocks)
+        out = polish(self.kkt, self.q, l, u, v, y, self.blocks)
         before = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
         if out is None:
             return v, y, before
-        after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, *out)
-        return (*out, after) if after < before else (v, y, before)
+        after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, out[0], out[1])
+        if after < before:
+            return out[0], out[1], after
+        return v, y, before
 
     def _clarabel(self, l: np.ndarray, u: np.ndarray, deadline: float | None) -> QPResult:
         """Interior-point fallback: Clarabel at tight tolerances, then the KKT check."""
