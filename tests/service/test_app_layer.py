@@ -109,3 +109,16 @@ def test_infeasible_problem() -> None:
     doc = json.loads(outcome.body)
     assert outcome.status == 422
     assert doc["type"].endswith("infeasible")
+
+
+def test_engine_locations_inside_a_request_are_prefixed(monkeypatch: pytest.MonkeyPatch) -> None:
+    from springline.service import engine
+
+    def refuse(request, **_):
+        raise InvalidProblemError([(("constraints", 1, "node"), "cannot be used")])
+
+    monkeypatch.setattr(engine, "sensitivity", refuse)
+    request = {"problem": sample_problem(20), "constraint": "via", "samples": 3}
+    doc = json.loads(answer("sensitivity", request).body)
+    assert doc["status"] == 422
+    assert doc["errors"][0]["loc"] == ["problem", "constraints", 1, "node"]

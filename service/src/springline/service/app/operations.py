@@ -95,7 +95,15 @@ def run_operation(
     if name not in OPERATIONS:
         raise KeyError(f"unknown operation {name!r} (one of {', '.join(OPERATIONS)})")
     request = parse_request(name, payload, limits)
-    result = OPERATIONS[name].run(request, time_limit=time_limit)
+    try:
+        result = OPERATIONS[name].run(request, time_limit=time_limit)
+    except engine.InvalidProblemError as exc:
+        if name == "reproduce":
+            raise
+        # The engine locates errors in the Problem; the request holds it under `problem`.
+        raise engine.InvalidProblemError(
+            [(("problem", *loc), msg) for loc, msg in exc.errors]
+        ) from None
     return serialize(result)
 
 
