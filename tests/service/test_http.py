@@ -170,3 +170,37 @@ def test_openapi_has_every_route_with_examples(http: httpx.Client) -> None:
             if body:
                 assert "example" in body["content"]["application/json"], (method, path)
     assert "Problem" in doc["components"]["schemas"]
+
+
+def test_examples_match_the_models() -> None:
+    from springline.schemas import FamilyRequest, Problem, SensitivityRequest
+    from springline.schemas.service import (
+        Health,
+        Limits,
+        ReproductionPage,
+        Skill,
+        SkillCreate,
+        SkillPage,
+        StoredReproduction,
+    )
+
+    pairs = [
+        (Problem, examples.PROBLEM),
+        (SensitivityRequest, examples.SENSITIVITY),
+        (FamilyRequest, examples.FAMILY),
+        (SkillCreate, examples.SKILL),
+        (Reproduction, examples.REPRODUCTION),
+        (SensitivityResult, examples.SENSITIVITY_RESULT),
+        (FamilyResult, examples.FAMILY_RESULT),
+        (Limits, examples.LIMITS),
+        (Health, examples.HEALTH),
+        (Skill, examples.SKILL_RESULT),
+        (SkillPage, examples.SKILL_PAGE),
+        (StoredReproduction, examples.STORED),
+        (ReproductionPage, examples.REPRODUCTION_PAGE),
+        (ProblemDocument, examples.INVALID),
+        (ProblemDocument, examples.INFEASIBLE),
+        (ProblemDocument, examples.TIMEOUT),
+    ]
+    for model, example in pairs:
+        model.model_validate(example)

@@ -54,6 +54,11 @@ def body_spec(schema: str, example: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def ok(example: dict[str, Any], status: int = 200) -> dict[int | str, dict[str, Any]]:
+    """The OpenAPI entry of a success with its example."""
+    return {status: {"content": {JSON: {"example": example}}}}
+
+
 def runtime(request: Request) -> Runtime:
     """The service runtime of the app serving `request`."""
     return request.app.state.runtime
@@ -75,7 +80,7 @@ _ERRORS = problem_responses(401, 413, 422, 503)
     description="Reproduce the demonstrations under the constraints: the reproduction, every "
     "dual, the confidence and the clearance.",
     response_model=Reproduction,
-    responses={200: {"content": {JSON: {"example": examples.REPRODUCTION}}}, **_ERRORS},
+    responses={**ok(examples.REPRODUCTION), **_ERRORS},
     openapi_extra=body_spec("Problem", examples.PROBLEM),
 )
 async def reproduce(request: Request) -> Response:
@@ -87,7 +92,7 @@ async def reproduce(request: Request) -> Response:
     "/sensitivity",
     summary="Perturbation analysis of one constraint",
     response_model=SensitivityResult,
-    responses=_ERRORS,
+    responses={**ok(examples.SENSITIVITY_RESULT), **_ERRORS},
     openapi_extra=body_spec("SensitivityRequest", examples.SENSITIVITY),
 )
 async def sensitivity(request: Request) -> Response:
@@ -99,7 +104,7 @@ async def sensitivity(request: Request) -> Response:
     "/family",
     summary="Reproductions at several obstacle confidence levels",
     response_model=FamilyResult,
-    responses=_ERRORS,
+    responses={**ok(examples.FAMILY_RESULT), **_ERRORS},
     openapi_extra=body_spec("FamilyRequest", examples.FAMILY),
 )
 async def family(request: Request) -> Response:
@@ -107,13 +112,23 @@ async def family(request: Request) -> Response:
     return await _operate(request, "family")
 
 
-@v1.get("/limits", summary="The limits this service enforces", response_model=Limits)
+@v1.get(
+    "/limits",
+    summary="The limits this service enforces",
+    response_model=Limits,
+    responses={**ok(examples.LIMITS), **problem_responses(401)},
+)
 async def limits(request: Request) -> Response:
     """GET /v1/limits."""
     return Response(runtime(request).limits.model_dump_json(), media_type=JSON)
 
 
-@health.get("/healthz", summary="Liveness (never waits for the solver)", response_model=Health)
+@health.get(
+    "/healthz",
+    summary="Liveness (never waits for the solver)",
+    response_model=Health,
+    responses=ok(examples.HEALTH),
+)
 async def healthz(request: Request) -> Response:
     """The process answers; the pool's state is reported, never waited for."""
     return Response(runtime(request).health().model_dump_json(exclude_none=True), media_type=JSON)
@@ -123,7 +138,7 @@ async def healthz(request: Request) -> Response:
     "/readyz",
     summary="Readiness: every solver worker up and the store reachable",
     response_model=Health,
-    responses={503: {"model": Health, "description": "Not ready yet."}},
+    responses={**ok(examples.HEALTH), 503: {"model": Health, "description": "Not ready yet."}},
 )
 async def readyz(request: Request) -> Response:
     """200 when ready to serve solves, 503 otherwise."""
@@ -140,7 +155,16 @@ async def readyz(request: Request) -> Response:
     "/metrics",
     summary="Prometheus metrics",
     response_class=Response,
-    responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}}}},
+    responses={
+        200: {
+            "content": {
+                "text/plain": {
+                    "schema": {"type": "string"},
+                    "example": "springline_queue_depth 0.0\nspringline_workers 2.0\n",
+                }
+            }
+        }
+    },
 )
 async def metrics(request: Request) -> Response:
     """Request counts, latencies, solve times, queue depth."""

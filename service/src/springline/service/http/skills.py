@@ -14,7 +14,7 @@ from springline.schemas.service import ReproductionPage, Skill, SkillPage, Store
 from ..app.problems import Outcome
 from ..app.skills import SkillService
 from . import examples
-from .routes import body_spec, problem_responses, v1
+from .routes import body_spec, ok, problem_responses, v1
 
 SkillId = Annotated[str, Path(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_-]+$")]
 IdempotencyKey = Annotated[
@@ -47,7 +47,7 @@ async def _run(call: Callable[[], Outcome], created: bool = False) -> Response:
     status_code=201,
     summary="Create a skill",
     response_model=Skill,
-    responses=problem_responses(401, 409, 413, 422),
+    responses={**ok(examples.SKILL_RESULT, 201), **problem_responses(401, 409, 413, 422)},
     openapi_extra=body_spec("SkillCreate", examples.SKILL),
 )
 async def create_skill(request: Request, idempotency_key: IdempotencyKey = None) -> Response:
@@ -60,7 +60,7 @@ async def create_skill(request: Request, idempotency_key: IdempotencyKey = None)
     "/skills",
     summary="List skills (newest first, paginated)",
     response_model=SkillPage,
-    responses=problem_responses(401, 422),
+    responses={**ok(examples.SKILL_PAGE), **problem_responses(401, 422)},
 )
 async def list_skills(request: Request, offset: Offset = 0, limit: Limit = 50) -> Response:
     """GET /v1/skills?offset=&limit=."""
@@ -71,7 +71,7 @@ async def list_skills(request: Request, offset: Offset = 0, limit: Limit = 50) -
     "/skills/{skill_id}",
     summary="Get a skill",
     response_model=Skill,
-    responses=problem_responses(401, 404, 422),
+    responses={**ok(examples.SKILL_RESULT), **problem_responses(401, 404, 422)},
 )
 async def get_skill(request: Request, skill_id: SkillId) -> Response:
     """GET /v1/skills/{id}."""
@@ -96,7 +96,7 @@ async def delete_skill(request: Request, skill_id: SkillId) -> Response:
 @v1.post(
     "/skills/{skill_id}/demonstrations",
     summary="Add demonstrations to a skill",
-    responses=problem_responses(401, 404, 413, 422),
+    responses={**ok(examples.DEMONSTRATIONS_ADDED), **problem_responses(401, 404, 413, 422)},
     openapi_extra=body_spec("Demonstration", examples.DEMO),
 )
 async def add_demonstrations(request: Request, skill_id: SkillId) -> Response:
@@ -112,7 +112,7 @@ async def add_demonstrations(request: Request, skill_id: SkillId) -> Response:
     description="The body holds the rest of a Problem (constraints, obstacles, ...); its fields "
     "override the skill's defaults.",
     response_model=StoredReproduction,
-    responses=problem_responses(401, 404, 409, 413, 422, 503),
+    responses={**ok(examples.STORED, 201), **problem_responses(401, 404, 409, 413, 422, 503)},
     openapi_extra=body_spec("ProblemParameters", examples.SKILL_REPRODUCE),
 )
 async def reproduce_skill(
@@ -129,7 +129,7 @@ async def reproduce_skill(
     "/skills/{skill_id}/reproductions",
     summary="List a skill's stored reproductions (newest first, paginated)",
     response_model=ReproductionPage,
-    responses=problem_responses(401, 404, 422),
+    responses={**ok(examples.REPRODUCTION_PAGE), **problem_responses(401, 404, 422)},
 )
 async def list_reproductions(
     request: Request,
@@ -145,7 +145,7 @@ async def list_reproductions(
     "/skills/{skill_id}/reproductions/{reproduction_id}",
     summary="Get one stored reproduction",
     response_model=StoredReproduction,
-    responses=problem_responses(401, 404, 422),
+    responses={**ok(examples.STORED), **problem_responses(401, 404, 422)},
 )
 async def get_reproduction(
     request: Request, skill_id: SkillId, reproduction_id: SkillId
