@@ -6,6 +6,7 @@ with ServiceProcess(store="sqlite:///tmp/s.db") as svc:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -102,6 +103,15 @@ class ServiceProcess:
         code = self.proc.returncode
         self.proc = None
         return code
+
+    def kill(self) -> None:
+        """SIGKILL the service and every process it started (no shutdown of any kind)."""
+        if self.proc is None:
+            return
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(timeout=15)
+        self.proc = None
 
     def __enter__(self) -> ServiceProcess:
         return self.start()
