@@ -204,3 +204,20 @@ def test_examples_match_the_models() -> None:
     ]
     for model, example in pairs:
         model.model_validate(example)
+
+
+def test_cli_answers_as_rest(http: httpx.Client, small_problem: dict[str, Any]) -> None:
+    import subprocess
+    import sys
+
+    payload = json.dumps(small_problem)
+    done = subprocess.run(
+        [sys.executable, "-m", "springline.cli", "solve", "-"],
+        input=payload,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert done.returncode == 0, done.stderr
+    over_http = http.post("/v1/reproduce", content=payload).json()
+    assert _without_timings(json.loads(done.stdout)) == _without_timings(over_http)
