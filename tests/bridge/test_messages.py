@@ -14,7 +14,7 @@ from springline.schemas.robot import (
     JointState,
     Plan,
     Status,
-    StoredReproduction,
+    StoredReproductionRef,
 )
 
 NAMES = [f"j2s7s300_joint_{i}" for i in range(1, 8)]
@@ -30,7 +30,7 @@ def test_api_examples_parse() -> None:
         ' "rate_hz": 100, "dry_run": false}'
     )
     req = ExecuteRequest.model_validate({"reproduction": {"skill": "s1", "reproduction_id": "r1"}})
-    assert isinstance(req.reproduction, StoredReproduction)
+    assert isinstance(req.reproduction, StoredReproductionRef)
     req = ExecuteRequest.model_validate(
         {
             "reproduction": [[0, 0, 1], [0, 0, 1.1]],

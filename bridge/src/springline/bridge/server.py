@@ -32,7 +32,7 @@ from springline.schemas.robot import (
     ExecuteRequest,
     Plan,
     Status,
-    StoredReproduction,
+    StoredReproductionRef,
 )
 
 from .drivers.base import Driver
@@ -289,7 +289,7 @@ class Bridge:
             return np.array(request.reproduction, dtype=float)
         return self._stored(request.reproduction)
 
-    def _stored(self, ref: StoredReproduction) -> np.ndarray:
+    def _stored(self, ref: StoredReproductionRef) -> np.ndarray:
         """Fetch a stored reproduction from the service (its nodes must be 3-D)."""
         key = _skill_key(ref.skill, ref.reproduction_id)
         for reply in self.session.get(key, timeout=self.opts.store_timeout):

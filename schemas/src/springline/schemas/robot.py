@@ -45,7 +45,7 @@ class QuaternionPath(Model):
         return self
 
 
-class StoredReproduction(Model):
+class StoredReproductionRef(Model):
     """A reproduction stored with a skill in the service's skill store."""
 
     skill: str = Field(min_length=1, description="Skill id.")
@@ -55,7 +55,7 @@ class StoredReproduction(Model):
 class ExecuteRequest(Model):
     """Query to the bridge: execute (or plan) a Cartesian tool path on one robot."""
 
-    reproduction: list[Vector] | StoredReproduction = Field(
+    reproduction: list[Vector] | StoredReproductionRef = Field(
         description="Tool path, n x 3 (metres, robot base frame), or a stored reproduction."
     )
     orientation: Literal["hold", "free"] | QuaternionPath = Field(
@@ -217,7 +217,7 @@ def _same_length(model: Model, title: str, fields: tuple[str, ...]) -> None:
 EXPORT = [
     "ExecuteRequest",
     "QuaternionPath",
-    "StoredReproduction",
+    "StoredReproductionRef",
     "Plan",
     "JointCommand",
     "JointState",
