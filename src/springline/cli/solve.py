@@ -49,17 +49,17 @@ def _refuse(document: dict, code: int) -> None:
 
 
 def run(operation: str, payload: bytes, time_limit: float | None = None) -> str:
-    """Validate, run and serialise one operation; refusals exit with their problem document."""
-    from springline.cli._operations import OperationError, execute
+    """Validate, run and serialise one operation exactly as REST and zenoh do (the service's
+    application layer); a refusal exits with its problem document and exit code."""
+    from springline.schemas import ProblemDocument
+    from springline.service.app.operations import answer
+    from springline.service.app.problems import exit_code
 
-    try:
-        return execute(operation, payload, time_limit=time_limit)
-    except OperationError as err:
-        code = {422: EXIT_INVALID, 503: EXIT_TIMEOUT}.get(err.document.status, 1)
-        if err.document.type.endswith("infeasible"):
-            code = EXIT_INFEASIBLE
-        _refuse(err.document.model_dump(exclude_none=True), code)
-        raise  # unreachable
+    out = answer(operation, payload, time_limit=time_limit)  # type: ignore[arg-type]
+    if not out.ok:
+        doc = ProblemDocument.model_validate_json(out.body)
+        _refuse(doc.model_dump(exclude_none=True), exit_code(doc))
+    return out.body.decode()
 
 
 def register(app: typer.Typer) -> None:
