@@ -144,12 +144,13 @@ def bridge(
     import threading
 
     from springline.bridge.server import Bridge, BridgeOptions
-    from springline.bridge.stream import StreamOptions
+    from springline.bridge.stream import StreamOptions, favour_process
     from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
 
     if driver not in ("mock", "kinova"):
         _refuse("invalid-input", f"--driver must be mock or kinova, got {driver!r}", ["driver"])
     listen = listen if listen is not None else [DEFAULT_BRIDGE_LISTEN]
+    favour_process()  # before zenoh starts its threads, so they inherit it
     session = open_session(listen, connect or [], mode)
     try:
         drv = _make_driver(driver, session, robot, kinova_lib, state_rate)
@@ -203,10 +204,12 @@ def mock_robot(
 ) -> None:
     """Run a mock robot: integrate joint commands under the limits, publish joint_state."""
     from springline.bridge.mock_robot import MockOptions, serve
+    from springline.bridge.stream import favour_process
     from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
 
     q0 = None if initial is None else tuple(float(v) for v in initial.split(","))
     connect = connect if connect is not None else [DEFAULT_BRIDGE_LISTEN]
+    favour_process()  # before zenoh starts its threads, so they inherit it
     session = open_session(listen or [], connect, mode)
     try:
         serve(session, robot, MockOptions(rate, command_timeout, q0))

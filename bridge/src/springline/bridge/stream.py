@@ -84,6 +84,21 @@ def raise_priority() -> str:
         return "none"
 
 
+def favour_process(nice: int = -10) -> bool:
+    """Lower the calling thread's nice value; threads started afterwards inherit it.
+
+    Called before the zenoh session opens, so that zenoh's I/O threads (which carry joint
+    states and commands) are not starved by other work on the machine. Returns success.
+    """
+    import os
+
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+        return True
+    except (AttributeError, PermissionError, OSError):
+        return False
+
+
 def period_stats(ticks: list[float]) -> tuple[float | None, float | None, float | None]:
     """Median, 99th percentile and largest period (s) between consecutive ticks."""
     if len(ticks) < 2:
