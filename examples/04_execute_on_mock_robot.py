@@ -80,7 +80,8 @@ def tool_path(demo: np.ndarray, sigma: float) -> tuple[np.ndarray, str]:
         result = solve(problem)
         return np.array(result.reproduction), f"engine reproduction (sigma = {sigma})"
     except Exception as exc:  # engine absent, not implemented yet, or refusing: say which
-        return nodes, f"demonstration nodes (engine not available: {type(exc).__name__} {exc})"
+        reason = type(exc).__name__ + (f": {exc}" if str(exc) else "")
+        return nodes, f"demonstration nodes (engine not available: {reason})"
 
 
 def main(limit: int | None, sigma: float, speed_scale: float) -> int:
