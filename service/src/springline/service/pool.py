@@ -9,8 +9,10 @@ the zenoh front end replies from its done-callback.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing as mp
+import os
 import queue
 import signal
 import threading
@@ -35,9 +37,16 @@ _WARMUP = (
 )
 
 
-def _worker_main(conn: Connection, limits_json: str) -> None:
-    """Worker process: answer (operation, payload, time limit) messages until told to stop."""
+def _worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
+    """Worker process: answer (operation, payload, time limit) messages until told to stop.
+
+    `nice` lowers the worker's priority so that the front end (HTTP, zenoh, /healthz) keeps
+    the CPU it needs while every worker is busy.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if nice > 0:
+        with contextlib.suppress(OSError):
+            os.nice(nice)
     from springline.schemas.service import Limits
     from springline.service.app.operations import answer
 
@@ -75,12 +84,14 @@ class SolverPool:
         *,
         max_queue: int = 1000,
         grace: float = 0.5,
+        nice: int = 0,
         on_solve: Any = None,
     ) -> None:
         self.workers = workers
         self.limits = limits
         self.max_queue = max_queue
         self.grace = grace
+        self.nice = nice
         self.on_solve = on_solve
         self._queue: queue.SimpleQueue[_Task | None] = queue.SimpleQueue()
         self._queued = 0
@@ -190,7 +201,9 @@ class SolverPool:
     def _spawn(self) -> tuple[mp.process.BaseProcess, Connection] | None:
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(
-            target=_worker_main, args=(child, self.limits.model_dump_json()), daemon=True
+            target=_worker_main,
+            args=(child, self.limits.model_dump_json(), self.nice),
+            daemon=True,
         )
         proc.start()
         child.close()

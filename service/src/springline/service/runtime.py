@@ -35,6 +35,7 @@ class Runtime:
             self.limits,
             max_queue=settings.max_queue,
             grace=settings.kill_grace,
+            nice=settings.worker_nice,
             on_solve=self.metrics.observe_solve,
         )
         self.store: SkillStore | None = None

@@ -45,6 +45,9 @@ class Settings(BaseSettings):
     port: int = Field(default=8700, ge=0, le=65535, description="HTTP port (0: any free port).")
     workers: int = Field(default_factory=_default_workers, ge=1, description="Solver processes.")
     max_queue: int = Field(default=1000, ge=1, description="Solves waiting before 503.")
+    worker_nice: int = Field(
+        default=5, ge=0, le=19, description="Niceness of the solver processes over the front end."
+    )
     instance: str = Field(default_factory=lambda: uuid.uuid4().hex[:12], pattern=r"^[\w-]+$")
     store: str = Field(
         default="sqlite:///springline.db",
