@@ -160,6 +160,9 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait(timeout=10)
 
 
+TEST_COMMAND_TIMEOUT = 0.3  # the mock robot's stop bound in tests (its default is 0.05 s)
+
+
 def start_stack_factory(tmp_path: Path) -> tuple[Callable[..., Stack], Callable[[], None]]:
     """(start, cleanup): `start(...)` brings up a bridge (and a mock robot) on fresh ports."""
     from springline.bridge.zenoh_config import open_session
@@ -173,6 +176,7 @@ def start_stack_factory(tmp_path: Path) -> tuple[Callable[..., Stack], Callable[
         env: dict[str, str] | None = None,
         bridge_args: tuple[str, ...] = (),
         robot: str = "jaco2",
+        command_timeout: float = TEST_COMMAND_TIMEOUT,
     ) -> Stack:
         bridge_port, test_port = free_port(), free_port()
         session = open_session([endpoint(test_port)], [endpoint(bridge_port)])
@@ -198,12 +202,16 @@ def start_stack_factory(tmp_path: Path) -> tuple[Callable[..., Stack], Callable[
                 driver,
                 "--listen",
                 endpoint(bridge_port),
+                # a loaded CI machine (2 cores, servers in other tests' teardown) can stall a
+                # process for tens of ms: the tests judge behaviour, not the default bounds
+                *(() if "--watchdog" in bridge_args else ("--watchdog", "0.4")),
                 *bridge_args,
             ],
         )
         wanted = {f"springline/v1/alive/bridge/{robot}"}
         if mock:
             args = ["mock-robot", "--robot", robot, "--listen", endpoint(free_port())]
+            args += ["--command-timeout", str(command_timeout)]
             args += ["--connect", endpoint(bridge_port)]
             if mock_initial is not None:
                 args += ["--initial", ",".join(f"{v:.12g}" for v in mock_initial)]

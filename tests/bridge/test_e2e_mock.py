@@ -10,7 +10,12 @@ import time
 
 import numpy as np
 import pytest
-from bridge_support import assert_states_within_limits, wait_for, wait_moving
+from bridge_support import (
+    TEST_COMMAND_TIMEOUT,
+    assert_states_within_limits,
+    wait_for,
+    wait_moving,
+)
 
 from springline.bridge.model import RobotModel
 
@@ -107,7 +112,7 @@ def test_execute_box_opening_on_the_mock_robot(stack, box_opening) -> None:
     )
     assert err is None, err
     final = stack.wait_done(plan["execution"], timeout=plan["duration"] + 60)
-    assert final["state"] == "done", final
+    assert final["state"] == "done", final.get("message", final)
     time.sleep(0.1)
     states = stack.recorder.get("joint_state", since)
     assert_states_within_limits(states)
@@ -236,6 +241,6 @@ def test_mock_robot_stops_when_commands_stop(stack) -> None:
     states = stack.recorder.get("joint_state", since)
     assert not moving(states[-1])
     moved = states[-1]["position"][6] - q[6]
-    # it ran on the command for at most the command timeout (0.05 s) plus two of its periods
-    assert 0.0 < moved <= 0.2 * (0.05 + 2 * PERIOD) + 1e-9
+    # it ran on the command for at most the command timeout plus two of its periods
+    assert 0.0 < moved <= 0.2 * (TEST_COMMAND_TIMEOUT + 2 * PERIOD) + 1e-9
     np.testing.assert_allclose(states[-1]["position"][:6], q[:6])

@@ -128,7 +128,7 @@ def test_box_opening_through_the_kinova_driver(start_stack, stub_library, tmp_pa
     )
     assert err is None, err
     final = stack.wait_done(plan["execution"], timeout=plan["duration"] + 60)
-    assert final["state"] == "done", final
+    assert final["state"] == "done", final.get("message", final)
     time.sleep(0.1)
     states = stack.recorder.get("joint_state", since)
     assert_states_within_limits(states)
