@@ -1009,7 +1009,18 @@ def problems(draw, *, with_obstacles: bool, norms: tuple[str, ...] = ("l1", "lin
                 else:
                     o = SphereObstacle(id=f"s{oi}", center=center.tolist(), radius=size)
                 margin = 0.005 * span
-                if clear_of(o, samples, dims, margin) and clear_of(o, anch, dims, margin):
+                # the demonstrations must avoid it along their segments too (the schema
+                # refuses a demonstration that passes through an obstacle)
+                polylines_clear = all(
+                    segment_signed_distance(o, a, b, dims) > 0.0
+                    for demo in demos
+                    for a, b in zip(demo.points[:-1], demo.points[1:], strict=True)
+                )
+                if (
+                    clear_of(o, samples, dims, margin)
+                    and clear_of(o, anch, dims, margin)
+                    and polylines_clear
+                ):
                     obstacles.append(o)
                     break
         assume(obstacles)

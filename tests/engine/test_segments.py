@@ -173,23 +173,7 @@ def lazy_row_problem(prune: bool) -> Problem:
     )
 
 
-@pytest.mark.parametrize(
-    "prune",
-    [
-        False,
-        pytest.param(
-            True,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="with prune and segment_clearance both on, the engine keeps the segment "
-                "half-space rows it added for a segment that crossed in an intermediate pruning "
-                "round (here segment 4 against s1), although the final node set clears every "
-                "segment without them: the answer (objective 7.44057 vs 7.43889) depends on "
-                "`prune`, so pruning is not exact with segment_clearance on",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("prune", [False, True])
 def test_lazy_segment_rows_only_when_needed(prune: bool) -> None:
     """When the paper's optimum already clears every segment, segment_clearance changes nothing,
     with pruning on or off."""

@@ -241,15 +241,6 @@ def test_random_sweeps_l1(problem: Problem) -> None:
     random_sweep(problem)
 
 
-LINF_FACE_REASON = (
-    "engine u_upper of a linf constraint is the zero crossing of the first linear piece of "
-    "dual(u): when the active face set of the box changes (one coordinate leaves the face) "
-    "the homotopy does not follow the next piece, so u_upper is too small, the constraint is "
-    "still active past it (reference dual > 0 at u_upper + eps) and p* keeps falling"
-)
-
-
-@pytest.mark.xfail(strict=True, reason=LINF_FACE_REASON)
 @SWEEP_SETTINGS
 @given(ref.problems(with_obstacles=False, norms=("linf",)))
 def test_random_sweeps_linf(problem: Problem) -> None:
@@ -274,7 +265,7 @@ def linf_face_problem(norm: str) -> Problem:
 
 @pytest.mark.parametrize(
     "norm",
-    ["l1", pytest.param("linf", marks=pytest.mark.xfail(strict=True, reason=LINF_FACE_REASON))],
+    ["l1", "linf"],
 )
 def test_u_upper_past_an_active_set_change(norm: str) -> None:
     problem = linf_face_problem(norm)

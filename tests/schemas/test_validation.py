@@ -204,18 +204,17 @@ def test_non_finite_numbers_refused_from_json_text() -> None:
     assert ("constraints", 2, "center", 1) in found
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the location of a field error inside an obstacle carries pydantic's union tag "
-    "(['obstacles', 1, 'sphere', 'radius']), which is not a JSON path of the input as "
-    "API.md/ErrorItem promise (['obstacles', 1, 'radius'])",
-)
 def test_obstacle_field_location_is_a_json_path() -> None:
+    """pydantic puts the union member (`sphere`) in its own location; the problem document
+    that goes on the wire names the JSON path of the input (API.md)."""
+    from springline.schemas import validation_problem
+
     doc = base_problem()
     doc["obstacles"][1]["radius"] = -0.05
     with pytest.raises(ValidationError) as info:
         Problem.model_validate(doc)
-    assert ("obstacles", 1, "radius") in raw_locs(info.value), raw_locs(info.value)
+    wire = [tuple(e.loc) for e in validation_problem(info.value).errors]
+    assert ("obstacles", 1, "radius") in wire, wire
 
 
 def test_negative_sphere_radius_refused() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from pydantic import Field, ValidationError
@@ -38,10 +39,27 @@ class ProblemDocument(OpenModel):
     extra: dict[str, Any] | None = None
 
 
+_UNION_TAG = re.compile(r"^(float|int|str|bool|none|.*\[.*\])$")
+_OBSTACLE_KINDS = {"box", "sphere"}
+
+
+def json_path(loc: tuple[str | int, ...]) -> list[str | int]:
+    """pydantic's error location as a JSON path of the input: the members of a union that
+    pydantic inserts (`sphere`, `float`, `literal['auto']`) are not in the document."""
+    out: list[str | int] = []
+    for part in loc:
+        if isinstance(part, str) and (
+            _UNION_TAG.match(part) or (part in _OBSTACLE_KINDS and out and isinstance(out[-1], int))
+        ):
+            continue
+        out.append(part)
+    return out
+
+
 def validation_problem(exc: ValidationError, prefix: tuple[str | int, ...] = ()) -> ProblemDocument:
     """Turn a pydantic ValidationError into a 422 problem document naming every location."""
     items = [
-        ErrorItem(loc=[*prefix, *e["loc"]], msg=e["msg"])
+        ErrorItem(loc=[*prefix, *json_path(e["loc"])], msg=e["msg"])
         for e in exc.errors(include_url=False, include_context=False)
     ]
     first = items[0] if items else None

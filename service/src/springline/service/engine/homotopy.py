@@ -103,12 +103,16 @@ def walk(
         lam = float(np.abs(ty).sum())
         dlam = float((_sign_ahead(ty, dy[target_rows]) * dy[target_rows]).sum())
         candidates = []  # (step, priority, kind, index): the target wins ties
+        # a box (several bound rows) releases its rows one by one, each like any other row;
+        # a single row (or an L1 ball's sum row) is the target itself
+        several = len(target_rows) > 1
         if use[target_rows].any() and lam <= tiny and total > 0:
             candidates.append((0.0, 0, "target", -1))
-        elif lam > tiny and dlam < 0:
+        elif lam > tiny and dlam < 0 and not several:
             candidates.append((lam / -dlam, 0, "target", -1))
         others = use & ~eq
-        others[target_rows] = False
+        if not several:
+            others[target_rows] = False
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             su = np.where(others & upper & (dy < 0), -y / dy, np.inf)
             sl = np.where(others & lower & (dy > 0), -y / dy, np.inf)
@@ -137,6 +141,8 @@ def walk(
             if np.isfinite(c):
                 candidates.append((c, 2, "cross", -1))
         step, _, kind, idx = min(candidates, default=(np.inf, 9, "end", -1))
+        if several and kind == "leave" and idx in target_rows and use[target_rows].sum() == 1:
+            kind = "target"  # the box's last active row leaves: the constraint is inactive
         if total + step >= s_max:
             yield Piece(total, s_max, v, dv, y, dy, "end")
             return

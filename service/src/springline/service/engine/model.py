@@ -392,8 +392,11 @@ class Compiled:
                         if s not in included:
                             included.add(s)
                             added = True
-                if segments:
-                    added |= self._add_halfspaces(sol.x, hs_list)
+                # segments are judged only at the exact optimum of the current segment set
+                # (no obstacle constraint violated): the same optimum whether or not the
+                # obstacle constraints were pruned, so the same rows, so pruning stays exact
+                if segments and not added:
+                    added = self._add_halfspaces(sol.x, hs_list)
             if not added:
                 break
         sol.stats = {

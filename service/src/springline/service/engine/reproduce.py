@@ -47,7 +47,8 @@ class Reproducer:
         self._last: Solution | None = None
 
     def phase1(self, b: np.ndarray) -> tuple[Solution, frozenset[int]]:
-        """Solve with every obstacle constraint at radius D; return it and the critical set."""
+        """Solve the paper's problem (every obstacle constraint at radius D, no segment rows);
+        return it and the critical set."""
         key = b[self.c.point_specs].tobytes() if self.c.point_specs else b"-"
         hit = self._phase1.get(key)
         if hit is not None:
@@ -57,9 +58,9 @@ class Reproducer:
         sol = c.solve_lazy(
             b,
             start.included if start else frozenset(),
-            start.halfspaces if start else (),
+            (),
             prune=c.problem.prune,
-            segments=c.problem.segment_clearance,
+            segments=False,
             deadline=self.deadline,
         )
         critical: frozenset[int] = frozenset()
@@ -85,25 +86,29 @@ class Reproducer:
         sol1, critical = self.phase1(b)
         stats = dict(sol1.stats)
         sol = sol1
+        b2 = b
         if c.shapes and sigma > 0:
             b2 = b.copy()
             if c.problem.obstacle_scope == "all":
                 targets = c.obstacle_specs.ravel()
             else:
                 targets = np.fromiter(critical, dtype=np.int64, count=len(critical))
-            if len(targets):
-                b2[targets] = (1.0 - sigma) * b[targets]
-                sol = c.solve_lazy(
-                    b2,
-                    sol1.included | critical,
-                    sol1.halfspaces,
-                    prune=c.problem.prune,
-                    segments=c.problem.segment_clearance,
-                    deadline=self.deadline,
-                )
-                for k in ("rounds", "iterations", "setup_ms", "solve_ms"):
-                    stats[k] += sol.stats[k]
-            b = b2
+            b2[targets] = (1.0 - sigma) * b[targets]
+        segments = bool(c.shapes) and c.problem.segment_clearance
+        if b2 is not b or segments:
+            # the final problem: critical nodes held at (1 - sigma) D, and, with
+            # segment_clearance, half-space rows added only where a segment would enter
+            sol = c.solve_lazy(
+                b2,
+                sol1.included | critical,
+                (),
+                prune=c.problem.prune,
+                segments=segments,
+                deadline=self.deadline,
+            )
+            for k in ("rounds", "iterations", "setup_ms", "solve_ms"):
+                stats[k] += sol.stats[k]
+        b = b2
         self._last = sol
         return State(
             sol,
