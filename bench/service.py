@@ -219,7 +219,16 @@ def main() -> None:
     parser.add_argument("--clients", type=int, nargs="+", default=[1, 8, 32])
     parser.add_argument("--memory", type=int, default=2000, help="Requests for the memory check.")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument(
+        "--client-nice",
+        type=int,
+        default=5,
+        help="Niceness of this load generator (default: that of the solver workers), so that "
+        "the clients, which would run elsewhere in production, do not outrank the solvers.",
+    )
     args = parser.parse_args()
+    if args.client_nice > 0:
+        os.nice(args.client_nice)
 
     problem = sample_problem(args.nodes, confidence=args.confidence)
     payload = json.dumps(problem).encode()
@@ -230,6 +239,7 @@ def main() -> None:
     per_level = args.requests or max(64, min(2000, int(20_000 / max(engine_ms, 0.5))))
     cores = len(os.sched_getaffinity(0))
     report: dict[str, Any] = {
+        "client_nice": args.client_nice,
         "problem": {"nodes": args.nodes, "dim": 3, "obstacles": 2, "confidence": args.confidence},
         "cores": cores,
         "in_process": base,
