@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import zenoh
 
-DEFAULT_BRIDGE_LISTEN = "tcp/127.0.0.1:7448"
+DEFAULT_BRIDGE_LISTEN = "tcp/127.0.0.1:7450"  # the service takes 7448, a zenohd router 7447
 
 
 def make_config(
