@@ -296,8 +296,9 @@ class Bridge:
             if reply.ok is None:
                 continue
             body = json.loads(reply.ok.payload.to_bytes())
-            while isinstance(body, dict) and "reproduction" in body:
-                body = body["reproduction"]
+            # a Reproduction, or the service's StoredReproduction (the path under `result`)
+            while isinstance(body, dict) and ("reproduction" in body or "result" in body):
+                body = body["reproduction"] if "reproduction" in body else body["result"]
             pts = np.array(body, dtype=float)
             if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
                 raise problem(

@@ -1,0 +1,311 @@
+"""`springline demo`: the whole system on loopback, then the paper's box-opening task.
+
+Starts the service, the bridge and the mock robot as their own processes (zenoh peers on
+explicit 127.0.0.1 endpoints, multicast scouting off), stores the real Jaco2 box-opening
+demonstration as a skill over HTTP, reproduces it with the paper's constraints (stored
+with the skill), has the bridge execute the stored reproduction on the mock robot, and
+writes a report (JSON and plots) of what happened.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add `demo` to `app`."""
+
+    @app.command()
+    def demo(
+        output: Annotated[Path, typer.Option("--output", "-o", help="Report folder.")] = Path(
+            "out/demo"
+        ),
+        sigma: Annotated[float, typer.Option(help="Constraint confidence sigma in [0, 1].")] = 0.5,
+        speed: Annotated[float, typer.Option(help="Speed scale in (0, 1].")] = 1.0,
+        timeout: Annotated[float, typer.Option(help="Seconds to wait for the motion.")] = 180.0,
+    ) -> None:
+        """Service + bridge + mock robot on loopback, then the box-opening task end to end."""
+        code = run_demo(output, sigma=sigma, speed=speed, timeout=timeout)
+        raise typer.Exit(code)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def _wait(what: str, ready, timeout: float, procs: dict[str, subprocess.Popen]) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for name, proc in procs.items():
+            if proc.poll() is not None:
+                raise RuntimeError(f"{name} exited with code {proc.returncode} (see its log)")
+        if ready():
+            return
+        time.sleep(0.2)
+    raise RuntimeError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int:
+    """Run the demo; 0 when the task ended `done`, 1 otherwise, 2 without the recordings."""
+    import httpx
+
+    from springline.service.examples import DataMissing, data_dir
+
+    try:
+        recording = data_dir() / "jaco_box_pushing.h5"
+    except DataMissing as exc:
+        typer.echo(f"the demo needs the Jaco2 recordings: {exc}", err=True)
+        return 2
+    import h5py
+
+    with h5py.File(recording, "r") as f:
+        recorded = np.asarray(f["cartesian_info/positions"], dtype=float)
+        q0 = np.asarray(f["joint_state_info/joint_positions"][0], dtype=float)
+    output.mkdir(parents=True, exist_ok=True)
+    http_port, service_z, bridge_z, robot_z, me_z = (_free_port() for _ in range(5))
+    cmd = [sys.executable, "-m", "springline.cli"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    procs: dict[str, subprocess.Popen] = {}
+    with ExitStack() as stack:
+
+        def spawn(name: str, *args: str) -> None:
+            log = stack.enter_context((output / f"{name}.log").open("w"))
+            proc = subprocess.Popen([*cmd, *args], stdout=log, stderr=subprocess.STDOUT, env=env)
+            procs[name] = proc
+            stack.callback(_stop, proc)
+
+        spawn(
+            "service",
+            "serve",
+            "--port",
+            str(http_port),
+            "--listen",
+            _endpoint(service_z),
+            "--store",
+            f"sqlite:///{(output / 'skills.db').resolve()}",
+            "--workers",
+            "1",
+        )
+        base = f"http://127.0.0.1:{http_port}"
+
+        def service_ready() -> bool:
+            try:
+                return httpx.get(f"{base}/readyz", timeout=1.0).status_code == 200
+            except httpx.HTTPError:
+                return False
+
+        _wait("the service", service_ready, 60.0, procs)
+        # the bridge connects to the service (stored reproductions): start it once the
+        # service listens
+        spawn(
+            "bridge",
+            "bridge",
+            "--robot",
+            "jaco2",
+            "--driver",
+            "mock",
+            "--listen",
+            _endpoint(bridge_z),
+            "--connect",
+            _endpoint(service_z),
+        )
+        spawn(
+            "mock-robot",
+            "mock-robot",
+            "--robot",
+            "jaco2",
+            "--listen",
+            _endpoint(robot_z),
+            "--connect",
+            _endpoint(bridge_z),
+            "--initial",
+            ",".join(f"{v:.12g}" for v in q0),
+        )
+        from springline.bridge.zenoh_config import open_session
+
+        session = open_session([_endpoint(me_z)], [_endpoint(bridge_z), _endpoint(service_z)])
+        stack.callback(session.close)
+        states: list[dict[str, Any]] = []
+        statuses: list[dict[str, Any]] = []
+        prefix = "springline/v1/robots/jaco2"
+        subs = [
+            session.declare_subscriber(
+                f"{prefix}/joint_state", lambda s: states.append(json.loads(s.payload.to_bytes()))
+            ),
+            session.declare_subscriber(
+                f"{prefix}/status", lambda s: statuses.append(json.loads(s.payload.to_bytes()))
+            ),
+        ]
+        for sub in subs:
+            stack.callback(sub.undeclare)
+
+        def robot_ready() -> bool:
+            alive = {
+                str(r.ok.key_expr)
+                for r in session.liveliness().get("springline/v1/alive/**", timeout=1.0)
+                if r.ok is not None
+            }
+            return {"springline/v1/alive/bridge/jaco2", "springline/v1/alive/robot/jaco2"} <= (
+                alive
+            ) and bool(states)
+
+        _wait("the bridge and the mock robot", robot_ready, 60.0, procs)
+        typer.echo(f"service on {base}, bridge and mock robot up; storing the skill")
+        from springline.client import Client
+        from springline.service.examples import douglas_peucker
+
+        nodes = recorded[douglas_peucker(recorded, 50)]
+        radius = (1.0 - sigma) * 0.05
+        with Client(base, timeout=120.0) as client:
+            skill = client.create_skill(
+                "box-opening",
+                [{"points": nodes.tolist()}],
+                {"stretch": 1.0, "bend": 1.0, "normalize": False},
+                description="Kinova Jaco2 opening an electrical box (the paper's experiment)",
+            )
+            stored = client.reproduce_skill(
+                skill.id,
+                {
+                    "constraints": [
+                        {
+                            "id": f"xy_{j}",
+                            "node": j,
+                            "center": nodes[j].tolist(),
+                            "radius": radius,
+                            "dims": [0, 1],
+                        }
+                        for j in range(len(nodes))
+                    ]
+                },
+            )
+        path = np.asarray(stored.result.reproduction, dtype=float)
+        typer.echo(
+            f"reproduction {stored.id} stored with skill {skill.id}: p* = "
+            f"{stored.result.objective:.6g}, confidence {stored.result.confidence}"
+        )
+        request = {
+            "reproduction": {"skill": skill.id, "reproduction_id": stored.id},
+            "orientation": "hold",
+            "speed_scale": speed,
+        }
+        replies = list(session.get(f"{prefix}/execute", payload=json.dumps(request), timeout=60.0))
+        reply = next((r for r in replies if r.ok is not None or r.err is not None), None)
+        if reply is None or reply.ok is None:
+            detail = reply.err.payload.to_bytes().decode() if reply is not None else "no reply"
+            typer.echo(f"the bridge refused the execution: {detail}", err=True)
+            return 1
+        plan = json.loads(reply.ok.payload.to_bytes())
+        execution = plan["execution"]
+        typer.echo(
+            f"executing {execution}: {len(plan['joint_path'])} waypoints, {plan['duration']:.1f} s"
+        )
+        final = _follow(statuses, execution, timeout + plan["duration"], procs)
+    report = _report(output, recorded, nodes, path, plan, states, final, sigma)
+    typer.echo(json.dumps(report, indent=2))
+    return 0 if final.get("state") == "done" else 1
+
+
+def _follow(
+    statuses: list[dict], execution: str, timeout: float, procs: dict[str, subprocess.Popen]
+) -> dict:
+    deadline = time.monotonic() + timeout
+    last = 0.0
+    while time.monotonic() < deadline:
+        mine = [s for s in statuses if s.get("execution") == execution]
+        if mine and mine[-1]["state"] in ("done", "stopped", "fault"):
+            return mine[-1]
+        if mine and mine[-1].get("progress", 0) - last >= 0.1:
+            last = mine[-1]["progress"]
+            typer.echo(
+                f"  progress {last:.0%}, tracking error "
+                f"{1000 * mine[-1].get('tracking_error', 0.0):.2f} mm"
+            )
+        for name, proc in procs.items():
+            if proc.poll() is not None:
+                return {"state": "fault", "message": f"{name} exited"}
+        time.sleep(0.1)
+    return {"state": "fault", "message": "timed out"}
+
+
+def _report(
+    output: Path,
+    recorded: np.ndarray,
+    nodes: np.ndarray,
+    path: np.ndarray,
+    plan: dict,
+    states: list[dict],
+    final: dict,
+    sigma: float,
+) -> dict:
+    """Write report.json and report.png: Cartesian paths and joint positions with limits."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from springline.bridge.model import RobotModel
+
+    model = RobotModel("jaco2")
+    q = np.array([s["position"] for s in states], dtype=float)
+    t = np.array([s["stamp"] for s in states], dtype=float)
+    tool = np.array([model.fk_position(row) for row in q[:: max(1, len(q) // 600)]])
+    end = np.asarray(model.fk_position(q[-1]))
+    lo, hi = model.limits.lower, model.limits.upper
+    report = {
+        "state": final.get("state"),
+        "message": final.get("message", ""),
+        "sigma": sigma,
+        "duration_s": plan["duration"],
+        "waypoints": len(plan["joint_path"]),
+        "max_ik_residual_m": plan.get("max_ik_residual"),
+        "final_tool_error_m": float(np.linalg.norm(end - path[-1])),
+        "joint_states": len(q),
+        "joint_limit_violations": int(np.sum((q < lo - 1e-9) | (q > hi + 1e-9))),
+    }
+    (output / "report.json").write_text(json.dumps(report, indent=2))
+    fig = plt.figure(figsize=(13, 5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.plot(*recorded.T, color="0.6", lw=1, label="recorded demonstration")
+    ax.plot(*nodes.T, "k--", lw=1, label="demonstration, 50 nodes")
+    ax.plot(*path.T, "C3", lw=2, label=f"reproduction (sigma = {sigma})")
+    ax.plot(*tool.T, "C0", lw=1, label="executed (FK of the mock robot's states)")
+    ax.set_title("Box opening: tool paths (m)")
+    ax.legend(fontsize=7)
+    ax2 = fig.add_subplot(1, 2, 2)
+    for j in range(q.shape[1]):
+        ax2.plot(t - t[0], q[:, j], lw=1.2, label=f"joint {j + 1}")
+    ax2.set_xlabel("time (s)")
+    ax2.set_ylabel("joint position (rad)")
+    ax2.set_title(f"Joint positions ({report['joint_limit_violations']} limit violations)")
+    ax2.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(output / "report.png", dpi=120)
+    plt.close(fig)
+    return report
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
