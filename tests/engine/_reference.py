@@ -958,6 +958,34 @@ def clear_of(o, pts: np.ndarray, dims: list[int], margin: float) -> bool:
     return all(signed_distance(o, p, dims) > margin for p in pts)
 
 
+def polyline_clear_of(o, pts: np.ndarray, dims: list[int], margin: float) -> bool:
+    """No segment comes within `margin` of o (boxes: a slab test on the box grown by margin,
+    a conservative and fast stand-in for the signed distance)."""
+    pts = np.asarray(pts, dtype=float)
+    if isinstance(o, SphereObstacle):
+        return all(
+            segment_signed_distance(o, pts[i], pts[i + 1], dims) > margin
+            for i in range(len(pts) - 1)
+        )
+    lo = np.asarray(o.min, dtype=float)[dims] - margin
+    hi = np.asarray(o.max, dtype=float)[dims] + margin
+    for i in range(len(pts) - 1):
+        p, q = pts[i][dims], pts[i + 1][dims]
+        t0, t1 = 0.0, 1.0
+        for k in range(len(dims)):
+            dk = q[k] - p[k]
+            if dk == 0.0:
+                if not lo[k] <= p[k] <= hi[k]:
+                    t0, t1 = 1.0, 0.0
+                    break
+                continue
+            a, b = (lo[k] - p[k]) / dk, (hi[k] - p[k]) / dk
+            t0, t1 = max(t0, min(a, b)), min(t1, max(a, b))
+        if t1 >= t0:
+            return False
+    return True
+
+
 @st.composite
 def problems(draw, *, with_obstacles: bool, norms: tuple[str, ...] = ("l1", "linf")) -> Problem:
     seed = draw(st.integers(0, 2**32 - 1))
@@ -1009,7 +1037,13 @@ def problems(draw, *, with_obstacles: bool, norms: tuple[str, ...] = ("l1", "lin
                 else:
                     o = SphereObstacle(id=f"s{oi}", center=center.tolist(), radius=size)
                 margin = 0.005 * span
-                if clear_of(o, samples, dims, margin) and clear_of(o, anch, dims, margin):
+                if (
+                    clear_of(o, anch, dims, margin)
+                    and polyline_clear_of(o, anch, dims, margin)
+                    and all(
+                        polyline_clear_of(o, np.asarray(dm.points), dims, margin) for dm in demos
+                    )
+                ):
                     obstacles.append(o)
                     break
         assume(obstacles)

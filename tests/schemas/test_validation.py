@@ -138,6 +138,9 @@ PROBLEM_CASES: list[tuple[str, Callable[[dict], None], tuple]] = [
      ("demonstrations", 0, "points", 2)),
     ("demo inside the sphere", setter(("demonstrations", 1, "points", 1), [0.1, -0.29, 0.9]),
      ("demonstrations", 1, "points", 1)),
+    ("demo through the box between samples",
+     setter(("demonstrations", 0, "points", 2), [0.25, 0.5, 0.2]),
+     ("demonstrations", 0, "points", 2)),
     # ranges and unknown fields
     ("obstacle_confidence > 1", setter(("obstacle_confidence",), 1.5), ("obstacle_confidence",)),
     ("zero weight", setter(("demonstrations", 0, "weight"), 0.0), ("demonstrations", 0, "weight")),
