@@ -328,8 +328,9 @@ def run_1d(reps: int, baseline_reps: int) -> dict:
 
 
 def memory_probe(side: str, n: int) -> dict:
-    """Run in a fresh interpreter: peak tracemalloc and RSS of one solve + sweep + family."""
-    if side == "engine":
+    """Run in a fresh interpreter: peak tracemalloc and RSS of one solve + sweep + family
+    (side "engine"), of one solve only ("engine-solve"), or of one baseline solve."""
+    if side.startswith("engine"):
         from springline.schemas import FamilyRequest, SensitivityRequest
         from springline.service.engine import family, sensitivity, solve
 
@@ -340,7 +341,9 @@ def memory_probe(side: str, n: int) -> dict:
 
     rss0 = peak_rss_mb()
     tracemalloc.start()
-    if side == "engine":
+    if side == "engine-solve":
+        solve(problem)
+    elif side == "engine":
         solve(problem)
         sensitivity(SensitivityRequest(problem=problem, constraint="via", samples=SAMPLES))
         family(FamilyRequest(problem=problem, levels=LEVELS))
@@ -426,14 +429,16 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_memory:
             console.print(f"N = {n}: memory ...")
             row["engine"]["memory"] = measure_memory("engine", n)
+            row["engine"]["memory_solve"] = measure_memory("engine-solve", n)
             if "skipped" not in row["baseline"]:
                 row["baseline"]["memory"] = measure_memory("baseline", n)
         results["sizes"][str(n)] = row
 
     # Table.
     t = Table(title="Springline engine vs the paper's cvxpy rebuild (3-D, one ball per node)")
-    for col in ["N", "crit", "solve ms", "base ms", "x", "+conf ms", "sweep ms", "base ms", "x",
-                "family ms", "base ms", "x", "eng MB", "eng RSS", "base MB", "Δobj"]:  # fmt: skip
+    columns = ["N", "crit", "solve ms", "base ms", "x", "+conf ms", "sweep ms", "base ms", "x"]
+    columns += ["family ms", "base ms", "x", "eng MB", "RSS all", "RSS solve", "base MB", "Δobj"]
+    for col in columns:
         t.add_column(col, justify="right")
     for n in sizes:
         row = results["sizes"][str(n)]
@@ -459,9 +464,17 @@ def main(argv: list[str] | None = None) -> int:
             ratio("sweep_s"), ms(e["family_s"]), ms(b.get("family_s")), ratio("family_s"),
             f"{mem.get('tracemalloc_peak_mb', float('nan')):.1f}",
             f"{mem.get('rss_peak_mb', float('nan')):.0f}",
+            f"{(e.get('memory_solve') or {}).get('rss_peak_mb', float('nan')):.0f}",
             f"{bmem.get('tracemalloc_peak_mb', float('nan')):.0f}" if bmem else "-", dobj,
         )  # fmt: skip
     console.print(t)
+    console.print(
+        "times: median of repetitions (time.perf_counter); x = baseline / engine; crit = critical "
+        "obstacle constraints; eng MB = tracemalloc peak of solve + sweep + family; RSS all / RSS "
+        "solve = peak RSS (MB, fresh process, interpreter included) of those / of one solve; "
+        "base MB = tracemalloc peak of one baseline solve; Δobj = relative objective difference "
+        "engine vs baseline (cvxpy default OSQP tolerances)."
+    )
     one = results["paper_1d_sweep"]
     console.print(
         f"paper 1-D sweep, 50 samples: engine {one['engine_s'] * 1e3:.2f} ms, cvxpy rebuild "
@@ -519,10 +532,11 @@ def main(argv: list[str] | None = None) -> int:
             v = growth.get(key)
             targets.append((f"exponent {key} <= 1.2", v is not None and v <= 1.2,
                             "-" if v is None else f"{v:.2f}"))  # fmt: skip
-        mem = results["sizes"]["5000"]["engine"].get("memory") or {}
-        if "rss_peak_mb" in mem:
-            targets.append(("N=5000 peak RSS <= 300 MB", mem["rss_peak_mb"] <= 300,
-                            f"{mem['rss_peak_mb']:.0f} MB"))  # fmt: skip
+        for key, what in (("memory_solve", "solve"), ("memory", "solve + sweep + family")):
+            mem = results["sizes"]["5000"]["engine"].get(key) or {}
+            if "rss_peak_mb" in mem:
+                targets.append((f"N=5000 peak RSS <= 300 MB ({what})", mem["rss_peak_mb"] <= 300,
+                                f"{mem['rss_peak_mb']:.0f} MB"))  # fmt: skip
     results["targets"] = [{"target": a, "met": b, "value": c} for a, b, c in targets]
     for a, b, c in targets:
         console.print(f"  [{'green' if b else 'red'}]{'met' if b else 'MISSED'}[/] {a}: {c}")
