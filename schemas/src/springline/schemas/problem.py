@@ -128,13 +128,7 @@ class Problem(Model):
     @model_validator(mode="after")
     def _check(self) -> Problem:
         errors = LocatedErrors("Problem")
-        d = self.demonstrations[0].dim
-        for k, demo in enumerate(self.demonstrations):
-            if demo.dim != d:
-                errors.add(
-                    ("demonstrations", k, "points"),
-                    f"mismatched dimensions: {demo.dim} here, {d} in demonstrations[0]",
-                )
+        d = demonstration_dim_errors(errors, self.demonstrations)
         n = self.n_nodes
         if n < 3:
             errors.add(("nodes",), f"needs at least 3 nodes, got {n}", n)
@@ -219,6 +213,18 @@ class Problem(Model):
     def node_index(self, node: int) -> int:
         """Resolve a possibly negative node index to 0..N-1."""
         return node % self.n_nodes
+
+
+def demonstration_dim_errors(errors: LocatedErrors, demonstrations: list[Demonstration]) -> int:
+    """Record a demonstration whose d differs from the first one's; return that d."""
+    d = demonstrations[0].dim
+    for k, demo in enumerate(demonstrations):
+        if demo.dim != d:
+            errors.add(
+                ("demonstrations", k, "points"),
+                f"mismatched dimensions: {demo.dim} here, {d} in demonstrations[0]",
+            )
+    return d
 
 
 def obstacle_contains(o: BoxObstacle | SphereObstacle, p: list[float], dims: list[int]) -> bool:

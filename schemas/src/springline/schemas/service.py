@@ -7,7 +7,13 @@ from typing import Any, Literal
 from pydantic import Field, model_validator
 
 from ._base import FiniteFloat, LocatedErrors, Model, OpenModel
-from .problem import Demonstration, Obstacle, PointConstraint, Problem
+from .problem import (
+    Demonstration,
+    Obstacle,
+    PointConstraint,
+    Problem,
+    demonstration_dim_errors,
+)
 from .results import Reproduction
 
 PARAMETER_FIELDS = tuple(name for name in Problem.model_fields if name != "demonstrations")
@@ -52,13 +58,7 @@ class SkillCreate(Model):
     @model_validator(mode="after")
     def _check(self) -> SkillCreate:
         errors = LocatedErrors("SkillCreate")
-        d = self.demonstrations[0].dim
-        for k, demo in enumerate(self.demonstrations):
-            if demo.dim != d:
-                errors.add(
-                    ("demonstrations", k, "points"),
-                    f"mismatched dimensions: {demo.dim} here, {d} in demonstrations[0]",
-                )
+        demonstration_dim_errors(errors, self.demonstrations)
         errors.raise_if_any()
         return self
 
