@@ -9,8 +9,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
-
 
 @dataclass(frozen=True)
 class Box:
@@ -60,36 +58,6 @@ def _l1_to_ball(v: np.ndarray, radius: float) -> np.ndarray:
     return np.where(inside | ~valid.any(axis=1), 0.0, d)
 
 
-def inside_depth(shape: Shape, p: np.ndarray) -> np.ndarray:
-    """Signed depth of points p (n, k) inside the shape: > 0 strictly inside."""
-    if isinstance(shape, Box):
-        return np.minimum(p - shape.lo, shape.hi - p).min(axis=1)
-    return shape.radius - np.sqrt(((p - shape.center) ** 2).sum(axis=1))
-
-
-def _golden_max(f, n: int, iters: int = 80) -> np.ndarray:
-    """Maximise n concave functions of t in [0, 1] at once; returns t of shape (n,)."""
-    lo = np.zeros(n)
-    hi = np.ones(n)
-    a = hi - _GOLDEN * (hi - lo)
-    b = lo + _GOLDEN * (hi - lo)
-    fa, fb = f(a), f(b)
-    for _ in range(iters):
-        left = fa >= fb
-        hi = np.where(left, b, hi)
-        lo = np.where(left, lo, a)
-        a_new = hi - _GOLDEN * (hi - lo)
-        b_new = lo + _GOLDEN * (hi - lo)
-        a, b = np.where(left, a_new, b), np.where(left, a, b_new)
-        fa_new, fb_new = f(a), f(b)
-        fa, fb = np.where(left, fa_new, fb), np.where(left, fa, fb_new)
-    t = (lo + hi) / 2
-    # the maximum of a concave function may sit at an end of [0, 1]
-    cands = np.stack([np.zeros(n), t, np.ones(n)])
-    vals = np.stack([f(c) for c in cands])
-    return cands[np.argmax(vals, axis=0), np.arange(n)]
-
-
 def segment_closest(shape: Shape, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closest points of segments p->q (n, k) to the shape: (on segment, on shape)."""
     v = q - p
@@ -103,29 +71,42 @@ def segment_closest(shape: Shape, p: np.ndarray, q: np.ndarray) -> tuple[np.ndar
         on_shape = np.where((norm > shape.radius)[:, None], shape.center + d * scale[:, None], s)
         return s, on_shape
 
-    def neg_dist2(t: np.ndarray) -> np.ndarray:
-        s = p + t[:, None] * v
-        return -((s - np.clip(s, shape.lo, shape.hi)) ** 2).sum(axis=1)
-
-    t = _golden_max(neg_dist2, len(p))
+    t = _box_closest_t(shape, p, v)
     s = p + t[:, None] * v
     return s, np.clip(s, shape.lo, shape.hi)
+
+
+def _box_closest_t(box: Box, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Exact t in [0, 1] minimising the squared distance from p + t v to the box.
+
+    That distance is a convex piecewise quadratic in t whose pieces change where a
+    coordinate crosses a face plane; on each piece its minimiser is closed-form, so the
+    minimum over all pieces (and their ends) is exact.
+    """
+    n = len(p)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cuts = np.concatenate([(box.lo - p) / v, (box.hi - p) / v], axis=1)
+    cuts = np.where(np.isfinite(cuts), np.clip(cuts, 0.0, 1.0), 0.0)
+    ends = np.sort(np.concatenate([np.zeros((n, 1)), cuts, np.ones((n, 1))], axis=1), axis=1)
+    mid = 0.5 * (ends[:, :-1] + ends[:, 1:])  # (n, pieces)
+    pts = p[:, None, :] + mid[:, :, None] * v[:, None, :]
+    target = np.clip(pts, box.lo, box.hi)  # the face each outside coordinate is pulled to
+    outside = pts != target
+    vv = np.where(outside, v[:, None, :] ** 2, 0.0).sum(axis=2)
+    pv = np.where(outside, v[:, None, :] * (p[:, None, :] - target), 0.0).sum(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        star = np.where(vv > 0, -pv / vv, mid)
+    star = np.clip(star, ends[:, :-1], ends[:, 1:])
+    cand = np.concatenate([ends, star], axis=1)
+    pc = p[:, None, :] + cand[:, :, None] * v[:, None, :]
+    d2 = ((pc - np.clip(pc, box.lo, box.hi)) ** 2).sum(axis=2)
+    return cand[np.arange(n), np.argmin(d2, axis=1)]
 
 
 def segment_distance(shape: Shape, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Euclidean distance from each segment p->q (n, k) to the shape (0 when touching)."""
     s, c = segment_closest(shape, p, q)
     return np.sqrt(((s - c) ** 2).sum(axis=1))
-
-
-def segment_penetration(shape: Shape, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Largest depth inside the shape along each segment (<= 0 when the segment is clear)."""
-    v = q - p
-    if isinstance(shape, Sphere):
-        s, _ = segment_closest(shape, p, q)
-        return shape.radius - np.sqrt(((s - shape.center) ** 2).sum(axis=1))
-    t = _golden_max(lambda t: inside_depth(shape, p + t[:, None] * v), len(p))
-    return inside_depth(shape, p + t[:, None] * v)
 
 
 def polyline_clearance(shapes: list[Shape], x: np.ndarray) -> float:
