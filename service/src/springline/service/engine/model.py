@@ -407,30 +407,33 @@ class Compiled:
         }
         return sol
 
-    def _add_halfspaces(self, x: np.ndarray, hs_list: list[HalfSpace]) -> bool:
-        have = {(h.obstacle, h.segment) for h in hs_list}
+    def penetrating(self, x: np.ndarray, have: set[tuple[int, int]]) -> list[tuple[int, int]]:
+        """(obstacle, segment) pairs whose segment of x enters the obstacle, beyond `have`."""
         xo = x[:, self.odims]
-        ao = self.anchors[:, self.odims]
-        added = False
+        out = []
         for k, shape in enumerate(self.shapes):
             bad = np.flatnonzero(geometry.segment_penetrates(shape, xo[:-1], xo[1:], self.tol))
-            for j in bad:
-                if (k, int(j)) in have:
-                    continue
-                try:
-                    h, g = geometry.separating_halfspace(shape, ao[j], ao[j + 1])
-                except ValueError:
-                    oid = self.problem.obstacles[k].id
-                    raise InfeasibleError(
-                        f"segment {j}-{j + 1} of the demonstration meets obstacle {oid!r}, so "
-                        "it cannot be kept clear by convex means: add nodes, or set "
-                        "segment_clearance to false",
-                        [f"obstacle:{oid}:{j}", f"obstacle:{oid}:{j + 1}"],
-                    ) from None
-                hs_list.append(HalfSpace(k, int(j), int(j), h, g))
-                hs_list.append(HalfSpace(k, int(j), int(j) + 1, h, g))
-                added = True
-        return added
+            out += [(k, int(j)) for j in bad if (k, int(j)) not in have]
+        return out
+
+    def _add_halfspaces(self, x: np.ndarray, hs_list: list[HalfSpace]) -> bool:
+        """Add the half-space rows of every segment of x that enters an obstacle."""
+        ao = self.anchors[:, self.odims]
+        pairs = self.penetrating(x, {(h.obstacle, h.segment) for h in hs_list})
+        for k, j in pairs:
+            try:
+                h, g = geometry.separating_halfspace(self.shapes[k], ao[j], ao[j + 1])
+            except ValueError:
+                oid = self.problem.obstacles[k].id
+                raise InfeasibleError(
+                    f"segment {j}-{j + 1} of the demonstration meets obstacle {oid!r}, so it "
+                    "cannot be kept clear by convex means: add nodes, or set segment_clearance "
+                    "to false",
+                    [f"obstacle:{oid}:{j}", f"obstacle:{oid}:{j + 1}"],
+                ) from None
+            hs_list.append(HalfSpace(k, j, j, h, g))
+            hs_list.append(HalfSpace(k, j, j + 1, h, g))
+        return bool(pairs)
 
 
 def _shape(o, odims: np.ndarray) -> geometry.Shape:

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import geometry
 from .homotopy import WalkFailed, u_upper_step, walk
 from .model import CRITICAL_REL, Compiled, Solution
 
@@ -95,6 +94,8 @@ class Reproducer:
                 targets = np.fromiter(critical, dtype=np.int64, count=len(critical))
             b2[targets] = (1.0 - sigma) * b[targets]
         segments = bool(c.shapes) and c.problem.segment_clearance
+        if b2 is b and segments and not c.penetrating(sol1.x, set()):
+            segments = False  # the paper's optimum already clears every segment: it is final
         if b2 is not b or segments:
             # the final problem: critical nodes held at (1 - sigma) D, and, with
             # segment_clearance, half-space rows added only where a segment would enter
@@ -280,12 +281,7 @@ class Reproducer:
             if any(int(sp) not in sol.included for sp in specs[bad]):
                 return False
         if c.problem.segment_clearance:
-            xo = x[:, c.odims]
-            have = {(h.obstacle, h.segment) for h in sol.halfspaces}
-            for k, shape in enumerate(c.shapes):
-                hit = np.flatnonzero(geometry.segment_penetrates(shape, xo[:-1], xo[1:], c.tol))
-                if any((k, int(j)) not in have for j in hit):
-                    return False
+            return not c.penetrating(x, {(h.obstacle, h.segment) for h in sol.halfspaces})
         return True
 
     def _u_upper_bracket(self, k: int, state: State) -> tuple[float, float]:
