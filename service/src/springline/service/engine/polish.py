@@ -71,6 +71,7 @@ def polish(
         _t_rows_from_gap(blk, v, upper, lower)
     seen: set[bytes] = set()
     careful = False  # after a cycle: change one row per round (the worst offender)
+    best, stale = 1 << 62, 0  # fewest offenders so far, rounds without fewer
     for _ in range(max_rounds):
         key = np.packbits(upper).tobytes() + np.packbits(lower).tobytes()
         if key in seen:
@@ -104,6 +105,15 @@ def polish(
         wrong = use & ~eq & ((upper & (y_new < -ytol)) | (lower & (y_new > ytol)))
         if not over.any() and not under.any() and not wrong.any():
             return v_new, y_new, ActiveSet(upper & use, lower & use, keep_var)
+        offenders = int(over.sum() + under.sum() + wrong.sum())
+        if offenders < best:
+            best, stale = offenders, 0
+        else:
+            stale += 1
+            if stale >= 4:  # no progress: one change per round, and soon give up
+                if careful and stale >= 12:
+                    return None
+                careful = True
         if careful:
             over, under, wrong = _worst(over, under, wrong, Av_new - u, l - Av_new, y_new)
         upper = (upper & ~wrong) | over
