@@ -24,6 +24,7 @@ from .polish import L1Block
 from .qp import INF, QP, QPResult
 
 CRITICAL_REL = 1e-6
+MANY_NEW_ROWS = 40  # a lazy round adding more constraints than this goes to OSQP first
 
 
 @dataclass(frozen=True)
@@ -273,12 +274,21 @@ class Compiled:
     # ----------------------------------------------------------------- solving
 
     def solve_once(
-        self, present: list[int], b: np.ndarray, hs: tuple[HalfSpace, ...], deadline: float | None
+        self,
+        present: list[int],
+        b: np.ndarray,
+        hs: tuple[HalfSpace, ...],
+        deadline: float | None,
+        *,
+        active_set: bool = True,
     ) -> Solution:
-        """Solve with exactly these constraints present; refuse when infeasible."""
+        """Solve with exactly these constraints present; refuse when infeasible.
+
+        `active_set=False` skips the exact active-set start (left to OSQP, warm-started),
+        for a guess too far from the answer, such as a round that added many constraints."""
         st = self.structure(present, b, hs)
         lo, up = st.bounds(b)
-        res = st.qp.solve(lo, up, deadline, guess=self._guess(st))
+        res = st.qp.solve(lo, up, deadline, guess=self._guess(st), active_set=active_set)
         if res.status == "infeasible":
             raise self._infeasible(st, res)
         self._last = (st, res.v, res.y)
@@ -374,9 +384,12 @@ class Compiled:
         rounds = 0
         iters = 0
         setup_ms = solve_ms = 0.0
+        fresh = 0  # constraints the last round added
         while True:
             present = self.point_specs + sorted(included)
-            sol = self.solve_once(present, b, tuple(hs_list), deadline)
+            sol = self.solve_once(
+                present, b, tuple(hs_list), deadline, active_set=fresh <= MANY_NEW_ROWS
+            )
             rounds += 1
             iters += sol.qp.iterations
             setup_ms += sol.qp.setup_ms
@@ -384,6 +397,7 @@ class Compiled:
             added = False
             if self.shapes:
                 off = np.abs(sol.x[:, self.odims] - self.anchors[:, self.odims]).sum(axis=1)
+                before = len(included)
                 for k in range(len(self.shapes)):
                     bk = b[self.obstacle_specs[k]]
                     bad = np.flatnonzero(off > bk + self.tol)
@@ -392,6 +406,7 @@ class Compiled:
                         if s not in included:
                             included.add(s)
                             added = True
+                fresh = len(included) - before
                 # segments are judged only at the exact optimum of the current segment set
                 # (no obstacle constraint violated): the same optimum whether or not the
                 # obstacle constraints were pruned, so the same rows, so pruning stays exact

@@ -128,6 +128,7 @@ class QP:
         u: np.ndarray,
         deadline: float | None = None,
         guess: tuple[np.ndarray, np.ndarray] | None = None,
+        active_set: bool = True,
     ) -> QPResult:
         """Solve for bounds l, u.
 
@@ -141,7 +142,7 @@ class QP:
         u = np.minimum(u, INF)
         start = self._warm if self._warm is not None else guess
         setup_ms = solve_ms = 0.0
-        if start is not None:
+        if start is not None and active_set:
             t0 = time.perf_counter()
             v, y, kkt = self._polish(l, u, *start)
             solve_ms = (time.perf_counter() - t0) * 1e3
