@@ -122,14 +122,16 @@ def test_random_segments_clear(problem: Problem) -> None:
         assume(False)
         return
     msgs = check_clear(on_problem, rep)
-    # Extra rows only restrict: the cost cannot fall below the paper's problem. (Only where the
-    # critical set does not matter: the engine computes it with the segment rows present, so
-    # at sigma_s > 0 with scope "critical" other nodes may be tightened than in the paper's.)
-    critical_free = problem.obstacle_confidence == 0.0 or problem.obstacle_scope == "all"
-    if critical_free and rep.objective < base.objective - 1e-8 * max(1.0, abs(base.objective)):
+    # Extra rows only restrict (the critical set is the paper's problem's, docs/engine.md):
+    # the cost cannot fall below the paper's problem, and the critical set is the same.
+    if rep.objective < base.objective - 1e-8 * max(1.0, abs(base.objective)):
         msgs.append(f"objective {rep.objective} below the unrestricted {base.objective}")
-    # "Lazily added: unchanged when the paper's optimum already clears every segment" is not
-    # asserted here: rows from intermediate solves stay (test_lazy_segment_rows_only_when_needed).
+    if sorted(rep.critical) != sorted(base.critical):
+        msgs.append(f"critical set {sorted(rep.critical)} != paper's {sorted(base.critical)}")
+    # Lazily added: when the paper's optimum already clears every segment, nothing changes,
+    # with pruning on or off.
+    if ref.polyline_signed_clearance(off_problem, base.x) > 1e-6:
+        msgs += [f"clear already: {m}" for m in ref.compare(off_problem, rep, base)]
     assert not msgs, "\n".join([*msgs, f"problem: {on_problem.model_dump_json()}"])
 
 

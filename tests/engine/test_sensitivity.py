@@ -105,8 +105,8 @@ def sweep_properties(
     uu = result.u_upper
     if uu is None:
         return [*out, "u_upper missing"]
-    if u_max_auto and abs(u[-1] - (uu + 0.25 * (uu + r))) > 1e-9 * (1 + abs(uu) + r):
-        out.append(f"auto u_max {u[-1]} != u_upper + 0.25 (u_upper + r)")
+    if u_max_auto and abs(u[-1] - (uu + 0.25 * (uu - u[0]))) > 1e-9 * (1 + abs(uu) + r):
+        out.append(f"auto u_max {u[-1]} != u_upper + 0.25 (u_upper - u_min)")
     past = u >= uu + 1e-9 * (1 + abs(uu))
     if past.any():
         flat = p[past]
