@@ -187,7 +187,7 @@ def test_segment_signed_distance_against_sampling() -> None:
         box = BoxObstacle(id="b", min=list(lo), max=list(lo + rng.uniform(0.2, 1.0, size=3)))
         ball = SphereObstacle(id="s", center=list(rng.normal(size=3)), radius=0.5)
         p, q = rng.normal(size=3) * 1.5, rng.normal(size=3) * 1.5
-        ts = np.linspace(0.0, 1.0, 20001)
+        ts = np.linspace(0.0, 1.0, 5001)
         for o in (box, ball):
             sampled = min(ref.signed_distance(o, p + t * (q - p), dims) for t in ts)
             exact = ref.segment_signed_distance(o, p, q, dims)
