@@ -169,32 +169,19 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
         _wait("the bridge and the mock robot", robot_ready, 60.0, procs)
         typer.echo(f"service on {base}, bridge and mock robot up; storing the skill")
         from springline.client import Client
-        from springline.service.examples import douglas_peucker
+        from springline.service.examples import jaco_box_problem
 
-        nodes = recorded[douglas_peucker(recorded, 50)]
-        radius = (1.0 - sigma) * 0.05
+        paper = jaco_box_problem(confidence=sigma)  # 50 nodes, the paper's parameters
+        nodes = np.asarray(paper.demonstrations[0].points, dtype=float)
         with Client(base, timeout=120.0) as client:
             skill = client.create_skill(
                 "box-opening",
                 [{"points": nodes.tolist()}],
-                {"stretch": 1.0, "bend": 1.0, "normalize": False},
+                {"stretch": paper.stretch, "bend": paper.bend, "normalize": paper.normalize},
                 description="Kinova Jaco2 opening an electrical box (the paper's experiment)",
             )
-            stored = client.reproduce_skill(
-                skill.id,
-                {
-                    "constraints": [
-                        {
-                            "id": f"xy_{j}",
-                            "node": j,
-                            "center": nodes[j].tolist(),
-                            "radius": radius,
-                            "dims": [0, 1],
-                        }
-                        for j in range(len(nodes))
-                    ]
-                },
-            )
+            constraints = [c.model_dump(exclude_none=True) for c in paper.constraints]
+            stored = client.reproduce_skill(skill.id, {"constraints": constraints})
         path = np.asarray(stored.result.reproduction, dtype=float)
         typer.echo(
             f"reproduction {stored.id} stored with skill {skill.id}: p* = "

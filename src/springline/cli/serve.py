@@ -62,12 +62,9 @@ def serve(
     log_level: Annotated[str | None, typer.Option(help="Log level (default: info).")] = None,
 ) -> None:
     """Serve the REST API and the zenoh queryables (every option also reads SPRINGLINE_<NAME>)."""
-    import logging
 
-    import uvicorn
     from pydantic import ValidationError
 
-    from springline.service.http import create_app
     from springline.service.settings import Settings
 
     given = {
@@ -99,14 +96,6 @@ def serve(
             where = ".".join(map(str, err["loc"])) or "settings"
             typer.echo(f"springline serve: {where}: {err['msg']}", err=True)
         raise typer.Exit(2) from None
-    logging.basicConfig(
-        level=settings.log_level.upper(), format="%(levelname)s %(name)s: %(message)s"
-    )
-    uvicorn.run(
-        create_app(settings),
-        host=settings.host,
-        port=settings.port,
-        log_level=settings.log_level,
-        access_log=False,
-        timeout_graceful_shutdown=10,
-    )
+    from springline.service.__main__ import main
+
+    main(settings)

@@ -10,9 +10,9 @@ from .http import create_app
 from .settings import Settings
 
 
-def main() -> None:
-    """Run the service until interrupted."""
-    settings = Settings()
+def main(settings: Settings | None = None) -> None:
+    """Run the service until interrupted (settings from the environment by default)."""
+    settings = settings if settings is not None else Settings()
     logging.basicConfig(
         level=settings.log_level.upper(), format="%(levelname)s %(name)s: %(message)s"
     )
