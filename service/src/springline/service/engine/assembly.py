@@ -75,18 +75,6 @@ def nearest_association(demos: Demos, x: np.ndarray) -> np.ndarray:
     return np.argmin(d2, axis=1)
 
 
-def difference(n: int, order: int) -> sp.csr_matrix:
-    """Forward difference operator of the given order, shape (n - order, n)."""
-    if order == 1:
-        return sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, n), format="csr")
-    return sp.diags(
-        [np.ones(n - 2), -2 * np.ones(n - 2), np.ones(n - 2)],
-        [0, 1, 2],
-        shape=(n - 2, n),
-        format="csr",
-    )
-
-
 def gram_bands(n: int, stencil: tuple[float, ...]) -> list[np.ndarray]:
     """Diagonals 0..len(stencil)-1 of D^T D for the difference operator D with `stencil`
     (rows r = 0..n-len(stencil), D[r, r + i] = stencil[i]), without forming D."""

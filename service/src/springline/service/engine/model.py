@@ -8,7 +8,6 @@ maps to one cached OSQP instance, so sweeps and families only update bounds.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -455,8 +454,3 @@ def _shape(o, odims: np.ndarray) -> geometry.Shape:
     if isinstance(o, BoxObstacle):
         return geometry.Box(np.asarray(o.min, float)[odims], np.asarray(o.max, float)[odims])
     return geometry.Sphere(np.asarray(o.center, float)[odims], float(o.radius))
-
-
-def now() -> float:
-    """Monotonic clock in seconds."""
-    return time.perf_counter()
