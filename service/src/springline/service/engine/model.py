@@ -19,6 +19,7 @@ from springline.schemas import BoxObstacle, Problem
 from . import geometry
 from .assembly import Demos, Elastic
 from .errors import InfeasibleError, InvalidProblemError
+from .ipm import NodeLayout
 from .polish import L1Block
 from .qp import INF, QP, QPResult
 
@@ -255,8 +256,12 @@ class Compiled:
             else self._P_z
         )
         q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
+        var_node = np.concatenate(
+            [np.tile(np.arange(n), self.d)]
+            + [np.full(len(blk.t_cols), blk.z_cols[0] % n) for blk in blocks]
+        )
         return Structure(
-            QP(P, q, A, blocks),
+            QP(P, q, A, blocks, var_node, NodeLayout(n, self.d, self.el.H)),
             list(present),
             list(encodings),
             spec_rows,

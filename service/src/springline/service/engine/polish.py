@@ -17,6 +17,8 @@ import qdldl
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from .banded import BandedFactor, BandedKKT
+
 
 @dataclass(frozen=True)
 class ActiveSet:
@@ -157,11 +159,20 @@ class KKT:
     DENSE_MAX = 250
     CACHE = 8
 
-    def __init__(self, P: sp.spmatrix, A: sp.spmatrix) -> None:
+    def __init__(self, P: sp.spmatrix, A: sp.spmatrix, var_node: np.ndarray | None = None) -> None:
         self.P = P.tocsr()
         self.A = A.tocsr()
         self.m, self.n = A.shape
         n = self.n
+        self._band: BandedKKT | None = None
+        if var_node is not None:
+            A = self.A
+            first = np.minimum(A.indptr[:-1], max(A.nnz - 1, 0))
+            row_node = np.asarray(var_node)[A.indices[first]] if A.nnz else np.zeros(self.m)
+            self._band = BandedKKT(
+                sp.bmat([[self.P, A.T], [A, None]], format="coo"),
+                np.concatenate([var_node, row_node]),
+            )
         if self.m + n <= self.DENSE_MAX:
             dense = np.zeros((n + self.m, n + self.m))
             dense[:n, :n] = self.P.toarray()
@@ -173,7 +184,7 @@ class KKT:
         else:
             self._dense = None
             self._full = sp.bmat([[self.P, self.A.T], [self.A, None]], format="csr")
-        self._factors: dict[bytes, _Factor | None] = {}
+        self._factors: dict[bytes, _Factor | BandedFactor | None] = {}
 
     def solve(self, rows: np.ndarray, cols: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
         """Solve [[P, A_rows^T], [A_rows, 0]] x = rhs over the kept columns (None: singular)."""
@@ -185,8 +196,12 @@ class KKT:
         f = self._factors[key]
         return None if f is None else f.solve(rhs)
 
-    def _factor(self, rows: np.ndarray, cols: np.ndarray) -> _Factor | None:
+    def _factor(self, rows: np.ndarray, cols: np.ndarray) -> _Factor | BandedFactor | None:
         idx = np.concatenate([cols, self.n + rows])
+        if self._band is not None:
+            banded = self._band.factor(idx)
+            if banded is not None:
+                return banded
         try:
             if self._dense is not None:
                 return _DenseFactor(self._dense[np.ix_(idx, idx)])

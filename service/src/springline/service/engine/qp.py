@@ -15,6 +15,7 @@ import osqp
 import scipy.sparse as sp
 
 from .errors import SolverFailedError, SolverTimeoutError
+from .ipm import NodeLayout, StructuredIPM
 from .polish import KKT, L1Block, polish
 
 INF = 1e30  # OSQP's infinity
@@ -69,9 +70,18 @@ class QP:
     """A QP whose structure is fixed at construction; bounds (and q) change per solve."""
 
     def __init__(
-        self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, blocks: list[L1Block] = ()
+        self,
+        P: sp.csc_matrix,
+        q: np.ndarray,
+        A: sp.csc_matrix,
+        blocks: list[L1Block] = (),
+        var_node: np.ndarray | None = None,
+        layout: NodeLayout | None = None,
     ) -> None:
         self.blocks = list(blocks)
+        self.var_node = var_node  # node of each variable: KKT systems are banded in it
+        self.layout = layout  # the elastic structure, for the interior-point start
+        self._ipm: StructuredIPM | bool | None = None
         self._kkt: KKT | None = None
         self.P = sp.triu(P, format="csc")
         self.P_full = P.tocsr()
@@ -87,8 +97,25 @@ class QP:
     def kkt(self) -> KKT:
         """The full KKT matrix, built on first use (polishing, homotopy)."""
         if self._kkt is None:
-            self._kkt = KKT(self.P_full, self.A_csr)
+            self._kkt = KKT(self.P_full, self.A_csr, self.var_node)
         return self._kkt
+
+    def ipm_start(
+        self, l: np.ndarray, u: np.ndarray, z0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """A near-optimal (v, y) from the structured interior-point method, or None."""
+        if self._ipm is None:
+            try:
+                self._ipm = (
+                    StructuredIPM(self.layout, self.A_csr, self.blocks, self.q)
+                    if self.layout is not None
+                    else False
+                )
+            except ValueError:
+                self._ipm = False
+        if self._ipm is False:
+            return None
+        return self._ipm.solve(l, u, z0)
 
     @property
     def n(self) -> int:
@@ -142,6 +169,17 @@ class QP:
         u = np.minimum(u, INF)
         start = self._warm if self._warm is not None else guess
         setup_ms = solve_ms = 0.0
+        if not active_set and self.layout is not None:
+            t0 = time.perf_counter()
+            z0 = start[0] if start is not None else np.zeros(self.n)
+            found = self.ipm_start(l, u, z0)
+            if found is not None:
+                v, y, kkt = self._polish(l, u, *found)
+                solve_ms = (time.perf_counter() - t0) * 1e3
+                if kkt <= KKT_TOL:
+                    self._warm = (v, y)
+                    return QPResult(v, y, "optimal", "interior-point", 0, 0.0, solve_ms, kkt)
+                start = (v, y)
         if start is not None and active_set:
             t0 = time.perf_counter()
             v, y, kkt = self._polish(l, u, *start)

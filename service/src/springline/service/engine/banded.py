@@ -1,0 +1,100 @@
+"""Banded LU of the method's KKT systems, ordered node by node.
+
+Every constraint row of this method touches one node only (a point or obstacle constraint
+on x_node, its auxiliary t variables, a segment half-space at one end), and the elastic
+energy couples a node to its next two neighbours. Ordered node by node (the node's
+variables, then its rows), any reduced KKT system [[P, A'], [A, 0]] is therefore banded
+with a bandwidth set by the variables and rows per node, not by N: LAPACK's banded LU
+(partial pivoting) factors it in O(N) where a general sparse LDL' spends most of its time
+in ordering and Python-side slicing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import lapack
+
+MAX_BAND_SHARE = 0.125  # banded only while the half-bandwidth is below this share of the size
+
+
+class BandedKKT:
+    """The full KKT matrix of one QP as coordinate triples with a node per variable and per
+    row; `factor` cuts out and factors the reduced system of an active set."""
+
+    def __init__(self, K: sp.spmatrix, item_node: np.ndarray) -> None:
+        coo = sp.coo_matrix(K)
+        coo.sum_duplicates()
+        self.i = coo.row.astype(np.int64)
+        self.j = coo.col.astype(np.int64)
+        self.v = coo.data.astype(float)
+        self.size = K.shape[0]
+        self.node = np.asarray(item_node, dtype=np.int64)
+
+    def factor(self, idx: np.ndarray) -> BandedFactor | None:
+        """Factor the system over items `idx` (in that order), or None when its band is too
+        wide to pay off. A singular system gives a factor whose solves return None."""
+        n = len(idx)
+        if n == 0:
+            return None
+        loc = np.full(self.size, -1, dtype=np.int64)
+        loc[idx] = np.arange(n)
+        order = np.argsort(self.node[idx], kind="stable")
+        pos = np.empty(n, dtype=np.int64)
+        pos[order] = np.arange(n)
+        ki, kj = loc[self.i], loc[self.j]
+        mask = (ki >= 0) & (kj >= 0)
+        pi, pj, vv = pos[ki[mask]], pos[kj[mask]], self.v[mask]
+        kl = int(np.max(np.abs(pi - pj), initial=0))
+        if n > 32 and kl > MAX_BAND_SHARE * n:
+            return None
+        return BandedFactor(n, kl, pos, pi, pj, vv)
+
+
+class BandedFactor:
+    """LU of one reduced system in banded storage, with iterative refinement against the
+    exact matrix; a solve returns None when the system is (numerically) singular."""
+
+    def __init__(
+        self, n: int, k: int, pos: np.ndarray, pi: np.ndarray, pj: np.ndarray, vv: np.ndarray
+    ) -> None:
+        self.n, self.k, self.pos = n, k, pos
+        self.pi, self.pj, self.vv = pi, pj, vv
+        ab = np.zeros((3 * k + 1, n))
+        ab[2 * k + pi - pj, pj] = vv
+        self.lu, self.piv, info = lapack.dgbtrf(ab, k, k)
+        diag = np.abs(self.lu[2 * k])
+        self.ok = info == 0 and diag.size > 0 and diag.min() > 1e-13 * diag.max()
+        self.norm = float(np.bincount(pi, weights=np.abs(vv), minlength=n).max(initial=0.0))
+
+    def _matvec(self, x: np.ndarray) -> np.ndarray:
+        return np.bincount(self.pi, weights=self.vv * x[self.pj], minlength=self.n)
+
+    def _lu_solve(self, b: np.ndarray) -> np.ndarray:
+        x, _ = lapack.dgbtrs(self.lu, self.k, self.k, b, self.piv)
+        return x
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        """x with K x = rhs (rhs and x in the order of the items given to `factor`)."""
+        if not self.ok:
+            return None
+        b = np.empty(self.n)
+        b[self.pos] = rhs
+        x = self._lu_solve(b)
+        scale_b = float(np.abs(b).max(initial=0))
+        last = np.inf
+        for _ in range(6):
+            r = b - self._matvec(x)
+            res = float(np.abs(r).max(initial=0))
+            scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
+            if res <= 1e-15 * scale or res > 0.5 * last:
+                break
+            last = res
+            x = x + self._lu_solve(r)
+        r = b - self._matvec(x)
+        scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
+        if not (float(np.abs(r).max(initial=0)) <= 1e-11 * max(scale, 1e-300)):
+            return None
+        if not np.all(np.isfinite(x)):
+            return None
+        return x[self.pos]

@@ -1,0 +1,300 @@
+"""A structured interior-point start for QPs whose constraint rows each touch one node.
+
+When a lazy round adds many obstacle constraints at once, the exact active-set polish
+needs a start close to the answer. This Mehrotra predictor-corrector method gives one in
+15-30 iterations whatever the number of constraints: the elastic Hessian is 2H on every
+dimension (H banded), every row (bound, half-space, facet of an L1 ball) touches one
+node, so each Newton system P + G'DG is banded and positive definite in node-major order
+and costs O(N) (LAPACK pbtrf). L1 balls enter as their 2^k facets (k <= MAX_FACET_DIMS);
+coordinates pinned by equality rows are held fixed. The answer is only a start: the
+caller polishes it exactly and checks its KKT conditions.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import lapack
+
+from .polish import L1Block
+
+MAX_FACET_DIMS = 4
+MAX_ITER = 60
+BIG = 1e29
+
+
+@dataclass(frozen=True)
+class NodeLayout:
+    """z = x - anchors in dimension-major order (index d * N + i); P_zz = 2H on each d."""
+
+    n_nodes: int
+    dim: int
+    H: sp.spmatrix
+
+
+class StructuredIPM:
+    """The constraint rows of one QP as node-local inequalities G z <= h, built once."""
+
+    def __init__(
+        self,
+        layout: NodeLayout,
+        A: sp.csr_matrix,
+        blocks: list[L1Block],
+        q: np.ndarray,
+    ) -> None:
+        N, d = layout.n_nodes, layout.dim
+        self.N, self.d = N, d
+        self.nz = N * d
+        self.q = q[: self.nz].reshape(d, N).T.copy()  # node-major (N, d)
+        H = sp.csr_matrix(layout.H)
+        self.H = H
+        coo = sp.tril(H).tocoo()
+        hb = int(np.max(coo.row - coo.col, initial=0))
+        self.k = max(d * hb, d - 1)
+        n = self.nz
+        ab = np.zeros((self.k + 1, n))
+        for dd in range(d):
+            ab[(coo.row - coo.col) * d, coo.col * d + dd] += 2.0 * coo.data
+        self.ab_P = ab
+        self.A = A
+        block_rows = set()
+        for blk in blocks:
+            block_rows.update(blk.minus_rows.tolist())
+            block_rows.update(blk.plus_rows.tolist())
+            block_rows.add(int(blk.sum_row))
+        self.plain = np.asarray(sorted(set(range(A.shape[0])) - block_rows), dtype=np.int64)
+        self.blocks = blocks
+        if any(len(b.z_cols) > MAX_FACET_DIMS for b in blocks):
+            raise ValueError("an L1 ball with too many dimensions for facets")
+        # plain rows: node and coefficients over the node's dims
+        sub = A[self.plain][:, : self.nz].tocsr() if len(self.plain) else sp.csr_matrix((0, n))
+        if len(self.plain) and A[self.plain][:, self.nz :].nnz:
+            raise ValueError("a plain row touches auxiliary variables")
+        counts = np.diff(sub.indptr)
+        if np.any(counts == 0):
+            raise ValueError("an empty row")
+        rows_of = np.repeat(np.arange(sub.shape[0]), counts)
+        node_e = sub.indices % N
+        dim_e = sub.indices // N
+        first = sub.indptr[:-1]
+        self.p_node = node_e[first] if len(first) else np.zeros(0, dtype=np.int64)
+        if np.any(node_e != self.p_node[rows_of]):
+            raise ValueError("a row touches several nodes")
+        self.p_coef = np.zeros((sub.shape[0], d))
+        np.add.at(self.p_coef, (rows_of, dim_e), sub.data)
+        self.p_single = counts == 1
+        self.p_col = np.where(self.p_single, sub.indices[first] if len(first) else 0, -1)
+        # facets: sigma'(z - e) <= b for every sign vector sigma, blocks grouped by size
+        f_node, f_coef, f_off, f_blk = [], [], [], []
+        sizes = np.array([len(b.z_cols) for b in blocks], dtype=np.int64)
+        for k in np.unique(sizes):
+            which = np.flatnonzero(sizes == k)
+            zc = np.array([blocks[i].z_cols for i in which], dtype=np.int64)  # (nb, k)
+            e = np.array([blocks[i].e for i in which], dtype=float)
+            signs = np.array(list(itertools.product((1.0, -1.0), repeat=int(k))))  # (F, k)
+            nb, F = len(which), len(signs)
+            c = np.zeros((nb, F, d))
+            dims = zc // N
+            c[np.arange(nb)[:, None, None], np.arange(F)[None, :, None], dims[:, None, :]] = signs[
+                None, :, :
+            ]
+            f_coef.append(c.reshape(nb * F, d))
+            f_node.append(np.repeat(zc[:, 0] % N, F))
+            f_off.append((e @ signs.T).reshape(-1))
+            f_blk.append(np.repeat(which, F))
+        self.f_node = np.concatenate(f_node) if f_node else np.zeros(0, dtype=np.int64)
+        self.f_coef = np.concatenate(f_coef) if f_coef else np.zeros((0, d))
+        self.f_off = np.concatenate(f_off) if f_off else np.zeros(0)
+        self.f_blk = np.concatenate(f_blk) if f_blk else np.zeros(0, dtype=np.int64)
+        self.sum_rows = np.array([b.sum_row for b in blocks], dtype=np.int64)
+        # for mapping back: each block row with its block and dim position
+        self.z_of_t = np.concatenate([b.z_cols for b in blocks]) if blocks else np.zeros(0, int)
+        self.t_cols = np.concatenate([b.t_cols for b in blocks]) if blocks else np.zeros(0, int)
+        self.e_of_t = np.concatenate([b.e for b in blocks]) if blocks else np.zeros(0)
+        self.minus = np.concatenate([b.minus_rows for b in blocks]) if blocks else np.zeros(0, int)
+        self.plus = np.concatenate([b.plus_rows for b in blocks]) if blocks else np.zeros(0, int)
+        self.blk_of_t = np.repeat(np.arange(len(blocks)), sizes)
+        Az = A[:, : self.nz].tocsr()
+        self.Azt = Az.T.tocsr()
+        self.first_col = Az.indices[np.minimum(Az.indptr[:-1], max(Az.nnz - 1, 0))]
+        self.first_val = Az.data[np.minimum(Az.indptr[:-1], max(Az.nnz - 1, 0))]
+
+    def _rows(self, l: np.ndarray, u: np.ndarray):
+        """G (as node, coef), h, and the fixed coordinates, for these bounds."""
+        pl, pu = l[self.plain], u[self.plain]
+        eq = (pu - pl) <= 1e-14 * (1.0 + np.abs(pu))
+        if np.any(eq & ~self.p_single):
+            raise ValueError("an equality row over several coordinates")
+        fixed_idx = {}
+        for r in np.flatnonzero(eq):
+            c = int(self.p_col[r])
+            a = float(self.p_coef[r].sum())
+            fixed_idx.setdefault(c, pu[r] / a)
+        up = ~eq & (pu < BIG)
+        lo = ~eq & (pl > -BIG)
+        node = np.concatenate([self.p_node[up], self.p_node[lo], self.f_node])
+        coef = np.concatenate([self.p_coef[up], -self.p_coef[lo], self.f_coef])
+        b_blk = u[self.sum_rows]
+        h = np.concatenate([pu[up], -pl[lo], self.f_off + b_blk[self.f_blk]])
+        return node, coef, h, fixed_idx, up, lo, eq
+
+    def solve(
+        self, l: np.ndarray, u: np.ndarray, z0: np.ndarray, tol: float = 1e-10
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(v, y) of the QP near its optimum (y in OSQP's sign convention), or None."""
+        N, d, n = self.N, self.d, self.nz
+        try:
+            node, coef, h, fixed, up, lo, eq = self._rows(l, u)
+        except ValueError:
+            return None
+        R = len(h)
+        Z = z0[:n].reshape(d, N).T.copy()
+        fmask = np.zeros(n, dtype=bool)  # node-major flat index i * d + dd
+        if fixed:
+            cols = np.fromiter(fixed.keys(), dtype=np.int64)
+            flat = (cols % N) * d + cols // N
+            fmask[flat] = True
+            Zf = Z.reshape(-1)
+            Zf[flat] = np.fromiter(fixed.values(), dtype=float)
+        free = ~fmask
+
+        def G(Zm: np.ndarray) -> np.ndarray:
+            return np.einsum("rd,rd->r", coef, Zm[node])
+
+        def Gt(w: np.ndarray) -> np.ndarray:
+            out = np.empty((N, d))
+            for dd in range(d):
+                out[:, dd] = np.bincount(node, weights=coef[:, dd] * w, minlength=N)
+            return out
+
+        def Pz(Zm: np.ndarray) -> np.ndarray:
+            return 2.0 * (self.H @ Zm)
+
+        scale_h = 1.0 + float(np.abs(h).max(initial=0))
+        scale_q = 1.0 + float(np.abs(self.q).max(initial=0))
+        s = h - G(Z)
+        w = np.ones(R)
+        s = s + max(-1.5 * float(s.min(initial=1.0)), 0.0)
+        s = np.maximum(s, 1e-8 * scale_h)
+        sw = float(s @ w)
+        s = s + 0.5 * sw / max(float(w.sum()), 1e-300)
+        w = w + 0.5 * sw / max(float(s.sum()), 1e-300)
+        # index arrays for the banded Newton matrix (lower storage, node-major)
+        pairs = [(a, b) for a in range(d) for b in range(a + 1)]
+        lower_rows = np.array([a - b for a, b in pairs])
+        fixed_flat = np.flatnonzero(fmask)
+        for _ in range(MAX_ITER):
+            rd = Pz(Z) + self.q + Gt(w)
+            rd.reshape(-1)[fmask] = 0.0
+            rp = G(Z) + s - h
+            mu = float(s @ w) / max(R, 1)
+            if (
+                float(np.abs(rp).max(initial=0)) <= tol * scale_h
+                and float(np.abs(rd).max(initial=0)) <= tol * scale_q
+                and mu <= tol * tol * scale_h * scale_q
+            ):
+                break
+            D = w / s
+            ab = self.ab_P.copy()
+            for (a, b), off in zip(pairs, lower_rows, strict=True):
+                blk = np.bincount(node, weights=D * coef[:, a] * coef[:, b], minlength=N)
+                ab[off, np.arange(N) * d + b] += blk
+            if len(fixed_flat):
+                for off in range(self.k + 1):
+                    ab[off, fixed_flat] = 0.0
+                    left = fixed_flat - off
+                    ok = left >= 0
+                    ab[off, left[ok]] = 0.0
+                ab[0, fixed_flat] = 1.0
+            c, info = lapack.dpbtrf(ab, lower=1)
+            if info != 0:
+                return None
+            newton = _Newton(c, rd, rp, w, s, fmask, G, Gt)
+            _, dsa, dwa = newton.step(s * w)
+            aa = min(_step(s, dsa), _step(w, dwa))
+            mu_aff = float((s + aa * dsa) @ (w + aa * dwa)) / max(R, 1)
+            sigma = (mu_aff / mu) ** 3 if mu > 0 else 0.0
+            dZ, ds, dw = newton.step(s * w + dsa * dwa - sigma * mu)
+            alpha = min(1.0, 0.995 * min(_step(s, ds), _step(w, dw)))
+            Z = Z + alpha * dZ
+            s = s + alpha * ds
+            w = w + alpha * dw
+            if not (np.all(np.isfinite(Z)) and np.all(np.isfinite(w))):
+                return None
+        else:
+            return None
+        return self._to_structure(Z, w, up, lo, eq, l, u, free)
+
+    def _to_structure(self, Z, w, up, lo, eq, l, u, free) -> tuple[np.ndarray, np.ndarray]:
+        """Map z and the multipliers of G z <= h back onto the QP's variables and rows."""
+        N, d = self.N, self.d
+        A = self.A
+        m, nvar = A.shape
+        v = np.zeros(nvar)
+        v[: self.nz] = Z.T.reshape(-1)
+        y = np.zeros(m)
+        nu, nl = int(up.sum()), int(lo.sum())
+        wu, wl, wf = w[:nu], w[nu : nu + nl], w[nu + nl :]
+        y[self.plain[up]] += wu
+        y[self.plain[lo]] -= wl
+        nb = len(self.blocks)
+        lam = np.bincount(self.f_blk, weights=wf, minlength=nb)
+        # per auxiliary variable: sum over its block's facets of w * sigma on its dim
+        dims_t = self.z_of_t // N
+        mu_t = np.zeros(len(self.t_cols))
+        if nb:
+            # facet rows of block b are contiguous in groups; sum w * coef over facets of b
+            per = np.zeros((nb, d))
+            for dd in range(d):
+                per[:, dd] = np.bincount(self.f_blk, weights=wf * self.f_coef[:, dd], minlength=nb)
+            mu_t = per[self.blk_of_t, dims_t]
+        y[self.sum_rows] = lam
+        y[self.minus] = 0.5 * (mu_t + lam[self.blk_of_t])
+        y[self.plus] = 0.5 * (mu_t - lam[self.blk_of_t])
+        v[self.t_cols] = np.abs(v[self.z_of_t] - self.e_of_t)
+        # equality rows: their multiplier closes stationarity on the pinned coordinate
+        grad = (2.0 * (self.H @ Z) + self.q).T.reshape(-1) + self.Azt @ y
+        seen: set[int] = set()
+        for r in self.plain[eq]:
+            c = int(self.first_col[r])
+            if c not in seen:
+                seen.add(c)
+                y[r] = -grad[c] / float(self.first_val[r])
+        return v, y
+
+
+@dataclass
+class _Newton:
+    """One factored Newton matrix with the residuals of its iterate."""
+
+    c: np.ndarray
+    rd: np.ndarray
+    rp: np.ndarray
+    w: np.ndarray
+    s: np.ndarray
+    fmask: np.ndarray
+    G: Callable[[np.ndarray], np.ndarray]
+    Gt: Callable[[np.ndarray], np.ndarray]
+
+    def step(self, rc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dz, ds, dw) for the complementarity target s w = s w - rc."""
+        rhs = -self.rd - self.Gt((self.w * self.rp - rc) / self.s)
+        flat = rhs.reshape(-1)
+        flat[self.fmask] = 0.0
+        x, _ = lapack.dpbtrs(self.c, flat, lower=1)
+        dZ = x.reshape(self.rd.shape)
+        ds = -self.rp - self.G(dZ)
+        dw = (-rc - self.w * ds) / self.s
+        return dZ, ds, dw
+
+
+def _step(x: np.ndarray, dx: np.ndarray) -> float:
+    """Largest step in [0, inf) keeping x + step dx >= 0."""
+    neg = dx < 0
+    if not neg.any():
+        return np.inf
+    return float(np.min(-x[neg] / dx[neg]))
