@@ -12,7 +12,6 @@ in ordering and Python-side slicing.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.linalg import lapack
 
 MAX_BAND_SHARE = 0.125  # banded only while the half-bandwidth is below this share of the size
@@ -22,14 +21,12 @@ class BandedKKT:
     """The full KKT matrix of one QP as coordinate triples with a node per variable and per
     row; `factor` cuts out and factors the reduced system of an active set."""
 
-    def __init__(self, K: sp.spmatrix, item_node: np.ndarray) -> None:
-        coo = sp.coo_matrix(K)
-        coo.sum_duplicates()
-        self.i = coo.row.astype(np.int64)
-        self.j = coo.col.astype(np.int64)
-        self.v = coo.data.astype(float)
-        self.size = K.shape[0]
+    def __init__(self, i: np.ndarray, j: np.ndarray, v: np.ndarray, item_node: np.ndarray) -> None:
+        self.i = np.asarray(i, dtype=np.int64)  # entries of the symmetric matrix, both halves,
+        self.j = np.asarray(j, dtype=np.int64)  # without duplicates
+        self.v = np.asarray(v, dtype=float)
         self.node = np.asarray(item_node, dtype=np.int64)
+        self.size = len(self.node)
 
     def factor(self, idx: np.ndarray) -> BandedFactor | None:
         """Factor the system over items `idx` (in that order), or None when its band is too

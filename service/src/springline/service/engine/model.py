@@ -182,84 +182,97 @@ class Compiled:
     def _build(
         self, present: list[int], encodings: list[str], hs: tuple[HalfSpace, ...]
     ) -> Structure:
+        """Constraint rows of these specs, each spec's rows contiguous: `bounds` gives one row
+        per dim (l = u = e, moving with -b / +b); `l1` gives k rows z - t <= e, k rows
+        z + t >= e and the sum row sum t <= b over k new auxiliary columns."""
         n, nz = self.n, self.n * self.d
-        rows, cols, vals = [], [], []
-        l_const, u_const, l_coef, u_coef, row_spec = [], [], [], [], []
+        specs = [self.specs[s] for s in present]
+        ns = len(specs)
+        ks = np.fromiter((len(sp.dims) for sp in specs), dtype=np.int64, count=ns)
+        is_l1 = np.fromiter((enc == "l1" for enc in encodings), dtype=bool, count=ns)
+        nodes = np.fromiter((sp.node for sp in specs), dtype=np.int64, count=ns)
+        nrows = np.where(is_l1, 2 * ks + 1, ks)
+        row0 = np.concatenate([[0], np.cumsum(nrows)]).astype(np.int64)
+        n_t = np.where(is_l1, ks, 0)
+        t_start = nz + np.concatenate([[0], np.cumsum(n_t)])[:-1].astype(np.int64)
+        n_var = nz + int(n_t.sum())
+        m_spec = int(row0[-1])
+        m = m_spec + len(hs)
+        empty = np.zeros(0, dtype=np.int64)
+        D = np.concatenate([sp.dims for sp in specs]).astype(np.int64) if ns else empty
+        E = np.concatenate([sp.e for sp in specs]).astype(float) if ns else np.zeros(0)
+        owner = np.repeat(np.arange(ns), ks)
+        within = np.arange(len(D)) - np.repeat(np.cumsum(ks) - ks, ks)
+        zc = D * n + nodes[owner]
+        l_const = np.zeros(m)
+        u_const = np.zeros(m)
+        l_coef = np.zeros(m)
+        u_coef = np.zeros(m)
+        row_spec = np.full(m, -1, dtype=np.int64)
+        fb = ~is_l1[owner]  # flat entries of bounds specs
+        fl = ~fb
+        r_b = row0[owner[fb]] + within[fb]
+        l_const[r_b] = u_const[r_b] = E[fb]
+        l_coef[r_b], u_coef[r_b] = -1.0, 1.0
+        row_spec[r_b] = owner[fb]
+        o_l = owner[fl]
+        r_minus = row0[o_l] + within[fl]
+        r_plus = r_minus + ks[o_l]
+        r_sum = row0[o_l] + 2 * ks[o_l]
+        tc = t_start[o_l] + within[fl]
+        l_const[r_minus], u_const[r_minus] = -INF, E[fl]
+        l_const[r_plus], u_const[r_plus] = E[fl], INF
+        sums = row0[:-1][is_l1] + 2 * ks[is_l1]
+        l_const[sums] = -INF
+        u_coef[sums] = 1.0
+        row_spec[sums] = np.flatnonzero(is_l1)
+        rows = [r_b, r_minus, r_minus, r_plus, r_plus, r_sum]
+        cols = [zc[fb], zc[fl], tc, zc[fl], tc, tc]
+        vals = [np.ones(len(r_b)), np.ones(len(tc)), -np.ones(len(tc))] + [np.ones(len(tc))] * 3
+        hs_rows = np.arange(m_spec, m, dtype=np.int64)
+        for r, h in zip(hs_rows, hs, strict=True):
+            rows.append(np.full(len(self.odims), r))
+            cols.append(self.odims * n + h.node)
+            vals.append(np.asarray(h.h, dtype=float))
+            l_const[r] = h.g - float(h.h @ self.anchors[h.node, self.odims])
+            u_const[r] = INF
+        A = sp.csc_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m, n_var)
+        )
         spec_rows: list[np.ndarray] = []
         spec_all: list[np.ndarray] = []
         blocks: list[L1Block] = []
-        n_var = nz
-        r = 0
-
-        def add_row(entries, lc, uc, lk, uk, sp_pos) -> int:
-            nonlocal r
-            for c_, v_ in entries:
-                rows.append(r)
-                cols.append(c_)
-                vals.append(v_)
-            l_const.append(lc)
-            u_const.append(uc)
-            l_coef.append(lk)
-            u_coef.append(uk)
-            row_spec.append(sp_pos)
-            r += 1
-            return r - 1
-
-        for pos, (s, enc) in enumerate(zip(present, encodings, strict=True)):
-            spec = self.specs[s]
-            j = spec.node
-            mine = []
-            first = r
-            if enc == "bounds":
-                for dd, e in zip(spec.dims, spec.e, strict=True):
-                    mine.append(add_row([(dd * n + j, 1.0)], e, e, -1.0, 1.0, pos))
-            else:
-                t0 = n_var
-                k = len(spec.dims)
-                n_var += k
-                minus, plus = [], []
-                for i, (dd, e) in enumerate(zip(spec.dims, spec.e, strict=True)):
-                    zc, tc = dd * n + j, t0 + i
-                    minus.append(add_row([(zc, 1.0), (tc, -1.0)], -INF, e, 0.0, 0.0, -1))
-                    plus.append(add_row([(zc, 1.0), (tc, 1.0)], e, INF, 0.0, 0.0, -1))
-                srow = add_row([(t0 + i, 1.0) for i in range(k)], -INF, 0.0, 0.0, 1.0, pos)
-                mine.append(srow)
+        starts = np.cumsum(ks) - ks
+        for pos in range(ns):
+            r0, k = int(row0[pos]), int(ks[pos])
+            spec_all.append(np.arange(r0, int(row0[pos + 1]), dtype=np.int64))
+            if is_l1[pos]:
+                spec_rows.append(np.array([r0 + 2 * k], dtype=np.int64))
+                f = slice(int(starts[pos]), int(starts[pos]) + k)
+                t0 = int(t_start[pos])
                 blocks.append(
                     L1Block(
-                        spec.dims * n + j,
+                        zc[f],
                         np.arange(t0, t0 + k),
-                        np.asarray(minus),
-                        np.asarray(plus),
-                        srow,
-                        np.asarray(spec.e, dtype=float),
+                        np.arange(r0, r0 + k),
+                        np.arange(r0 + k, r0 + 2 * k),
+                        r0 + 2 * k,
+                        E[f],
                     )
                 )
-            spec_rows.append(np.asarray(mine, dtype=np.int64))
-            spec_all.append(np.arange(first, r, dtype=np.int64))
-        hs_rows = []
-        for h in hs:
-            g = h.g - float(h.h @ self.anchors[h.node, self.odims])
-            hs_rows.append(
-                add_row(
-                    [(dd * n + h.node, hv) for dd, hv in zip(self.odims, h.h, strict=True)],
-                    g,
-                    INF,
-                    0.0,
-                    0.0,
-                    -1,
-                )
-            )
-        A = sp.csc_matrix((vals, (rows, cols)), shape=(r, n_var))
+            else:
+                spec_rows.append(spec_all[-1])
+        Pz = self._P_z
         P = (
-            sp.block_diag([self._P_z, sp.csc_matrix((n_var - nz, n_var - nz))], format="csc")
+            sp.csc_matrix(
+                (Pz.data, Pz.indices, np.concatenate([Pz.indptr, np.full(n_var - nz, Pz.nnz)])),
+                shape=(n_var, n_var),
+            )
             if n_var > nz
-            else self._P_z
+            else Pz
         )
         q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
-        var_node = np.concatenate(
-            [np.tile(np.arange(n), self.d)]
-            + [np.full(len(blk.t_cols), blk.z_cols[0] % n) for blk in blocks]
-        )
+        var_node = np.concatenate([np.tile(np.arange(n), self.d), nodes[owner[fl]]])
         return Structure(
             QP(P, q, A, blocks, var_node, NodeLayout(n, self.d, self.el.H)),
             list(present),
@@ -267,12 +280,12 @@ class Compiled:
             spec_rows,
             spec_all,
             list(hs),
-            np.asarray(hs_rows, dtype=np.int64),
-            np.asarray(l_const),
-            np.asarray(u_const),
-            np.asarray(l_coef),
-            np.asarray(u_coef),
-            np.asarray(row_spec, dtype=np.int64),
+            hs_rows,
+            l_const,
+            u_const,
+            l_coef,
+            u_coef,
+            row_spec,
         )
 
     # ----------------------------------------------------------------- solving

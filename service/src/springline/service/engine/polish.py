@@ -163,28 +163,35 @@ class KKT:
         self.P = P.tocsr()
         self.A = A.tocsr()
         self.m, self.n = A.shape
-        n = self.n
         self._band: BandedKKT | None = None
         if var_node is not None:
-            A = self.A
-            first = np.minimum(A.indptr[:-1], max(A.nnz - 1, 0))
-            row_node = np.asarray(var_node)[A.indices[first]] if A.nnz else np.zeros(self.m)
-            self._band = BandedKKT(
-                sp.bmat([[self.P, A.T], [A, None]], format="coo"),
-                np.concatenate([var_node, row_node]),
-            )
+            pc, ac = self.P.tocoo(), self.A.tocoo()
+            n = self.n
+            i = np.concatenate([pc.row, n + ac.row, ac.col])
+            j = np.concatenate([pc.col, ac.col, n + ac.row])
+            v = np.concatenate([pc.data, ac.data, ac.data])
+            first = np.minimum(self.A.indptr[:-1], max(self.A.nnz - 1, 0))
+            var_node = np.asarray(var_node)
+            row_node = var_node[self.A.indices[first]] if self.A.nnz else np.zeros(self.m)
+            self._band = BandedKKT(i, j, v, np.concatenate([var_node, row_node]))
+        self._dense: np.ndarray | None = None
+        self._full: sp.csr_matrix | None = None
+        self._factors: dict[bytes, _Factor | BandedFactor | None] = {}
+
+    def _general(self) -> None:
+        """The dense or sparse KKT matrix for the general factorizations, built on demand."""
+        if self._dense is not None or self._full is not None:
+            return
+        n = self.n
         if self.m + n <= self.DENSE_MAX:
             dense = np.zeros((n + self.m, n + self.m))
             dense[:n, :n] = self.P.toarray()
             a = self.A.toarray()
             dense[n:, :n] = a
             dense[:n, n:] = a.T
-            self._dense: np.ndarray | None = dense
-            self._full = None
+            self._dense = dense
         else:
-            self._dense = None
             self._full = sp.bmat([[self.P, self.A.T], [self.A, None]], format="csr")
-        self._factors: dict[bytes, _Factor | BandedFactor | None] = {}
 
     def solve(self, rows: np.ndarray, cols: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
         """Solve [[P, A_rows^T], [A_rows, 0]] x = rhs over the kept columns (None: singular)."""
@@ -202,9 +209,11 @@ class KKT:
             banded = self._band.factor(idx)
             if banded is not None:
                 return banded
+        self._general()
         try:
             if self._dense is not None:
                 return _DenseFactor(self._dense[np.ix_(idx, idx)])
+            assert self._full is not None
             return _LDLFactor(self._full[idx][:, idx].tocsc(), len(cols))
         except (RuntimeError, ValueError, np.linalg.LinAlgError, sla.LinAlgWarning):
             return None
