@@ -55,6 +55,7 @@ def walk(
     target_rows: np.ndarray,
     *,
     s_max: float = np.inf,
+    max_events: int = MAX_EVENTS,
 ) -> Iterator[Piece]:
     """Pieces of the optimal path for bounds l + s dl, u + s du, s from 0 to s_max.
 
@@ -62,7 +63,7 @@ def walk(
     multiplier (the sum row of its L1 block, or its bound rows). Raises WalkFailed.
     """
     A, blocks = qp.A_csr, qp.blocks
-    out = polish(qp.kkt, qp.q, l, u, v, y, blocks)
+    out = polish(qp.kkt, qp.q, l, u, v, y, qp.flat)
     if out is None:
         raise WalkFailed("no exact start")
     v, y, act = out
@@ -79,7 +80,7 @@ def walk(
     tiny = 1e-13 * scale
     dropped = [b for b in blocks if not keep[b.t_cols[0]]]
     flat = _Dropped(dropped)
-    for _ in range(MAX_EVENTS):
+    for _ in range(max_events):
         use = upper | lower
         for b in dropped:
             use[b.minus_rows] = use[b.plus_rows] = False
@@ -185,12 +186,14 @@ def u_upper_step(
     v: np.ndarray,
     y: np.ndarray,
     target_rows: np.ndarray,
+    max_events: int = MAX_EVENTS,
 ) -> float | None:
-    """Smallest s >= 0 at which the target multiplier is zero (None: not certified)."""
+    """Smallest s >= 0 at which the target multiplier is zero (None: not certified within
+    `max_events` pieces)."""
     if float(np.abs(y[target_rows]).sum()) == 0.0:
         return 0.0
     try:
-        for piece in walk(qp, l, u, dl, du, v, y, target_rows):
+        for piece in walk(qp, l, u, dl, du, v, y, target_rows, max_events=max_events):
             if piece.end == "target":
                 return piece.s1
             if piece.end == "end":

@@ -68,6 +68,22 @@ class Structure:
     l_coef: np.ndarray
     u_coef: np.ndarray
     row_spec: np.ndarray  # spec position (index into `specs`) of each row, -1 for none
+    dual_rows: np.ndarray  # spec_rows concatenated
+    dual_starts: np.ndarray  # where each spec's rows start in dual_rows
+    dual_kind: np.ndarray  # 0: l1 sum row, 1: pinned L1 (smallest multiplier), 2: sum
+
+    def duals(self, y: np.ndarray, b: np.ndarray) -> dict[int, tuple[float, bool]]:
+        """Dual (and whether it is unique) of every spec present, from the row multipliers."""
+        if not self.specs:
+            return {}
+        a = np.abs(y[self.dual_rows])
+        total = np.add.reduceat(a, self.dual_starts)
+        top = np.maximum.reduceat(a, self.dual_starts)
+        first = y[self.dual_rows[self.dual_starts]]
+        kind = self.dual_kind
+        dual = np.where(kind == 0, np.maximum(first, 0.0), np.where(kind == 1, top, total))
+        unique = (kind == 0) | (b[np.asarray(self.specs)] > 0)
+        return dict(zip(self.specs, zip(dual.tolist(), unique.tolist(), strict=True), strict=True))
 
     def bounds(self, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bounds for b (indexed like Compiled.specs)."""
@@ -150,6 +166,12 @@ class Compiled:
                         k,
                     )
                 )
+        self._always_bounds = np.fromiter(
+            (len(sp.dims) == 1 or sp.norm == "linf" for sp in self.specs), dtype=bool
+        )
+        self._pinned_l1 = np.fromiter(
+            (sp.norm == "l1" and len(sp.dims) > 1 for sp in self.specs), dtype=bool
+        )
         H2 = 2.0 * el.H
         self._P_z = sp.block_diag([H2] * self.d, format="csc")
         a = self.anchors
@@ -162,17 +184,16 @@ class Compiled:
 
     def encoding(self, s: int, b: float) -> str:
         """`bounds` (one row per dim) or `l1` (auxiliary t variables)."""
-        spec = self.specs[s]
-        if len(spec.dims) == 1 or spec.norm == "linf" or b <= 0.0:
-            return "bounds"
-        return "l1"
+        return "bounds" if self._always_bounds[s] or b <= 0.0 else "l1"
 
     def structure(self, present: list[int], b: np.ndarray, hs: tuple[HalfSpace, ...]) -> Structure:
         """The cached structure for these specs (with encodings implied by b) and half-spaces."""
-        encodings = [self.encoding(s, b[s]) for s in present]
-        key = (tuple(present), tuple(encodings), tuple((h.obstacle, h.segment, h.node) for h in hs))
+        pres = np.asarray(present, dtype=np.int64)
+        l1 = ~self._always_bounds[pres] & (b[pres] > 0.0)
+        key = (pres.tobytes(), l1.tobytes(), tuple((h.obstacle, h.segment, h.node) for h in hs))
         st = self._cache.get(key)
         if st is None:
+            encodings = ["l1" if x else "bounds" for x in l1.tolist()]
             st = self._build(present, encodings, hs)
             if len(self._cache) > 64:
                 self._cache.pop(next(iter(self._cache)))
@@ -273,6 +294,9 @@ class Compiled:
         )
         q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
         var_node = np.concatenate([np.tile(np.arange(n), self.d), nodes[owner[fl]]])
+        lens = np.fromiter((len(r) for r in spec_rows), dtype=np.int64, count=ns)
+        pres = np.asarray(present, dtype=np.int64)
+        kind = np.where(is_l1, 0, np.where(self._pinned_l1[pres] if ns else False, 1, 2))
         return Structure(
             QP(P, q, A, blocks, var_node, NodeLayout(n, self.d, self.el.H)),
             list(present),
@@ -286,6 +310,9 @@ class Compiled:
             l_coef,
             u_coef,
             row_spec,
+            np.concatenate(spec_rows) if ns else np.zeros(0, dtype=np.int64),
+            (np.cumsum(lens) - lens).astype(np.int64),
+            kind.astype(np.int64),
         )
 
     # ----------------------------------------------------------------- solving
@@ -305,16 +332,14 @@ class Compiled:
         for a guess too far from the answer, such as a round that added many constraints."""
         st = self.structure(present, b, hs)
         lo, up = st.bounds(b)
-        res = st.qp.solve(lo, up, deadline, guess=self._guess(st), active_set=active_set)
+        guess = None if st.qp.warm else self._guess(st)
+        res = st.qp.solve(lo, up, deadline, guess=guess, active_set=active_set)
         if res.status == "infeasible":
             raise self._infeasible(st, res)
         self._last = (st, res.v, res.y)
         z = res.v[: self.n * self.d]
         x = z.reshape(self.d, self.n).T + self.anchors
-        duals = {}
-        for pos, s in enumerate(st.specs):
-            ys = res.y[st.spec_rows[pos]]
-            duals[s] = self._dual(s, st.encodings[pos], ys, b[s])
+        duals = st.duals(res.y, b)
         hs_duals = np.abs(res.y[st.hs_rows]) if len(st.hs_rows) else np.zeros(0)
         obstacles = frozenset(s for s in present if self.specs[s].kind == "obstacle")
         return Solution(x, z, duals, hs_duals, st, obstacles, hs, res)

@@ -44,6 +44,42 @@ class L1Block:
     e: np.ndarray
 
 
+class FlatBlocks:
+    """A list of L1 blocks flattened into arrays (one entry per auxiliary variable), so the
+    polish judges and updates every ball at once instead of ball by ball."""
+
+    def __init__(self, blocks: list[L1Block]) -> None:
+        empty = np.zeros(0, dtype=np.int64)
+        self.nb = len(blocks)
+        self.z = np.concatenate([b.z_cols for b in blocks]).astype(np.int64) if blocks else empty
+        self.t = np.concatenate([b.t_cols for b in blocks]).astype(np.int64) if blocks else empty
+        self.e = np.concatenate([b.e for b in blocks]).astype(float) if blocks else np.zeros(0)
+        self.minus = (
+            np.concatenate([b.minus_rows for b in blocks]).astype(np.int64) if blocks else empty
+        )
+        self.plus = (
+            np.concatenate([b.plus_rows for b in blocks]).astype(np.int64) if blocks else empty
+        )
+        sizes = np.fromiter((len(b.z_cols) for b in blocks), dtype=np.int64, count=self.nb)
+        self.seg = np.repeat(np.arange(self.nb), sizes)
+        self.sums = np.fromiter((b.sum_row for b in blocks), dtype=np.int64, count=self.nb)
+        self.tol = 1e-9 * (1.0 + np.abs(self.e))
+
+    def t_rows_from_gap(
+        self, v: np.ndarray, upper: np.ndarray, lower: np.ndarray, which: np.ndarray | None = None
+    ) -> None:
+        """Activity of the t rows from the sign of z - e (both when z = e), for the flat
+        entries `which` (all by default)."""
+        z, e, tol, mi, pl = self.z, self.e, self.tol, self.minus, self.plus
+        if which is not None:
+            z, e, tol, mi, pl = z[which], e[which], tol[which], mi[which], pl[which]
+        gap = v[z] - e
+        upper[mi] = gap >= -tol  # z - t <= e is tight when z >= e
+        lower[mi] = False
+        lower[pl] = gap <= tol  # z + t >= e is tight when z <= e
+        upper[pl] = False
+
+
 def polish(
     kkt: KKT,
     q: np.ndarray,
@@ -51,11 +87,12 @@ def polish(
     u: np.ndarray,
     v: np.ndarray,
     y: np.ndarray,
-    blocks: list[L1Block],
+    blocks: list[L1Block] | FlatBlocks,
     *,
     max_rounds: int = 60,
 ) -> tuple[np.ndarray, np.ndarray, ActiveSet] | None:
     """Polished (v, y) and its active set from an approximate (v, y), or None."""
+    F = blocks if isinstance(blocks, FlatBlocks) else FlatBlocks(blocks)
     A = kkt.A
     m, n = A.shape
     scale = 1.0 + _finite_max(l, u)
@@ -64,13 +101,13 @@ def polish(
     eq = (u - l) <= 1e-14 * (1.0 + np.abs(u))
     upper = eq | ((u < 1e29) & (u - Av < y))
     lower = ~eq & (l > -1e29) & (Av - l < -y)
-    for blk in blocks:
-        # judge the ball by its own geometry (t may lag behind z in an ADMM iterate)
-        gap = v[blk.z_cols] - blk.e
-        slack = u[blk.sum_row] - float(np.abs(gap).sum())
-        centred = bool(np.all(np.abs(gap) <= 1e-9 * (1.0 + np.abs(blk.e))))
-        upper[blk.sum_row] = not centred and slack < max(y[blk.sum_row], 0.0) + feas_tol
-        _t_rows_from_gap(blk, v, upper, lower)
+    if F.nb:
+        # judge each ball by its own geometry (t may lag behind z in an ADMM iterate)
+        gap = np.abs(v[F.z] - F.e)
+        slack = u[F.sums] - np.bincount(F.seg, weights=gap, minlength=F.nb)
+        centred = np.bincount(F.seg, weights=gap > F.tol, minlength=F.nb) == 0
+        upper[F.sums] = ~centred & (slack < np.maximum(y[F.sums], 0.0) + feas_tol)
+        F.t_rows_from_gap(v, upper, lower)
     seen: set[bytes] = set()
     careful = False  # after a cycle: change one row per round (the worst offender)
     best, stale = 1 << 62, 0  # fewest offenders so far, rounds without fewer
@@ -83,10 +120,10 @@ def polish(
         seen.add(key)
         keep_var = np.ones(n, dtype=bool)
         use = upper | lower
-        for blk in blocks:
-            if not upper[blk.sum_row]:
-                keep_var[blk.t_cols] = False
-                use[blk.minus_rows] = use[blk.plus_rows] = False
+        off = ~upper[F.sums][F.seg]  # flat entries of balls left out (sum row inactive)
+        keep_var[F.t[off]] = False
+        use[F.minus[off]] = False
+        use[F.plus[off]] = False
         act = np.flatnonzero(use)
         cols = np.flatnonzero(keep_var)
         rhs_b = np.where(upper[act], u[act], l[act])
@@ -97,9 +134,7 @@ def polish(
         v_new[cols] = sol[: len(cols)]
         y_new = np.zeros(m)
         y_new[act] = sol[len(cols) :]
-        for blk in blocks:
-            if not keep_var[blk.t_cols[0]]:
-                v_new[blk.t_cols] = np.abs(v_new[blk.z_cols] - blk.e)
+        v_new[F.t[off]] = np.abs(v_new[F.z[off]] - F.e[off])
         Av_new = A @ v_new
         over = (Av_new - u > feas_tol) & ~use
         under = (l - Av_new > feas_tol) & ~use
@@ -120,9 +155,10 @@ def polish(
             over, under, wrong = _worst(over, under, wrong, Av_new - u, l - Av_new, y_new)
         upper = (upper & ~wrong) | over
         lower = (lower & ~wrong) | under
-        for blk in blocks:
-            if over[blk.sum_row]:
-                _t_rows_from_gap(blk, v_new, upper, lower)
+        if F.nb:
+            hit = over[F.sums][F.seg]
+            if hit.any():
+                F.t_rows_from_gap(v_new, upper, lower, np.flatnonzero(hit))
         v = v_new
     return None
 
@@ -284,16 +320,6 @@ class _LDLFactor(_Factor):
         scale = float(np.abs(rhs).max(initial=0)) + self.norm * float(np.abs(x).max(initial=0))
         ok = float(np.abs(r).max(initial=0)) <= 1e-11 * max(scale, 1e-300)
         return x if ok and np.all(np.isfinite(x)) else None
-
-
-def _t_rows_from_gap(blk: L1Block, v: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> None:
-    """Activity of a block's t rows from the sign of z - e (both when z = e)."""
-    gap = v[blk.z_cols] - blk.e
-    tol = 1e-9 * (1.0 + np.abs(blk.e))
-    upper[blk.minus_rows] = gap >= -tol  # z - t <= e is tight when z >= e
-    lower[blk.minus_rows] = False
-    lower[blk.plus_rows] = gap <= tol  # z + t >= e is tight when z <= e
-    upper[blk.plus_rows] = False
 
 
 def _finite_max(l: np.ndarray, u: np.ndarray) -> float:

@@ -16,7 +16,7 @@ import scipy.sparse as sp
 
 from .errors import SolverFailedError, SolverTimeoutError
 from .ipm import NodeLayout, StructuredIPM
-from .polish import KKT, L1Block, polish
+from .polish import KKT, FlatBlocks, L1Block, polish
 
 INF = 1e30  # OSQP's infinity
 KKT_TOL = 1e-11  # an exact (polished) answer; ADMM iterates alone never pass
@@ -79,6 +79,7 @@ class QP:
         layout: NodeLayout | None = None,
     ) -> None:
         self.blocks = list(blocks)
+        self.flat = FlatBlocks(self.blocks)
         self.var_node = var_node  # node of each variable: KKT systems are banded in it
         self.layout = layout  # the elastic structure, for the interior-point start
         self._ipm: StructuredIPM | bool | None = None
@@ -116,6 +117,11 @@ class QP:
         if self._ipm is False:
             return None
         return self._ipm.solve(l, u, z0)
+
+    @property
+    def warm(self) -> bool:
+        """Whether this QP has an answer of its own to start the next solve from."""
+        return self._warm is not None
 
     @property
     def n(self) -> int:
@@ -159,9 +165,10 @@ class QP:
     ) -> QPResult:
         """Solve for bounds l, u.
 
-        First an exact active-set solve from the previous answer of this QP (or `guess`);
-        when that does not certify, OSQP (warm-started) and the exact polish; finally
-        Clarabel and the polish.
+        First an exact active-set solve from the previous answer of this QP (or `guess`;
+        skipped when `active_set` is false, for a guess far from the answer); when that
+        does not certify, the structured interior-point start and the exact polish; then
+        OSQP (warm-started) and the polish; finally Clarabel and the polish.
         """
         if deadline is not None and time.perf_counter() > deadline:
             raise SolverTimeoutError("solver time limit reached")
@@ -169,17 +176,6 @@ class QP:
         u = np.minimum(u, INF)
         start = self._warm if self._warm is not None else guess
         setup_ms = solve_ms = 0.0
-        if not active_set and self.layout is not None:
-            t0 = time.perf_counter()
-            z0 = start[0] if start is not None else np.zeros(self.n)
-            found = self.ipm_start(l, u, z0)
-            if found is not None:
-                v, y, kkt = self._polish(l, u, *found)
-                solve_ms = (time.perf_counter() - t0) * 1e3
-                if kkt <= KKT_TOL:
-                    self._warm = (v, y)
-                    return QPResult(v, y, "optimal", "interior-point", 0, 0.0, solve_ms, kkt)
-                start = (v, y)
         if start is not None and active_set:
             t0 = time.perf_counter()
             v, y, kkt = self._polish(l, u, *start)
@@ -187,6 +183,17 @@ class QP:
             if kkt <= KKT_TOL:
                 self._warm = (v, y)
                 return QPResult(v, y, "optimal", "active-set", 0, 0.0, solve_ms, kkt)
+        if self.layout is not None:
+            t0 = time.perf_counter()
+            z0 = start[0] if start is not None else np.zeros(self.n)
+            found = self.ipm_start(l, u, z0)
+            if found is not None:
+                v, y, kkt = self._polish(l, u, *found)
+                solve_ms += (time.perf_counter() - t0) * 1e3
+                if kkt <= KKT_TOL:
+                    self._warm = (v, y)
+                    return QPResult(v, y, "optimal", "interior-point", 0, 0.0, solve_ms, kkt)
+                start = (v, y)
         solver = self._osqp(l, u)
         setup_ms, self._setup_ms = self._setup_ms, 0.0
         if deadline is not None:
@@ -236,7 +243,7 @@ class QP:
         self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """Exact active-set polish of (v, y); returns the better of the two answers."""
-        out = polish(self.kkt, self.q, l, u, v, y, self.blocks)
+        out = polish(self.kkt, self.q, l, u, v, y, self.flat)
         before = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
         if out is None:
             return v, y, before

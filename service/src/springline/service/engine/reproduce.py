@@ -13,6 +13,12 @@ import numpy as np
 from .homotopy import WalkFailed, u_upper_step, walk
 from .model import CRITICAL_REL, Compiled, Solution
 
+# A walk costs one KKT solve per piece and its pieces grow with N (every contact that
+# changes is one), while a warm re-solve costs a few: walks are abandoned past these.
+U_UPPER_EVENTS = 40
+SWEEP_EVENTS_BASE = 20
+SWEEP_EVENTS_PER_SAMPLE = 4
+
 
 @dataclass
 class State:
@@ -181,7 +187,9 @@ class Reproducer:
             mine = st.row_spec == pos
             dl = np.where(mine, st.l_coef, 0.0)
             du = np.where(mine, st.u_coef, 0.0)
-            step = u_upper_step(st.qp, lo, up, dl, du, sol.qp.v, sol.qp.y, st.spec_rows[pos])
+            step = u_upper_step(
+                st.qp, lo, up, dl, du, sol.qp.v, sol.qp.y, st.spec_rows[pos], U_UPPER_EVENTS
+            )
             if step is None:
                 return None
             cand = start + step
@@ -259,9 +267,14 @@ class Reproducer:
                 s_max=steps[-1][0] + 1.0,
             )
             piece = next(pieces)
+            events, done = 0, 0
             for step, i in steps:
                 while step > piece.s1:
                     piece = next(pieces)
+                    events += 1
+                    if events > SWEEP_EVENTS_BASE + SWEEP_EVENTS_PER_SAMPLE * done:
+                        return  # cheaper to re-solve the remaining samples
+                done += 1
                 v, y = piece.at(max(step, 0.0))
                 x = v[:nz].reshape(c.d, c.n).T + c.anchors
                 b = b0 + sign * step
