@@ -117,34 +117,40 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     critical_ids: list[str] = []
     if c.shapes:
         off = np.abs(x[:, c.odims] - c.anchors[:, c.odims]).sum(axis=1)
+        included = np.zeros(len(c.specs), dtype=bool)
+        included[list(sol.included)] = True
+        tight = 1e-7 * max(c.scale, 1e-12)
         for k in range(len(c.shapes)):
-            for j in range(c.n):
-                s = int(c.obstacle_specs[k, j])
-                spec = c.specs[s]
-                if s not in sol.included:
-                    pruned.append(spec.cid)
-                    continue
+            oid = p.obstacles[k].id
+            specs_k = c.obstacle_specs[k]
+            inc = included[specs_k]
+            pruned.extend(f"obstacle:{oid}:{j}" for j in np.flatnonzero(~inc).tolist())
+            radius = c.radii[specs_k]
+            u_all = state.b[specs_k] - radius
+            value_all = off - radius
+            active_all = value_all >= u_all - tight
+            for j in np.flatnonzero(inc).tolist():
+                s = int(specs_k[j])
                 dual, unique = sol.duals[s]
-                u = float(state.b[s] - spec.radius)
-                value = float(off[j] - spec.radius)
                 crit = s in state.critical
+                cid = f"obstacle:{oid}:{j}"
                 if crit:
-                    critical_ids.append(spec.cid)
+                    critical_ids.append(cid)
                     shaping.append(state.sigma)
                 results.append(
                     ConstraintResult(
-                        id=spec.cid,
+                        id=cid,
                         kind="obstacle",
                         node=j,
                         dual=dual,
-                        active=_tight(value, u, c.scale),
-                        value=value,
-                        radius=spec.radius,
-                        perturbation=u,
+                        active=bool(active_all[j]),
+                        value=float(value_all[j]),
+                        radius=float(radius[j]),
+                        perturbation=float(u_all[j]),
                         dual_unique=unique,
                         critical=crit,
                         confidence=state.sigma if crit else 0.0,
-                        obstacle=p.obstacles[k].id,
+                        obstacle=oid,
                     )
                 )
     clearance = None

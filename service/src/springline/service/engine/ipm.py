@@ -162,17 +162,16 @@ class StructuredIPM:
             Zf[flat] = np.fromiter(fixed.values(), dtype=float)
         free = ~fmask
 
+        cols_nm = (node[:, None] * d + np.arange(d)[None, :]).ravel()
+        Gm = sp.csr_matrix((coef.ravel(), (np.repeat(np.arange(R), d), cols_nm)), shape=(R, n))
+        Gm.eliminate_zeros()
+        GmT = Gm.T.tocsr()
+
         def G(Zm: np.ndarray) -> np.ndarray:
-            return np.einsum("rd,rd->r", coef, Zm[node])
+            return Gm @ Zm.reshape(-1)
 
         def Gt(w: np.ndarray) -> np.ndarray:
-            out = np.empty((N, d))
-            for dd in range(d):
-                out[:, dd] = np.bincount(node, weights=coef[:, dd] * w, minlength=N)
-            return out
-
-        def Pz(Zm: np.ndarray) -> np.ndarray:
-            return 2.0 * (self.H @ Zm)
+            return (GmT @ w).reshape(N, d)
 
         scale_h = 1.0 + float(np.abs(h).max(initial=0))
         scale_q = 1.0 + float(np.abs(self.q).max(initial=0))
@@ -183,12 +182,20 @@ class StructuredIPM:
         sw = float(s @ w)
         s = s + 0.5 * sw / max(float(w.sum()), 1e-300)
         w = w + 0.5 * sw / max(float(s.sum()), 1e-300)
-        # index arrays for the banded Newton matrix (lower storage, node-major)
+        # the banded Newton matrix (lower storage, node-major): P plus, per node, the d x d
+        # block sum_r D_r g_r g_r' of its rows, scattered by precomputed flat indices
         pairs = [(a, b) for a in range(d) for b in range(a + 1)]
-        lower_rows = np.array([a - b for a, b in pairs])
+        cab = np.stack([coef[:, a] * coef[:, b] for a, b in pairs], axis=1)  # (R, pairs)
+        target = np.stack([(a - b) * n + node * d + b for a, b in pairs], axis=1).ravel()
+        size = (self.k + 1) * n
         fixed_flat = np.flatnonzero(fmask)
+        zero_at = np.concatenate(
+            [off * n + fixed_flat for off in range(self.k + 1)]
+            + [off * n + (fixed_flat - off)[fixed_flat >= off] for off in range(1, self.k + 1)]
+        )
+        ab_P = self.ab_P.ravel()
         for _ in range(MAX_ITER):
-            rd = Pz(Z) + self.q + Gt(w)
+            rd = 2.0 * (self.H @ Z) + self.q + Gt(w)
             rd.reshape(-1)[fmask] = 0.0
             rp = G(Z) + s - h
             mu = float(s @ w) / max(R, 1)
@@ -199,18 +206,10 @@ class StructuredIPM:
             ):
                 break
             D = w / s
-            ab = self.ab_P.copy()
-            for (a, b), off in zip(pairs, lower_rows, strict=True):
-                blk = np.bincount(node, weights=D * coef[:, a] * coef[:, b], minlength=N)
-                ab[off, np.arange(N) * d + b] += blk
-            if len(fixed_flat):
-                for off in range(self.k + 1):
-                    ab[off, fixed_flat] = 0.0
-                    left = fixed_flat - off
-                    ok = left >= 0
-                    ab[off, left[ok]] = 0.0
-                ab[0, fixed_flat] = 1.0
-            c, info = lapack.dpbtrf(ab, lower=1)
+            ab = ab_P + np.bincount(target, weights=(D[:, None] * cab).ravel(), minlength=size)
+            ab[zero_at] = 0.0
+            ab[fixed_flat] = 1.0
+            c, info = lapack.dpbtrf(ab.reshape(self.k + 1, n), lower=1)
             if info != 0:
                 return None
             newton = _Newton(c, rd, rp, w, s, fmask, G, Gt)

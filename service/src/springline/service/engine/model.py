@@ -9,10 +9,11 @@ maps to one cached OSQP instance, so sweeps and families only update bounds.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from springline.schemas import BoxObstacle, Problem
 
@@ -27,8 +28,7 @@ CRITICAL_REL = 1e-6
 MANY_NEW_ROWS = 40  # a lazy round adding more constraints than this goes to OSQP first
 
 
-@dataclass(frozen=True)
-class Spec:
+class Spec(NamedTuple):
     """One constraint ||x_node - centre||_norm over dims <= b (b = radius + perturbation)."""
 
     cid: str
@@ -152,20 +152,14 @@ class Compiled:
                     ]
                 )
             self.obstacle_D[k] = D
-            for j in range(self.n):
-                self.obstacle_specs[k, j] = len(self.specs)
-                self.specs.append(
-                    Spec(
-                        f"obstacle:{o.id}:{j}",
-                        "obstacle",
-                        j,
-                        self.odims,
-                        np.zeros(len(self.odims)),
-                        "l1",
-                        float(D[j]),
-                        k,
-                    )
-                )
+            self.obstacle_specs[k] = np.arange(len(self.specs), len(self.specs) + self.n)
+            zero = np.zeros(len(self.odims))
+            prefix = f"obstacle:{o.id}:"
+            self.specs.extend(
+                Spec(prefix + str(j), "obstacle", j, self.odims, zero, "l1", r, k)
+                for j, r in enumerate(D.tolist())
+            )
+        self.radii = np.fromiter((sp.radius for sp in self.specs), dtype=float)
         self._always_bounds = np.fromiter(
             (len(sp.dims) == 1 or sp.norm == "linf" for sp in self.specs), dtype=bool
         )
@@ -376,10 +370,17 @@ class Compiled:
     def _unconstrained(self) -> np.ndarray:
         """z minimising the objective alone (zeros when that is not unique)."""
         if self._cold is None:
+            # P = 2H on every dimension: one banded Cholesky of H for all of them
+            H = self.el.H.tocsr()
+            nb = min(2, self.n - 1)
+            ab = np.zeros((nb + 1, self.n))
+            for off in range(nb + 1):
+                ab[off, : self.n - off] = H.diagonal(-off)
+            rhs = -self._q_z.reshape(self.d, self.n).T / 2.0
             try:
-                z = spla.splu(self._P_z.tocsc()).solve(-self._q_z)
+                z = sla.solveh_banded(ab, rhs, lower=True, check_finite=False).T.reshape(-1)
                 self._cold = z if np.all(np.isfinite(z)) else np.zeros(len(self._q_z))
-            except RuntimeError:
+            except (np.linalg.LinAlgError, ValueError):
                 self._cold = np.zeros(len(self._q_z))
         return self._cold
 

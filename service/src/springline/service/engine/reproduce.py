@@ -36,7 +36,7 @@ class State:
 
 def base_b(c: Compiled) -> np.ndarray:
     """b = radius + perturbation of every spec at the problem's own values (obstacles: D)."""
-    b = np.array([s.radius for s in c.specs], dtype=float)
+    b = c.radii.copy()
     for pos, con in zip(c.point_specs, c.problem.constraints, strict=True):
         b[pos] = con.radius + con.perturbation
     return b
