@@ -187,17 +187,17 @@ def u_upper_step(
     y: np.ndarray,
     target_rows: np.ndarray,
     max_events: int = MAX_EVENTS,
-) -> float | None:
-    """Smallest s >= 0 at which the target multiplier is zero (None: not certified within
-    `max_events` pieces)."""
+) -> tuple[float, np.ndarray] | None:
+    """Smallest s >= 0 at which the target multiplier is zero, with the primal there (None:
+    not certified within `max_events` pieces)."""
     if float(np.abs(y[target_rows]).sum()) == 0.0:
-        return 0.0
+        return 0.0, v
     try:
         for piece in walk(qp, l, u, dl, du, v, y, target_rows, max_events=max_events):
-            if piece.end == "target":
-                return piece.s1
+            if piece.end == "target" or (piece.end == "end" and np.isfinite(piece.s1)):
+                return piece.s1, piece.at(piece.s1)[0]
             if piece.end == "end":
-                return None if not np.isfinite(piece.s1) else piece.s1
+                return None
     except WalkFailed:
         return None
     return None

@@ -18,6 +18,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .banded import BandedFactor, BandedKKT
+from .compact import CompactFactor, CompactKKT
 
 
 @dataclass(frozen=True)
@@ -195,7 +196,14 @@ class KKT:
     DENSE_MAX = 250
     CACHE = 8
 
-    def __init__(self, P: sp.spmatrix, A: sp.spmatrix, var_node: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        P: sp.spmatrix,
+        A: sp.spmatrix,
+        var_node: np.ndarray | None = None,
+        flat: FlatBlocks | None = None,
+        nz: int = 0,
+    ) -> None:
         self.P = P.tocsr()
         self.A = A.tocsr()
         self.m, self.n = A.shape
@@ -210,9 +218,12 @@ class KKT:
             var_node = np.asarray(var_node)
             row_node = var_node[self.A.indices[first]] if self.A.nnz else np.zeros(self.m)
             self._band = BandedKKT(i, j, v, np.concatenate([var_node, row_node]))
+        self._compact: CompactKKT | None = None
+        if self._band is not None and flat is not None and flat.nb and nz:
+            self._compact = CompactKKT(self._band, self.P, self.A, flat, nz)
         self._dense: np.ndarray | None = None
         self._full: sp.csr_matrix | None = None
-        self._factors: dict[bytes, _Factor | BandedFactor | None] = {}
+        self._factors: dict[bytes, _Factor | BandedFactor | CompactFactor | None] = {}
 
     def _general(self) -> None:
         """The dense or sparse KKT matrix for the general factorizations, built on demand."""
@@ -239,7 +250,13 @@ class KKT:
         f = self._factors[key]
         return None if f is None else f.solve(rhs)
 
-    def _factor(self, rows: np.ndarray, cols: np.ndarray) -> _Factor | BandedFactor | None:
+    def _factor(
+        self, rows: np.ndarray, cols: np.ndarray
+    ) -> _Factor | BandedFactor | CompactFactor | None:
+        if self._compact is not None:
+            compact = self._compact.factor(rows, cols)
+            if compact is not None and compact.lu is not None:
+                return compact
         idx = np.concatenate([cols, self.n + rows])
         if self._band is not None:
             banded = self._band.factor(idx)

@@ -98,7 +98,8 @@ class QP:
     def kkt(self) -> KKT:
         """The full KKT matrix, built on first use (polishing, homotopy)."""
         if self._kkt is None:
-            self._kkt = KKT(self.P_full, self.A_csr, self.var_node)
+            nz = self.layout.n_nodes * self.layout.dim if self.layout is not None else 0
+            self._kkt = KKT(self.P_full, self.A_csr, self.var_node, self.flat, nz)
         return self._kkt
 
     def ipm_start(

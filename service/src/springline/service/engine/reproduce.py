@@ -192,10 +192,16 @@ class Reproducer:
             )
             if step is None:
                 return None
-            cand = start + step
+            cand = start + step[0]
+            tol = 1e-12 * (c.scale + abs(cand)) + (start - con.perturbation)
             if not c.shapes:
-                return cand, 1e-12 * (c.scale + abs(cand)) + (start - con.perturbation)
-            # pruned constraints are not in the walk: check the end point lazily
+                return cand, tol
+            # pruned constraints are not in the walk: the end point must satisfy them (then
+            # it is the optimum of the full problem there, as a lazy re-solve would find)
+            nz = c.n * c.d
+            x_end = step[1][:nz].reshape(c.d, c.n).T + c.anchors
+            if self._certified(x_end, state.b, sol):
+                return cand, tol
             end = self.perturb(state, k, cand)
             if end.sol.included == sol.included and end.sol.halfspaces == sol.halfspaces:
                 return cand, 1e-12 * (c.scale + abs(cand)) + (start - con.perturbation)

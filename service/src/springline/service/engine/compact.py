@@ -1,0 +1,252 @@
+"""Reduced KKT systems with the L1 balls' auxiliary variables eliminated exactly.
+
+In an active set, every dimension of an active L1 ball has a sign row fixing its t_d:
+t_d = z_d - e_d (minus row), t_d = e_d - z_d (plus row), or both rows when z_d = e_d. So
+the ball's sum row becomes one linear row s'(z - e) = b (s_d = +-1) plus an equality
+z_d = e_d for each dimension at zero gap, and its t variables, sign rows and their
+multipliers follow by substitution. What is left is [[P, C'], [C, 0]] over the positions
+and about one row per active ball: a third of the band of the full system, so a banded LU
+several times cheaper. Any other shape of active set is left to the general path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .banded import BandedFactor, BandedKKT
+
+MINUS, PLUS, SUM = 1, 2, 3
+
+
+class CompactKKT:
+    """Row and column roles of one QP's KKT matrix, for the eliminated factorization."""
+
+    def __init__(self, full: BandedKKT, P: sp.csr_matrix, A: sp.csr_matrix, flat, nz: int) -> None:
+        self.full = full
+        self.nz = nz
+        self.m, self.nvar = A.shape
+        self.flat = flat
+        self.node = full.node  # node of every item (variables, then rows)
+        pz = P[:nz, :nz].tocoo()
+        self.pz = (pz.row.astype(np.int64), pz.col.astype(np.int64), pz.data)
+        self.ok = P[:nz, nz:].nnz == 0 and P[nz:, nz:].nnz == 0
+        self.kind = np.zeros(self.m, dtype=np.int64)
+        self.row_flat = np.full(self.m, -1, dtype=np.int64)
+        self.row_blk = np.full(self.m, -1, dtype=np.int64)
+        F = flat
+        self.kind[F.minus] = MINUS
+        self.kind[F.plus] = PLUS
+        self.kind[F.sums] = SUM
+        self.row_flat[F.minus] = np.arange(len(F.z))
+        self.row_flat[F.plus] = np.arange(len(F.z))
+        self.row_blk[F.sums] = np.arange(F.nb)
+        self.t_flat = np.full(self.nvar, -1, dtype=np.int64)
+        self.t_flat[F.t] = np.arange(len(F.t))
+        self.Az = A[:, :nz].tocsr()
+        plain = self.kind == 0
+        if plain.any() and A[np.flatnonzero(plain)][:, nz:].nnz:
+            self.ok = False
+
+    def factor(self, rows: np.ndarray, cols: np.ndarray) -> CompactFactor | None:
+        """The eliminated factorization for this active set, or None when it does not apply."""
+        nz, F = self.nz, self.flat
+        if not self.ok or F.nb == 0 or len(cols) < nz or cols[nz - 1] != nz - 1:
+            return None
+        fk = self.t_flat[cols[nz:]]
+        if np.any(fk < 0):
+            return None
+        nf = len(F.z)
+        kind = self.kind[rows]
+        m_act = np.zeros(nf, dtype=bool)
+        p_act = np.zeros(nf, dtype=bool)
+        m_act[self.row_flat[rows[kind == MINUS]]] = True
+        p_act[self.row_flat[rows[kind == PLUS]]] = True
+        s_act = np.zeros(F.nb, dtype=bool)
+        s_act[self.row_blk[rows[kind == SUM]]] = True
+        kept = np.zeros(nf, dtype=bool)
+        kept[fk] = True
+        # the elimination needs the t of every ball whose sum row is active kept (a kept ball
+        # may have left its sum row: a homotopy event), no sign row without its t, and at
+        # most one t per ball without a sign row (then fixed by the ball's active sum row)
+        if np.any(s_act[F.seg] & ~kept) or np.any(~kept & (m_act | p_act)):
+            return None
+        free = kept & ~m_act & ~p_act
+        if free.any():
+            fb = F.seg[free]
+            if len(np.unique(fb)) != len(fb) or not np.all(s_act[fb]):
+                return None
+        return CompactFactor(self, rows, cols, kind, fk, kept, m_act, p_act, s_act)
+
+
+class CompactFactor:
+    """One eliminated factorization; `solve` maps a right-hand side of the full reduced
+    system in and its solution out, refined against the full system."""
+
+    def __init__(
+        self,
+        ck: CompactKKT,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        kind: np.ndarray,
+        fk: np.ndarray,
+        kept: np.ndarray,
+        m_act: np.ndarray,
+        p_act: np.ndarray,
+        s_act: np.ndarray,
+    ) -> None:
+        F, nz = ck.flat, ck.nz
+        self.ck, self.rows, self.cols, self.kind, self.fk = ck, rows, cols, kind, fk
+        self.M = kept & m_act & ~p_act
+        self.Pp = kept & p_act & ~m_act
+        self.B = kept & m_act & p_act
+        self.free = kept & ~m_act & ~p_act
+        self.sign = np.where(self.M, 1.0, np.where(self.Pp, -1.0, 0.0))
+        self.s_act = s_act
+        self.free_blk = np.zeros(F.nb, dtype=bool)
+        self.free_blk[F.seg[self.free]] = True
+        self.free_flat = np.flatnonzero(self.free)
+        plain_pos = np.flatnonzero(kind == 0)
+        plain_rows = rows[plain_pos]
+        blocks = np.flatnonzero(s_act & ~self.free_blk)
+        bflat = np.flatnonzero(self.B)
+        n_p, n_s, n_b = len(plain_rows), len(blocks), len(bflat)
+        mc = n_p + n_s + n_b
+        self.plain_pos, self.blocks, self.bflat = plain_pos, blocks, bflat
+        self.n_p, self.n_s = n_p, n_s
+        # C: plain rows as they are, one row per active ball, one per zero-gap dimension
+        Az = ck.Az
+        starts, ends = Az.indptr[plain_rows], Az.indptr[plain_rows + 1]
+        counts = ends - starts
+        take = (
+            np.concatenate([np.arange(a, b) for a, b in zip(starts, ends, strict=True)])
+            if (n_p)
+            else np.zeros(0, dtype=np.int64)
+        )
+        c_row = [np.repeat(np.arange(n_p), counts)]
+        c_col = [Az.indices[take].astype(np.int64)]
+        c_val = [Az.data[take]]
+        blk_row = np.full(F.nb, -1, dtype=np.int64)
+        blk_row[blocks] = n_p + np.arange(n_s)
+        sf = np.flatnonzero(self.M | self.Pp)
+        c_row.append(blk_row[F.seg[sf]])
+        c_col.append(F.z[sf])
+        c_val.append(self.sign[sf])
+        c_row.append(n_p + n_s + np.arange(n_b))
+        c_col.append(F.z[bflat])
+        c_val.append(np.ones(n_b))
+        cr, cc, cv = np.concatenate(c_row), np.concatenate(c_col), np.concatenate(c_val)
+        pi, pj, pv = ck.pz
+        i = np.concatenate([pi, nz + cr, cc])
+        j = np.concatenate([pj, cc, nz + cr])
+        v = np.concatenate([pv, cv, cv])
+        row_node = np.concatenate(
+            [
+                ck.node[ck.nvar + plain_rows],
+                ck.node[F.z[F.seg.searchsorted(blocks)]] if n_s else np.zeros(0, np.int64),
+                ck.node[F.z[bflat]],
+            ]
+        ).astype(np.int64)
+        size = nz + mc
+        band = BandedKKT(i, j, v, np.concatenate([ck.node[:nz], row_node]))
+        self.lu: BandedFactor | None = band.factor(np.arange(size))
+        self.blk_row = blk_row
+        # the full reduced system, for refinement and the final check
+        idx = np.concatenate([cols, ck.nvar + rows])
+        loc = np.full(ck.full.size, -1, dtype=np.int64)
+        loc[idx] = np.arange(len(idx))
+        ki, kj = loc[ck.full.i], loc[ck.full.j]
+        mask = (ki >= 0) & (kj >= 0)
+        self.ki, self.kj, self.kv = ki[mask], kj[mask], ck.full.v[mask]
+        self.size = len(idx)
+        self.norm = float(
+            np.bincount(self.ki, weights=np.abs(self.kv), minlength=self.size).max(initial=0.0)
+        )
+
+    def _once(self, rhs: np.ndarray) -> np.ndarray | None:
+        ck, F, nz = self.ck, self.ck.flat, self.ck.nz
+        nf = len(F.z)
+        ncols = len(self.cols)
+        rz = rhs[:nz].copy()
+        rt = np.zeros(nf)
+        rt[self.fk] = rhs[nz:ncols]
+        rr = rhs[ncols:]
+        kind = self.kind
+        rm = np.zeros(nf)
+        rp = np.zeros(nf)
+        rs = np.zeros(F.nb)
+        rm[ck.row_flat[self.rows[kind == MINUS]]] = rr[kind == MINUS]
+        rp[ck.row_flat[self.rows[kind == PLUS]]] = rr[kind == PLUS]
+        rs[ck.row_blk[self.rows[kind == SUM]]] = rr[kind == SUM]
+        sign = self.sign
+        # a ball with a free t has its multiplier fixed by that t's own equation
+        ys_known = np.zeros(F.nb)
+        ys_known[F.seg[self.free_flat]] = rt[self.free_flat]
+        np.add.at(rz, F.z, sign * (rt - ys_known[F.seg]))
+        tB = 0.5 * (rp - rm)
+        contrib = np.where(self.M, rm, 0.0) - np.where(self.Pp, rp, 0.0) - np.where(self.B, tB, 0.0)
+        rhs_s = rs + np.bincount(F.seg, weights=contrib, minlength=F.nb)
+        rhs_c = np.concatenate(
+            [rz, rr[self.plain_pos], rhs_s[self.blocks], 0.5 * (rm + rp)[self.bflat]]
+        )
+        assert self.lu is not None
+        xc = self.lu.solve(rhs_c)
+        if xc is None:
+            return None
+        z = xc[:nz]
+        yc = xc[nz:]
+        ys = ys_known
+        ys[self.blocks] = yc[self.n_p : self.n_p + self.n_s]
+        mu = np.zeros(nf)
+        mu[self.bflat] = yc[self.n_p + self.n_s :]
+        ysf = ys[F.seg]
+        zf = z[F.z]
+        t = np.where(self.M, zf - rm, np.where(self.Pp, rp - zf, np.where(self.B, tB, 0.0)))
+        if len(self.free_flat):  # the free t closes its ball's sum row
+            fs = F.seg[self.free_flat]
+            others = np.bincount(F.seg, weights=t, minlength=F.nb)
+            t[self.free_flat] = rs[fs] - others[fs]
+        ym = np.where(self.M, ysf - rt, np.where(self.B, 0.5 * (mu - rt + ysf), 0.0))
+        yp = np.where(self.Pp, rt - ysf, np.where(self.B, 0.5 * (mu + rt - ysf), 0.0))
+        out = np.empty(self.size)
+        out[:nz] = z
+        out[nz:ncols] = t[self.fk]
+        yr = np.empty(len(self.rows))
+        yr[self.plain_pos] = yc[: self.n_p]
+        sel = kind == MINUS
+        yr[sel] = ym[ck.row_flat[self.rows[sel]]]
+        sel = kind == PLUS
+        yr[sel] = yp[ck.row_flat[self.rows[sel]]]
+        sel = kind == SUM
+        yr[sel] = ys[ck.row_blk[self.rows[sel]]]
+        out[ncols:] = yr
+        return out
+
+    def _residual(self, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        return rhs - np.bincount(self.ki, weights=self.kv * x[self.kj], minlength=self.size)
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        """x with K x = rhs over the reduced system (None: singular)."""
+        if self.lu is None:
+            return None
+        x = self._once(rhs)
+        if x is None:
+            return None
+        scale_b = float(np.abs(rhs).max(initial=0))
+        last = np.inf
+        for _ in range(4):
+            r = self._residual(x, rhs)
+            res = float(np.abs(r).max(initial=0))
+            scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
+            if res <= 1e-15 * scale or res > 0.5 * last:
+                break
+            last = res
+            dx = self._once(r)
+            if dx is None:
+                return None
+            x = x + dx
+        r = self._residual(x, rhs)
+        scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
+        if not (float(np.abs(r).max(initial=0)) <= 1e-11 * max(scale, 1e-300)):
+            return None
+        return x if np.all(np.isfinite(x)) else None
