@@ -22,15 +22,19 @@ MINUS, PLUS, SUM = 1, 2, 3
 class CompactKKT:
     """Row and column roles of one QP's KKT matrix, for the eliminated factorization."""
 
-    def __init__(self, full: BandedKKT, P: sp.csr_matrix, A: sp.csr_matrix, flat, nz: int) -> None:
+    def __init__(self, full: BandedKKT, A: sp.csr_matrix, flat, nz: int) -> None:
         self.full = full
         self.nz = nz
         self.m, self.nvar = A.shape
         self.flat = flat
         self.node = full.node  # node of every item (variables, then rows)
-        pz = P[:nz, :nz].tocoo()
-        self.pz = (pz.row.astype(np.int64), pz.col.astype(np.int64), pz.data)
-        self.ok = P[:nz, nz:].nnz == 0 and P[nz:, nz:].nnz == 0
+        fi, fj, fv = full.i, full.j, full.v
+        nvar = self.nvar
+        zz = (fi < nz) & (fj < nz)
+        self.pz = (fi[zz], fj[zz], fv[zz])
+        # the elimination needs P to act on positions only, and rows other than the balls'
+        # to touch positions only
+        self.ok = not np.any((fi < nvar) & (fj < nvar) & ((fi >= nz) | (fj >= nz)))
         self.kind = np.zeros(self.m, dtype=np.int64)
         self.row_flat = np.full(self.m, -1, dtype=np.int64)
         self.row_blk = np.full(self.m, -1, dtype=np.int64)
@@ -41,11 +45,11 @@ class CompactKKT:
         self.row_flat[F.minus] = np.arange(len(F.z))
         self.row_flat[F.plus] = np.arange(len(F.z))
         self.row_blk[F.sums] = np.arange(F.nb)
-        self.t_flat = np.full(self.nvar, -1, dtype=np.int64)
+        self.t_flat = np.full(nvar, -1, dtype=np.int64)
         self.t_flat[F.t] = np.arange(len(F.t))
-        self.Az = A[:, :nz].tocsr()
-        plain = self.kind == 0
-        if plain.any() and A[np.flatnonzero(plain)][:, nz:].nnz:
+        self.Az = A  # plain rows touch positions only (checked below)
+        arow = fi >= nvar
+        if np.any(arow & (fj >= nz) & (self.kind[np.where(arow, fi - nvar, 0)] == 0)):
             self.ok = False
 
     def factor(self, rows: np.ndarray, cols: np.ndarray) -> CompactFactor | None:

@@ -8,8 +8,9 @@ maps to one cached OSQP instance, so sweeps and families only update bounds.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, overload
 
 import numpy as np
 import scipy.linalg as sla
@@ -39,6 +40,45 @@ class Spec(NamedTuple):
     norm: str
     radius: float
     obstacle: int = -1  # index of the obstacle, for obstacle specs
+
+
+class SpecTable(Sequence[Spec]):
+    """Every spec of a problem: the point constraints, then one obstacle constraint per
+    obstacle and node, made on access (a problem of N nodes has N per obstacle, and a
+    solve touches only the few its pruning keeps)."""
+
+    def __init__(
+        self, points: list[Spec], obstacle_ids: list[str], D: np.ndarray, odims: np.ndarray
+    ) -> None:
+        self.points = points
+        self.ids = obstacle_ids
+        self.D = D
+        self.odims = odims
+        self.n = D.shape[1] if D.ndim == 2 else 0
+        self.zero = np.zeros(len(odims))
+
+    def __len__(self) -> int:
+        return len(self.points) + len(self.ids) * self.n
+
+    @overload
+    def __getitem__(self, i: int) -> Spec: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[Spec]: ...
+
+    def __getitem__(self, i: int | slice) -> Spec | list[Spec]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        i = int(i)
+        if i < 0:
+            i += len(self)
+        if i < len(self.points):
+            return self.points[i]
+        k, j = divmod(i - len(self.points), self.n)
+        if not (0 <= k < len(self.ids)):
+            raise IndexError(i)
+        r = float(self.D[k, j])
+        return Spec(f"obstacle:{self.ids[k]}:{j}", "obstacle", j, self.odims, self.zero, "l1", r, k)
 
 
 @dataclass(frozen=True)
@@ -125,18 +165,16 @@ class Compiled:
         self.tol = 1e-9 * self.scale
         self.odims = np.asarray(problem.obstacle_dim_list, dtype=np.int64)
         self.shapes = [_shape(o, self.odims) for o in problem.obstacles]
-        self.specs: list[Spec] = []
-        self.point_specs: list[int] = []
+        points: list[Spec] = []
         for c in problem.constraints:
             j = problem.node_index(c.node)
             dims = np.asarray(sorted(c.dims) if c.dims is not None else range(self.d))
             centre = np.asarray(c.center, dtype=float)[dims]
-            self.point_specs.append(len(self.specs))
-            self.specs.append(
+            points.append(
                 Spec(c.id, "point", j, dims, centre - self.anchors[j, dims], c.norm, c.radius)
             )
+        self.point_specs: list[int] = list(range(len(points)))
         self.obstacle_D = np.zeros((len(self.shapes), self.n))
-        self.obstacle_specs = np.zeros((len(self.shapes), self.n), dtype=np.int64)
         anchors_o = self.anchors[:, self.odims]
         for k, (o, shape) in enumerate(zip(problem.obstacles, self.shapes, strict=True)):
             D = geometry.l1_distance(shape, anchors_o)
@@ -152,20 +190,25 @@ class Compiled:
                     ]
                 )
             self.obstacle_D[k] = D
-            self.obstacle_specs[k] = np.arange(len(self.specs), len(self.specs) + self.n)
-            zero = np.zeros(len(self.odims))
-            prefix = f"obstacle:{o.id}:"
-            self.specs.extend(
-                Spec(prefix + str(j), "obstacle", j, self.odims, zero, "l1", r, k)
-                for j, r in enumerate(D.tolist())
-            )
-        self.radii = np.fromiter((sp.radius for sp in self.specs), dtype=float)
-        self._always_bounds = np.fromiter(
-            (len(sp.dims) == 1 or sp.norm == "linf" for sp in self.specs), dtype=bool
+        n_p, n_o = len(points), len(self.shapes)
+        self.obstacle_specs = n_p + np.arange(n_o * self.n, dtype=np.int64).reshape(n_o, self.n)
+        self.specs = SpecTable(
+            points, [o.id for o in problem.obstacles], self.obstacle_D, self.odims
         )
-        self._pinned_l1 = np.fromiter(
-            (sp.norm == "l1" and len(sp.dims) > 1 for sp in self.specs), dtype=bool
-        )
+        one_dim = len(self.odims) == 1
+        self.radii = np.concatenate([[sp.radius for sp in points], self.obstacle_D.ravel()])
+        self._always_bounds = np.concatenate(
+            [
+                [len(sp.dims) == 1 or sp.norm == "linf" for sp in points],
+                np.full(n_o * self.n, one_dim),
+            ]
+        ).astype(bool)
+        self._pinned_l1 = np.concatenate(
+            [
+                [sp.norm == "l1" and len(sp.dims) > 1 for sp in points],
+                np.full(n_o * self.n, not one_dim),
+            ]
+        ).astype(bool)
         H2 = 2.0 * el.H
         self._P_z = sp.block_diag([H2] * self.d, format="csc")
         a = self.anchors
@@ -335,7 +378,8 @@ class Compiled:
         x = z.reshape(self.d, self.n).T + self.anchors
         duals = st.duals(res.y, b)
         hs_duals = np.abs(res.y[st.hs_rows]) if len(st.hs_rows) else np.zeros(0)
-        obstacles = frozenset(s for s in present if self.specs[s].kind == "obstacle")
+        n_points = len(self.point_specs)
+        obstacles = frozenset(s for s in present if s >= n_points)
         return Solution(x, z, duals, hs_duals, st, obstacles, hs, res)
 
     def _guess(self, st: Structure) -> tuple[np.ndarray, np.ndarray]:

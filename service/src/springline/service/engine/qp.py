@@ -84,7 +84,7 @@ class QP:
         self.layout = layout  # the elastic structure, for the interior-point start
         self._ipm: StructuredIPM | bool | None = None
         self._kkt: KKT | None = None
-        self.P = sp.triu(P, format="csc")
+        self._P_upper: sp.csc_matrix | None = None
         self.P_full = P.tocsr()
         self.q = q
         self.A = A.tocsc()
@@ -120,6 +120,13 @@ class QP:
         return self._ipm.solve(l, u, z0)
 
     @property
+    def P(self) -> sp.csc_matrix:
+        """The upper triangle of P, as OSQP and Clarabel take it (built on first use)."""
+        if self._P_upper is None:
+            self._P_upper = sp.triu(self.P_full, format="csc")
+        return self._P_upper
+
+    @property
     def warm(self) -> bool:
         """Whether this QP has an answer of its own to start the next solve from."""
         return self._warm is not None
@@ -127,7 +134,7 @@ class QP:
     @property
     def n(self) -> int:
         """Number of variables."""
-        return self.P.shape[0]
+        return self.P_full.shape[0]
 
     def _osqp(self, l: np.ndarray, u: np.ndarray) -> osqp.OSQP:
         if self._solver is None:

@@ -70,7 +70,7 @@ class Reproducer:
         )
         critical: frozenset[int] = frozenset()
         if c.shapes:
-            obstacle = [s for s in sol.included if c.specs[s].kind == "obstacle"]
+            obstacle = [s for s in sol.included if s >= len(c.point_specs)]
             top = max((sol.duals[s][0] for s in obstacle), default=0.0)
             critical = frozenset(
                 s for s in obstacle if sol.duals[s][0] > CRITICAL_REL * max(1.0, top)
