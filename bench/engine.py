@@ -327,9 +327,10 @@ def run_1d(reps: int, baseline_reps: int) -> dict:
 # --------------------------------------------------------------------------- memory
 
 
-def memory_probe(side: str, n: int) -> dict:
-    """Run in a fresh interpreter: peak tracemalloc and RSS of one solve + sweep + family
-    (side "engine"), of one solve only ("engine-solve"), or of one baseline solve."""
+def memory_probe(side: str, n: int, trace: bool) -> dict:
+    """Run in a fresh interpreter: peak tracemalloc (`trace`) or peak RSS (not `trace`:
+    tracemalloc's own bookkeeping would inflate it) of one solve + sweep + family (side
+    "engine"), of one solve only ("engine-solve"), or of one baseline solve."""
     if side.startswith("engine"):
         from springline.schemas import FamilyRequest, SensitivityRequest
         from springline.service.engine import family, sensitivity, solve
@@ -340,7 +341,8 @@ def memory_probe(side: str, n: int) -> dict:
         import cvxpy  # noqa: F401
 
     rss0 = peak_rss_mb()
-    tracemalloc.start()
+    if trace:
+        tracemalloc.start()
     if side == "engine-solve":
         solve(problem)
     elif side == "engine":
@@ -350,10 +352,11 @@ def memory_probe(side: str, n: int) -> dict:
     else:
         base, point, balls = baseline_for(n)
         base.solve(point, balls)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    rss = peak_rss_mb()
-    return {"tracemalloc_peak_mb": peak / 2**20, "rss_peak_mb": rss, "rss_before_mb": rss0}
+    if trace:
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        return {"tracemalloc_peak_mb": peak / 2**20}
+    return {"rss_peak_mb": peak_rss_mb(), "rss_before_mb": rss0}
 
 
 def peak_rss_mb() -> float:
@@ -369,12 +372,16 @@ def peak_rss_mb() -> float:
 
 
 def measure_memory(side: str, n: int) -> dict | None:
-    cmd = [sys.executable, __file__, "--memory-probe", side, str(n)]
-    try:
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, check=True)
-    except (subprocess.SubprocessError, OSError) as exc:
-        return {"error": str(exc)[:200]}
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    """Peak tracemalloc and peak RSS of `side` at N = n, each from its own fresh process."""
+    merged: dict = {}
+    for how in ("trace", "rss"):
+        cmd = [sys.executable, __file__, "--memory-probe", side, str(n), how]
+        try:
+            out = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, check=True)
+        except (subprocess.SubprocessError, OSError) as exc:
+            return {"error": str(exc)[:200]}
+        merged.update(json.loads(out.stdout.strip().splitlines()[-1]))
+    return merged
 
 
 # --------------------------------------------------------------------------- report
@@ -391,10 +398,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="N up to 500, fewer repetitions")
     ap.add_argument("--json", help="write the figures as JSON to this path")
     ap.add_argument("--no-memory", action="store_true", help="skip the memory subprocesses")
-    ap.add_argument("--memory-probe", nargs=2, metavar=("SIDE", "N"), help=argparse.SUPPRESS)
+    ap.add_argument("--memory-probe", nargs=3, metavar=("SIDE", "N", "HOW"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.memory_probe:
-        print(json.dumps(memory_probe(args.memory_probe[0], int(args.memory_probe[1]))))
+        side, n, how = args.memory_probe
+        print(json.dumps(memory_probe(side, int(n), how == "trace")))
         return 0
 
     from rich.console import Console

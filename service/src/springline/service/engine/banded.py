@@ -28,7 +28,7 @@ class BandedKKT:
         self.node = np.asarray(item_node, dtype=np.int64)
         self.size = len(self.node)
 
-    def factor(self, idx: np.ndarray) -> BandedFactor | None:
+    def factor(self, idx: np.ndarray, refine: bool = True) -> BandedFactor | None:
         """Factor the system over items `idx` (in that order), or None when its band is too
         wide to pay off. A singular system gives a factor whose solves return None."""
         n = len(idx)
@@ -45,24 +45,33 @@ class BandedKKT:
         kl = int(np.max(np.abs(pi - pj), initial=0))
         if n > 32 and kl > MAX_BAND_SHARE * n:
             return None
-        return BandedFactor(n, kl, pos, pi, pj, vv)
+        return BandedFactor(n, kl, pos, pi, pj, vv, refine)
 
 
 class BandedFactor:
     """LU of one reduced system in banded storage, with iterative refinement against the
-    exact matrix; a solve returns None when the system is (numerically) singular."""
+    exact matrix (unless the caller refines: `refine=False`); a solve returns None when the
+    system is (numerically) singular."""
 
     def __init__(
-        self, n: int, k: int, pos: np.ndarray, pi: np.ndarray, pj: np.ndarray, vv: np.ndarray
+        self,
+        n: int,
+        k: int,
+        pos: np.ndarray,
+        pi: np.ndarray,
+        pj: np.ndarray,
+        vv: np.ndarray,
+        refine: bool = True,
     ) -> None:
-        self.n, self.k, self.pos = n, k, pos
-        self.pi, self.pj, self.vv = pi, pj, vv
+        self.n, self.k, self.pos, self.refine = n, k, pos, refine
         ab = np.zeros((3 * k + 1, n))
         ab[2 * k + pi - pj, pj] = vv
-        self.lu, self.piv, info = lapack.dgbtrf(ab, k, k)
+        self.lu, self.piv, info = lapack.dgbtrf(ab, k, k, overwrite_ab=1)
         diag = np.abs(self.lu[2 * k])
         self.ok = info == 0 and diag.size > 0 and diag.min() > 1e-13 * diag.max()
-        self.norm = float(np.bincount(pi, weights=np.abs(vv), minlength=n).max(initial=0.0))
+        if refine:
+            self.pi, self.pj, self.vv = pi, pj, vv
+            self.norm = float(np.bincount(pi, weights=np.abs(vv), minlength=n).max(initial=0.0))
 
     def _matvec(self, x: np.ndarray) -> np.ndarray:
         return np.bincount(self.pi, weights=self.vv * x[self.pj], minlength=self.n)
@@ -78,6 +87,8 @@ class BandedFactor:
         b = np.empty(self.n)
         b[self.pos] = rhs
         x = self._lu_solve(b)
+        if not self.refine:
+            return x[self.pos] if np.all(np.isfinite(x)) else None
         scale_b = float(np.abs(b).max(initial=0))
         last = np.inf
         for _ in range(6):

@@ -22,8 +22,17 @@ MINUS, PLUS, SUM = 1, 2, 3
 class CompactKKT:
     """Row and column roles of one QP's KKT matrix, for the eliminated factorization."""
 
-    def __init__(self, full: BandedKKT, A: sp.csr_matrix, flat, nz: int) -> None:
+    def __init__(self, full: BandedKKT, P: sp.csr_matrix, A: sp.csr_matrix, flat, nz: int) -> None:
         self.full = full
+        self.P, self.A, self.At = P, A, A.T.tocsr()
+        # a bound on the norm of any reduced system, for the refinement's tolerances
+        absA = abs(A)
+        self.norm = float(
+            max(
+                (abs(P).sum(axis=1).A1 + np.asarray(absA.sum(axis=0)).ravel()).max(initial=0.0),
+                np.asarray(absA.sum(axis=1)).ravel().max(initial=0.0),
+            )
+        )
         self.nz = nz
         self.m, self.nvar = A.shape
         self.flat = flat
@@ -153,19 +162,10 @@ class CompactFactor:
         ).astype(np.int64)
         size = nz + mc
         band = BandedKKT(i, j, v, np.concatenate([ck.node[:nz], row_node]))
-        self.lu: BandedFactor | None = band.factor(np.arange(size))
+        self.lu: BandedFactor | None = band.factor(np.arange(size), refine=False)
         self.blk_row = blk_row
-        # the full reduced system, for refinement and the final check
-        idx = np.concatenate([cols, ck.nvar + rows])
-        loc = np.full(ck.full.size, -1, dtype=np.int64)
-        loc[idx] = np.arange(len(idx))
-        ki, kj = loc[ck.full.i], loc[ck.full.j]
-        mask = (ki >= 0) & (kj >= 0)
-        self.ki, self.kj, self.kv = ki[mask], kj[mask], ck.full.v[mask]
-        self.size = len(idx)
-        self.norm = float(
-            np.bincount(self.ki, weights=np.abs(self.kv), minlength=self.size).max(initial=0.0)
-        )
+        self.size = len(cols) + len(rows)
+        self.norm = ck.norm
 
     def _once(self, rhs: np.ndarray) -> np.ndarray | None:
         ck, F, nz = self.ck, self.ck.flat, self.ck.nz
@@ -227,7 +227,15 @@ class CompactFactor:
         return out
 
     def _residual(self, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        return rhs - np.bincount(self.ki, weights=self.kv * x[self.kj], minlength=self.size)
+        """rhs - K x for the full reduced system, through the QP's own P and A."""
+        ck, ncols = self.ck, len(self.cols)
+        v = np.zeros(ck.nvar)
+        v[self.cols] = x[:ncols]
+        y = np.zeros(ck.m)
+        y[self.rows] = x[ncols:]
+        top = ck.P @ v + ck.At @ y
+        bottom = ck.A @ v
+        return rhs - np.concatenate([top[self.cols], bottom[self.rows]])
 
     def solve(self, rhs: np.ndarray) -> np.ndarray | None:
         """x with K x = rhs over the reduced system (None: singular)."""

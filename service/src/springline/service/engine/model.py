@@ -232,7 +232,7 @@ class Compiled:
         if st is None:
             encodings = ["l1" if x else "bounds" for x in l1.tolist()]
             st = self._build(present, encodings, hs)
-            if len(self._cache) > 64:
+            if len(self._cache) > 16:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = st
         return st

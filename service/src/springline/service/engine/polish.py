@@ -194,7 +194,7 @@ class KKT:
     whose active set does not change costs one back-substitution per sample."""
 
     DENSE_MAX = 250
-    CACHE = 8
+    CACHE = 4
 
     def __init__(
         self,
@@ -220,7 +220,7 @@ class KKT:
             self._band = BandedKKT(i, j, v, np.concatenate([var_node, row_node]))
         self._compact: CompactKKT | None = None
         if self._band is not None and flat is not None and flat.nb and nz:
-            self._compact = CompactKKT(self._band, self.A, flat, nz)
+            self._compact = CompactKKT(self._band, self.P, self.A, flat, nz)
         self._dense: np.ndarray | None = None
         self._full: sp.csr_matrix | None = None
         self._factors: dict[bytes, _Factor | BandedFactor | CompactFactor | None] = {}
