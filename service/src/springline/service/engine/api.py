@@ -19,12 +19,18 @@ from springline.schemas import (
     Reproduction,
     SensitivityRequest,
     SensitivityResult,
-    SensitivitySample,
     SolverInfo,
 )
 
 from . import geometry
-from .assembly import demos_of, elastic, energies, nearest_association, time_association
+from .assembly import (
+    demos_of,
+    elastic,
+    energies,
+    nearest_association,
+    objectives,
+    time_association,
+)
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
 
@@ -219,27 +225,36 @@ def sensitivity(
     samples = []
     t0 = time.perf_counter()
     us = np.linspace(u_min, u_max, request.samples)
-    for u, (x, dual) in zip(us, rep.sweep(k, state0, us), strict=True):
-        obj = float(sum(energies(problem, c.demos, c.el.node_of, x).values()))
+    path = rep.sweep(k, state0, us)
+    objs = objectives(problem, c.demos, c.el.node_of, np.stack([x for x, _ in path])).tolist()
+    for u, (x, dual), obj in zip(us, path, objs, strict=True):
+        u = float(u)
         samples.append(
-            SensitivitySample(
-                u=float(u),
-                objective=obj,
-                dual=dual,
-                lower_bound=objective0 - dual0 * (float(u) - con.perturbation),
-                confidence=confidence(uu, float(u), con.radius) if dual0 > 0 else 0.0,
-                reproduction=x.tolist() if request.reproductions else None,
-            )
+            {
+                "u": u,
+                "objective": obj,
+                "dual": dual,
+                "lower_bound": objective0 - dual0 * (u - con.perturbation),
+                "confidence": confidence(uu, u, con.radius) if dual0 > 0 else 0.0,
+                "reproduction": x.tolist() if request.reproductions else None,
+            }
         )
-    return SensitivityResult(
-        constraint=con.id,
-        radius=con.radius,
-        objective0=objective0,
-        dual0=dual0,
-        u_upper=uu,
-        u_upper_tol=tol,
-        samples=samples,
-        solver={"name": state0.sol.qp.solver, "sweep_ms": (time.perf_counter() - t0) * 1e3},
+    # one validation of the whole document (the samples as plain data) is far cheaper
+    # than a model per sample
+    return SensitivityResult.model_validate(
+        {
+            "constraint": con.id,
+            "radius": con.radius,
+            "objective0": objective0,
+            "dual0": dual0,
+            "u_upper": uu,
+            "u_upper_tol": tol,
+            "samples": samples,
+            "solver": {
+                "name": state0.sol.qp.solver,
+                "sweep_ms": (time.perf_counter() - t0) * 1e3,
+            },
+        }
     )
 
 

@@ -122,3 +122,12 @@ def energies(problem: Problem, demos: Demos, node_of: np.ndarray, x: np.ndarray)
     stretching = problem.stretch * float((np.diff(x, axis=0) ** 2).sum())
     bending = problem.bend * float((np.diff(x, n=2, axis=0) ** 2).sum())
     return {"approximation": approximation, "stretching": stretching, "bending": bending}
+
+
+def objectives(problem: Problem, demos: Demos, node_of: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """The objective (sum of the three energies) at each of several x, shape (S, N, d)."""
+    resid = demos.samples[None] - xs[:, node_of]
+    approximation = demos.gamma * ((resid**2).sum(axis=2) @ demos.weights)
+    stretching = problem.stretch * (np.diff(xs, axis=1) ** 2).sum(axis=(1, 2))
+    bending = problem.bend * (np.diff(xs, n=2, axis=1) ** 2).sum(axis=(1, 2))
+    return approximation + stretching + bending

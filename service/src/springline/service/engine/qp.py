@@ -98,8 +98,12 @@ class QP:
     def kkt(self) -> KKT:
         """The full KKT matrix, built on first use (polishing, homotopy)."""
         if self._kkt is None:
-            nz = self.layout.n_nodes * self.layout.dim if self.layout is not None else 0
-            self._kkt = KKT(self.P_full, self.A_csr, self.var_node, self.flat, nz)
+            m, n = self.A_csr.shape
+            if m + n <= KKT.DENSE_MAX:  # small: a dense LU beats any structure
+                self._kkt = KKT(self.P_full, self.A_csr)
+            else:
+                nz = self.layout.n_nodes * self.layout.dim if self.layout is not None else 0
+                self._kkt = KKT(self.P_full, self.A_csr, self.var_node, self.flat, nz)
         return self._kkt
 
     def ipm_start(

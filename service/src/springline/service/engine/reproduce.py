@@ -365,4 +365,4 @@ def confidence(u_upper: float, u: float, r: float) -> float:
     span = u_upper + r
     if span <= 0:
         return 0.0
-    return float(np.clip((u_upper - u) / span, 0.0, 1.0))
+    return min(max((u_upper - u) / span, 0.0), 1.0)
