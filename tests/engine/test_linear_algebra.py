@@ -80,11 +80,13 @@ def dense_reduced(kkt: polish_mod.KKT, rows: np.ndarray, cols: np.ndarray) -> np
 
 @pytest.mark.parametrize("bend", [0.0, 0.5])
 def test_factorizations_agree_with_dense_solve(bend: float) -> None:
-    systems = captured_systems(pressed_problem(60, bend=bend))
+    systems = captured_systems(pressed_problem(90, bend=bend))
     assert systems, "the solve factored no system"
     rng = np.random.default_rng(7)
     kinds = set()
     for kkt, rows, cols in systems:
+        if kkt._band is None:
+            continue  # a small system: the dense LU is used, nothing structured to check
         K = dense_reduced(kkt, rows, cols)
         rhs = rng.standard_normal(K.shape[0])
         exact = np.linalg.solve(K, rhs)
