@@ -90,18 +90,20 @@ class BandedFactor:
         if not self.refine:
             return x[self.pos] if np.all(np.isfinite(x)) else None
         scale_b = float(np.abs(b).max(initial=0))
-        last = np.inf
-        for _ in range(6):
-            r = b - self._matvec(x)
-            res = float(np.abs(r).max(initial=0))
-            scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
-            if res <= 1e-15 * scale or res > 0.5 * last:
-                break
-            last = res
-            x = x + self._lu_solve(r)
         r = b - self._matvec(x)
+        res = float(np.abs(r).max(initial=0))
+        for _ in range(6):
+            scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
+            if res <= 1e-14 * scale:
+                break
+            x_new = x + self._lu_solve(r)
+            r_new = b - self._matvec(x_new)
+            res_new = float(np.abs(r_new).max(initial=0))
+            if res_new >= res:  # refinement stalled: keep the better iterate
+                break
+            x, r, res = x_new, r_new, res_new
         scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
-        if not (float(np.abs(r).max(initial=0)) <= 1e-11 * max(scale, 1e-300)):
+        if not (res <= 1e-11 * max(scale, 1e-300)):
             return None
         if not np.all(np.isfinite(x)):
             return None

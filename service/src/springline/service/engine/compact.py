@@ -245,20 +245,22 @@ class CompactFactor:
         if x is None:
             return None
         scale_b = float(np.abs(rhs).max(initial=0))
-        last = np.inf
+        r = self._residual(x, rhs)
+        res = float(np.abs(r).max(initial=0))
         for _ in range(4):
-            r = self._residual(x, rhs)
-            res = float(np.abs(r).max(initial=0))
             scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
-            if res <= 1e-15 * scale or res > 0.5 * last:
+            if res <= 1e-14 * scale:
                 break
-            last = res
             dx = self._once(r)
             if dx is None:
                 return None
-            x = x + dx
-        r = self._residual(x, rhs)
+            x_new = x + dx
+            r_new = self._residual(x_new, rhs)
+            res_new = float(np.abs(r_new).max(initial=0))
+            if res_new >= res:  # refinement stalled: keep the better iterate
+                break
+            x, r, res = x_new, r_new, res_new
         scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
-        if not (float(np.abs(r).max(initial=0)) <= 1e-11 * max(scale, 1e-300)):
+        if not (res <= 1e-11 * max(scale, 1e-300)):
             return None
         return x if np.all(np.isfinite(x)) else None

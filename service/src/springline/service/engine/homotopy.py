@@ -63,7 +63,8 @@ def walk(
     multiplier (the sum row of its L1 block, or its bound rows). Raises WalkFailed.
     """
     A, blocks = qp.A_csr, qp.blocks
-    out = polish(qp.kkt, qp.q, l, u, v, y, qp.flat)
+    known = qp.active[1] if qp.active is not None and qp.active[0] is v else None
+    out = polish(qp.kkt, qp.q, l, u, v, y, qp.flat, start=known)
     if out is None:
         raise WalkFailed("no exact start")
     v, y, act = out

@@ -111,6 +111,7 @@ class Structure:
     dual_rows: np.ndarray  # spec_rows concatenated
     dual_starts: np.ndarray  # where each spec's rows start in dual_rows
     dual_kind: np.ndarray  # 0: l1 sum row, 1: pinned L1 (smallest multiplier), 2: sum
+    block_of: np.ndarray  # index into qp.blocks of each l1-encoded spec position, else -1
 
     def duals(self, y: np.ndarray, b: np.ndarray) -> dict[int, tuple[float, bool]]:
         """Dual (and whether it is unique) of every spec present, from the row multipliers."""
@@ -350,6 +351,7 @@ class Compiled:
             np.concatenate(spec_rows) if ns else np.zeros(0, dtype=np.int64),
             (np.cumsum(lens) - lens).astype(np.int64),
             kind.astype(np.int64),
+            np.where(is_l1, np.cumsum(is_l1) - 1, -1).astype(np.int64),
         )
 
     # ----------------------------------------------------------------- solving
@@ -369,7 +371,7 @@ class Compiled:
         for a guess too far from the answer, such as a round that added many constraints."""
         st = self.structure(present, b, hs)
         lo, up = st.bounds(b)
-        guess = None if st.qp.warm else self._guess(st)
+        guess = None if st.qp.warm else self._guess(st, b)
         res = st.qp.solve(lo, up, deadline, guess=guess, active_set=active_set)
         if res.status == "infeasible":
             raise self._infeasible(st, res)
@@ -382,9 +384,11 @@ class Compiled:
         obstacles = frozenset(s for s in present if s >= n_points)
         return Solution(x, z, duals, hs_duals, st, obstacles, hs, res)
 
-    def _guess(self, st: Structure) -> tuple[np.ndarray, np.ndarray]:
+    def _guess(self, st: Structure, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A starting point for a structure: the last answer of any structure mapped onto
-        this one (multipliers carried over by constraint), or the unconstrained optimum."""
+        this one (multipliers carried over by constraint), or the unconstrained optimum.
+        A pinned L1 ball opened to a small radius starts where it will end: moved by the
+        radius along its largest multiplier, that multiplier now the ball's."""
         nz = self.n * self.d
         m = st.qp.A.shape[0]
         v = np.zeros(st.qp.n)
@@ -397,8 +401,12 @@ class Compiled:
             where = {s: i for i, s in enumerate(prev.specs)}
             for pos, s in enumerate(st.specs):
                 i = where.get(s)
-                if i is not None and prev.encodings[i] == st.encodings[pos]:
+                if i is None:
+                    continue
+                if prev.encodings[i] == st.encodings[pos]:
                     y[st.spec_all[pos]] = py[prev.spec_all[i]]
+                elif st.encodings[pos] == "l1" and self.specs[s].norm == "l1":
+                    self._opened_ball(st, pos, b[s], py[prev.spec_all[i]], v, y)
             hs_prev = {
                 (h.obstacle, h.segment, h.node): r
                 for h, r in zip(prev.halfspaces, prev.hs_rows, strict=True)
@@ -410,6 +418,22 @@ class Compiled:
         for blk in st.qp.blocks:
             v[blk.t_cols] = np.abs(v[blk.z_cols] - blk.e)
         return v, y
+
+    def _opened_ball(
+        self, st: Structure, pos: int, b: float, nu: np.ndarray, v: np.ndarray, y: np.ndarray
+    ) -> None:
+        """Guess for an L1 ball that was pinned (multipliers nu of x_d = e_d, one per dim)
+        and now has radius b > 0: its optimum moves by b along the largest |nu_d|."""
+        blk = st.qp.blocks[int(st.block_of[pos])]
+        top = int(np.argmax(np.abs(nu)))
+        lam = float(abs(nu[top]))
+        if lam == 0.0:
+            return
+        v[blk.z_cols] = blk.e
+        v[blk.z_cols[top]] += np.sign(nu[top]) * b
+        y[blk.sum_row] = lam
+        y[blk.minus_rows] = 0.5 * (nu + lam)
+        y[blk.plus_rows] = 0.5 * (nu - lam)
 
     def _unconstrained(self) -> np.ndarray:
         """z minimising the objective alone (zeros when that is not unique)."""

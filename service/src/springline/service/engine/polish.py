@@ -91,8 +91,10 @@ def polish(
     blocks: list[L1Block] | FlatBlocks,
     *,
     max_rounds: int = 60,
+    start: ActiveSet | None = None,
 ) -> tuple[np.ndarray, np.ndarray, ActiveSet] | None:
-    """Polished (v, y) and its active set from an approximate (v, y), or None."""
+    """Polished (v, y) and its active set from an approximate (v, y) (or from the active
+    set `start`, known to be that of v), or None."""
     F = blocks if isinstance(blocks, FlatBlocks) else FlatBlocks(blocks)
     A = kkt.A
     m, n = A.shape
@@ -102,7 +104,9 @@ def polish(
     eq = (u - l) <= 1e-14 * (1.0 + np.abs(u))
     upper = eq | ((u < 1e29) & (u - Av < y))
     lower = ~eq & (l > -1e29) & (Av - l < -y)
-    if F.nb:
+    if start is not None:
+        upper, lower = start.upper.copy(), start.lower.copy()
+    elif F.nb:
         # judge each ball by its own geometry (t may lag behind z in an ADMM iterate)
         gap = np.abs(v[F.z] - F.e)
         slack = u[F.sums] - np.bincount(F.seg, weights=gap, minlength=F.nb)

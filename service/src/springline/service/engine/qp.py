@@ -16,7 +16,7 @@ import scipy.sparse as sp
 
 from .errors import SolverFailedError, SolverTimeoutError
 from .ipm import NodeLayout, StructuredIPM
-from .polish import KKT, FlatBlocks, L1Block, polish
+from .polish import KKT, ActiveSet, FlatBlocks, L1Block, polish
 
 INF = 1e30  # OSQP's infinity
 KKT_TOL = 1e-11  # an exact (polished) answer; ADMM iterates alone never pass
@@ -92,6 +92,7 @@ class QP:
         self._solver: osqp.OSQP | None = None
         self._setup_ms = 0.0
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
+        self.active: tuple[np.ndarray, ActiveSet] | None = None  # last polished v, its set
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -256,13 +257,16 @@ class QP:
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """Exact active-set polish of (v, y); returns the better of the two answers."""
         out = polish(self.kkt, self.q, l, u, v, y, self.flat)
+        if out is not None:
+            after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, out[0], out[1])
+            if after <= KKT_TOL:
+                self.active = (out[0], out[2])
+                return out[0], out[1], after
         before = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
-        if out is None:
+        if out is None or after >= before:
             return v, y, before
-        after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, out[0], out[1])
-        if after < before:
-            return out[0], out[1], after
-        return v, y, before
+        self.active = (out[0], out[2])
+        return out[0], out[1], after
 
     def _clarabel(self, l: np.ndarray, u: np.ndarray, deadline: float | None) -> QPResult:
         """Interior-point fallback: Clarabel at tight tolerances, then the KKT check."""

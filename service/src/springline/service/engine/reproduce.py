@@ -18,6 +18,9 @@ from .model import CRITICAL_REL, Compiled, Solution
 U_UPPER_EVENTS = 40
 SWEEP_EVENTS_BASE = 20
 SWEEP_EVENTS_PER_SAMPLE = 4
+# A pinned L1 ball's walk starts just past the pin, where the ball has auxiliary variables;
+# far enough that the moved coordinate is told apart from the ones at zero gap (1e-9).
+PIN_OFFSET = 1e-8
 
 
 @dataclass
@@ -177,7 +180,7 @@ class Reproducer:
         if c.encoding(s, state.b[s]) == "bounds" and con.norm == "l1" and len(c.specs[s].dims) > 1:
             # a pinned L1 ball (its dual is only a bound): walk from just past the pin,
             # where the ball is encoded with auxiliary variables
-            start = con.perturbation + 1e-9 * c.scale
+            start = con.perturbation + PIN_OFFSET * c.scale
             state = self.perturb(state, k, start)
         for _ in range(10):
             sol = state.sol
@@ -232,7 +235,7 @@ class Reproducer:
             and con.norm == "l1"
             and len(c.specs[s].dims) > 1
         ):
-            start = self.perturb(state, k, u0 + 1e-9 * c.scale)  # leave the pinned point
+            start = self.perturb(state, k, u0 + PIN_OFFSET * c.scale)  # leave the pin
         for idx, origin, sign in ((up, start, 1.0), (down, state, -1.0)):
             if idx:
                 self._read_path(k, origin, us, idx, sign, out)
