@@ -11,19 +11,70 @@ several times cheaper. Any other shape of active set is left to the general path
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .banded import BandedFactor, BandedKKT
 
 MINUS, PLUS, SUM = 1, 2, 3
+RANGE_MAX = 24  # up to this many rows, solve through H's Cholesky instead of a banded LU
+
+
+class RangeSpace:
+    """[[P, C'], [C, 0]] through P's own factor (P = 2H per dimension, H banded definite):
+    y = (C P^-1 C')^-1 (C P^-1 r - c), z = P^-1 (r - C'y). For few rows C it costs a few
+    banded solves with H and one tiny dense LU, where a factorization of the whole system
+    costs O(N) Python-side work per active set."""
+
+    def __init__(self, layout, cr: np.ndarray, cc: np.ndarray, cv: np.ndarray, mc: int) -> None:
+        N, d = layout.n_nodes, layout.dim
+        self.layout, self.N, self.d, self.mc = layout, N, d, mc
+        Ct = np.zeros((N, d, mc))  # C' node-major: entry (node, dim, row)
+        np.add.at(Ct, (cc % N, cc // N, cr), cv)
+        self.Ct = Ct.reshape(N * d, mc)
+        self.X = layout.solve_P(Ct.reshape(N, d * mc)).reshape(N * d, mc)  # P^-1 C'
+        S = self.Ct.T @ self.X
+        self.ok = True
+        try:
+            with warnings.catch_warnings():  # a singular S is judged by its pivots below
+                warnings.simplefilter("ignore", sla.LinAlgWarning)
+                self.lu = sla.lu_factor(S, check_finite=False) if mc else None
+        except (ValueError, np.linalg.LinAlgError):
+            self.ok = False
+            return
+        if mc:
+            piv = np.abs(np.diag(self.lu[0]))
+            self.ok = bool(piv.min() > 1e-13 * max(piv.max(), 1e-300))
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        """[z (dimension-major); y] for the right-hand side [r (dimension-major); c]."""
+        if not self.ok:
+            return None
+        N, d, mc = self.N, self.d, self.mc
+        nz = N * d
+        r = rhs[:nz].reshape(d, N).T  # node-major (N, d)
+        w = self.layout.solve_P(np.ascontiguousarray(r)).reshape(nz)
+        if mc:
+            y = sla.lu_solve(self.lu, self.Ct.T @ w - rhs[nz:], check_finite=False)
+            z = w - self.X @ y
+        else:
+            y = np.zeros(0)
+            z = w
+        out = np.concatenate([z.reshape(N, d).T.reshape(nz), y])
+        return out if np.all(np.isfinite(out)) else None
 
 
 class CompactKKT:
     """Row and column roles of one QP's KKT matrix, for the eliminated factorization."""
 
-    def __init__(self, full: BandedKKT, P: sp.csr_matrix, A: sp.csr_matrix, flat, nz: int) -> None:
+    def __init__(
+        self, full: BandedKKT, P: sp.csr_matrix, A: sp.csr_matrix, flat, nz: int, layout=None
+    ) -> None:
         self.full = full
+        self.layout = layout  # NodeLayout: P = 2H on every dimension (range-space solves)
         self.P, self.A, self.At = P, A, A.T.tocsr()
         # a bound on the norm of any reduced system, for the refinement's tolerances
         absA = abs(A)
@@ -64,7 +115,7 @@ class CompactKKT:
     def factor(self, rows: np.ndarray, cols: np.ndarray) -> CompactFactor | None:
         """The eliminated factorization for this active set, or None when it does not apply."""
         nz, F = self.nz, self.flat
-        if not self.ok or F.nb == 0 or len(cols) < nz or cols[nz - 1] != nz - 1:
+        if not self.ok or len(cols) < nz or cols[nz - 1] != nz - 1:
             return None
         fk = self.t_flat[cols[nz:]]
         if np.any(fk < 0):
@@ -161,8 +212,12 @@ class CompactFactor:
             ]
         ).astype(np.int64)
         size = nz + mc
-        band = BandedKKT(i, j, v, np.concatenate([ck.node[:nz], row_node]))
-        self.lu: BandedFactor | None = band.factor(np.arange(size), refine=False)
+        self.lu: BandedFactor | RangeSpace | None
+        if mc <= RANGE_MAX and ck.layout is not None and ck.layout.chol is not None:
+            self.lu = RangeSpace(ck.layout, cr, cc, cv, mc)
+        else:
+            band = BandedKKT(i, j, v, np.concatenate([ck.node[:nz], row_node]))
+            self.lu = band.factor(np.arange(size), refine=False)
         self.blk_row = blk_row
         self.size = len(cols) + len(rows)
         self.norm = ck.norm

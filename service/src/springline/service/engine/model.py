@@ -210,6 +210,7 @@ class Compiled:
                 np.full(n_o * self.n, not one_dim),
             ]
         ).astype(bool)
+        self.layout = NodeLayout(self.n, self.d, el.H)
         H2 = 2.0 * el.H
         self._P_z = sp.block_diag([H2] * self.d, format="csc")
         a = self.anchors
@@ -336,7 +337,7 @@ class Compiled:
         pres = np.asarray(present, dtype=np.int64)
         kind = np.where(is_l1, 0, np.where(self._pinned_l1[pres] if ns else False, 1, 2))
         return Structure(
-            QP(P, q, A, blocks, var_node, NodeLayout(n, self.d, self.el.H)),
+            QP(P, q, A, blocks, var_node, self.layout),
             list(present),
             list(encodings),
             spec_rows,

@@ -207,6 +207,7 @@ class KKT:
         var_node: np.ndarray | None = None,
         flat: FlatBlocks | None = None,
         nz: int = 0,
+        layout=None,
     ) -> None:
         self.P = P.tocsr()
         self.A = A.tocsr()
@@ -223,8 +224,8 @@ class KKT:
             row_node = var_node[self.A.indices[first]] if self.A.nnz else np.zeros(self.m)
             self._band = BandedKKT(i, j, v, np.concatenate([var_node, row_node]))
         self._compact: CompactKKT | None = None
-        if self._band is not None and flat is not None and flat.nb and nz:
-            self._compact = CompactKKT(self._band, self.P, self.A, flat, nz)
+        if self._band is not None and flat is not None and nz:
+            self._compact = CompactKKT(self._band, self.P, self.A, flat, nz, layout)
         self._dense: np.ndarray | None = None
         self._full: sp.csr_matrix | None = None
         self._factors: dict[bytes, _Factor | BandedFactor | CompactFactor | None] = {}

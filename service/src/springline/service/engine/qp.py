@@ -104,7 +104,7 @@ class QP:
                 self._kkt = KKT(self.P_full, self.A_csr)
             else:
                 nz = self.layout.n_nodes * self.layout.dim if self.layout is not None else 0
-                self._kkt = KKT(self.P_full, self.A_csr, self.var_node, self.flat, nz)
+                self._kkt = KKT(self.P_full, self.A_csr, self.var_node, self.flat, nz, self.layout)
         return self._kkt
 
     def ipm_start(
