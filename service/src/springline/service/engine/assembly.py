@@ -90,6 +90,22 @@ def gram_bands(n: int, stencil: tuple[float, ...]) -> list[np.ndarray]:
     return bands
 
 
+def _banded_csc(bands: list[np.ndarray], n: int) -> sp.csc_matrix:
+    """The symmetric matrix with diagonals bands[0], bands[1], bands[2] (and their mirrors)
+    as CSC, from index arithmetic (sp.diags is slow for the small problems served)."""
+    offs = [o for o in range(-2, 3) if abs(o) < n]
+    # column j holds rows j + o for every offset o with 0 <= j + o < n
+    cols = np.concatenate([np.arange(max(0, -o), min(n, n - o)) for o in offs])
+    rows = np.concatenate([np.arange(max(0, -o), min(n, n - o)) + o for o in offs])
+    vals = np.concatenate([bands[abs(o)][: n - abs(o)] for o in offs])
+    order = np.lexsort((rows, cols))
+    rows, cols, vals = rows[order], cols[order], vals[order]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
+    H = sp.csc_matrix((vals, rows, indptr), shape=(n, n))
+    H.eliminate_zeros()  # no bending: a tridiagonal pattern (a narrower band downstream)
+    return H
+
+
 def elastic(problem: Problem, demos: Demos, node_of: np.ndarray) -> Elastic:
     """Assemble H, b and c0 for a given association of samples to nodes.
 
@@ -103,12 +119,7 @@ def elastic(problem: Problem, demos: Demos, node_of: np.ndarray) -> Elastic:
         if weight:
             for off, band in enumerate(gram_bands(n, stencil)):
                 bands[off] += weight * band
-    H = sp.diags(
-        [bands[2], bands[1], bands[0], bands[1], bands[2]],
-        [-2, -1, 0, 1, 2],
-        shape=(n, n),
-        format="csc",
-    )
+    H = _banded_csc(bands, n)
     b = np.zeros((n, problem.dim))
     np.add.at(b, node_of, g * demos.weights[:, None] * demos.samples)
     c0 = g * float((demos.weights * (demos.samples**2).sum(axis=1)).sum())

@@ -212,7 +212,7 @@ class Compiled:
         ).astype(bool)
         self.layout = NodeLayout(self.n, self.d, el.H)
         H2 = 2.0 * el.H
-        self._P_z = sp.block_diag([H2] * self.d, format="csc")
+        self._P_z = _repeat_block(sp.csc_matrix(H2), self.d)
         a = self.anchors
         self._q_z = np.concatenate([2.0 * (el.H @ a[:, k] - el.b[:, k]) for k in range(self.d)])
         self._cache: dict[tuple, Structure] = {}
@@ -561,6 +561,18 @@ class Compiled:
             hs_list.append(HalfSpace(k, j, j, h, g))
             hs_list.append(HalfSpace(k, j, j + 1, h, g))
         return bool(pairs)
+
+
+def _repeat_block(M: sp.csc_matrix, d: int) -> sp.csc_matrix:
+    """blockdiag(M, ..., M) with d copies, straight from M's arrays (scipy's block_diag
+    costs more than the solve for a small problem)."""
+    if d == 1:
+        return M
+    n, nnz = M.shape[0], M.nnz
+    data = np.tile(M.data, d)
+    indices = np.concatenate([M.indices + k * n for k in range(d)])
+    indptr = np.concatenate([M.indptr[:-1] + k * nnz for k in range(d)] + [[d * nnz]])
+    return sp.csc_matrix((data, indices, indptr), shape=(d * n, d * n))
 
 
 def _shape(o, odims: np.ndarray) -> geometry.Shape:
