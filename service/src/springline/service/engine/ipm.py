@@ -163,7 +163,7 @@ class StructuredIPM:
         return node, coef, h, fixed_idx, up, lo, eq
 
     def solve(
-        self, l: np.ndarray, u: np.ndarray, z0: np.ndarray, tol: float = 1e-10
+        self, l: np.ndarray, u: np.ndarray, z0: np.ndarray, tol: float = 1e-8
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """(v, y) of the QP near its optimum (y in OSQP's sign convention), or None."""
         N, d, n = self.N, self.d, self.nz

@@ -246,11 +246,20 @@ class Compiled:
         per dim (l = u = e, moving with -b / +b); `l1` gives k rows z - t <= e, k rows
         z + t >= e and the sum row sum t <= b over k new auxiliary columns."""
         n, nz = self.n, self.n * self.d
-        specs = [self.specs[s] for s in present]
-        ns = len(specs)
-        ks = np.fromiter((len(sp.dims) for sp in specs), dtype=np.int64, count=ns)
+        pres = np.asarray(present, dtype=np.int64)
+        ns = len(pres)
+        n_p = len(self.point_specs)
+        points = [self.specs[int(s)] for s in pres[pres < n_p]]
+        obs = pres[pres >= n_p]
+        if len(points) + len(obs) != ns or np.any(np.diff((pres >= n_p).astype(int)) < 0):
+            raise ValueError("point specs must come before obstacle specs")
+        # obstacle specs are all alike (the anchor's L1 ball over odims): arrays, no objects
+        k_o = len(self.odims)
+        ks = np.concatenate([[len(sp.dims) for sp in points], np.full(len(obs), k_o)]).astype(
+            np.int64
+        )
         is_l1 = np.fromiter((enc == "l1" for enc in encodings), dtype=bool, count=ns)
-        nodes = np.fromiter((sp.node for sp in specs), dtype=np.int64, count=ns)
+        nodes = np.concatenate([[sp.node for sp in points], (obs - n_p) % n]).astype(np.int64)
         nrows = np.where(is_l1, 2 * ks + 1, ks)
         row0 = np.concatenate([[0], np.cumsum(nrows)]).astype(np.int64)
         n_t = np.where(is_l1, ks, 0)
@@ -259,8 +268,9 @@ class Compiled:
         m_spec = int(row0[-1])
         m = m_spec + len(hs)
         empty = np.zeros(0, dtype=np.int64)
-        D = np.concatenate([sp.dims for sp in specs]).astype(np.int64) if ns else empty
-        E = np.concatenate([sp.e for sp in specs]).astype(float) if ns else np.zeros(0)
+        D = np.concatenate([sp.dims for sp in points] + [np.tile(self.odims, len(obs))])
+        D = D.astype(np.int64) if ns else empty
+        E = np.concatenate([sp.e for sp in points] + [np.zeros(k_o * len(obs))]).astype(float)
         owner = np.repeat(np.arange(ns), ks)
         within = np.arange(len(D)) - np.repeat(np.cumsum(ks) - ks, ks)
         zc = D * n + nodes[owner]
@@ -302,20 +312,23 @@ class Compiled:
         spec_rows: list[np.ndarray] = []
         spec_all: list[np.ndarray] = []
         blocks: list[L1Block] = []
-        starts = np.cumsum(ks) - ks
+        starts = (np.cumsum(ks) - ks).tolist()
+        rows_all = np.arange(m_spec + 1, dtype=np.int64)  # views of these, not new aranges
+        vars_all = np.arange(n_var + 1, dtype=np.int64)
+        r0s, ks_l, t0s, l1s = row0.tolist(), ks.tolist(), t_start.tolist(), is_l1.tolist()
         for pos in range(ns):
-            r0, k = int(row0[pos]), int(ks[pos])
-            spec_all.append(np.arange(r0, int(row0[pos + 1]), dtype=np.int64))
-            if is_l1[pos]:
-                spec_rows.append(np.array([r0 + 2 * k], dtype=np.int64))
-                f = slice(int(starts[pos]), int(starts[pos]) + k)
-                t0 = int(t_start[pos])
+            r0, k = r0s[pos], ks_l[pos]
+            spec_all.append(rows_all[r0 : r0s[pos + 1]])
+            if l1s[pos]:
+                spec_rows.append(rows_all[r0 + 2 * k : r0 + 2 * k + 1])
+                f = slice(starts[pos], starts[pos] + k)
+                t0 = t0s[pos]
                 blocks.append(
                     L1Block(
                         zc[f],
-                        np.arange(t0, t0 + k),
-                        np.arange(r0, r0 + k),
-                        np.arange(r0 + k, r0 + 2 * k),
+                        vars_all[t0 : t0 + k],
+                        rows_all[r0 : r0 + k],
+                        rows_all[r0 + k : r0 + 2 * k],
                         r0 + 2 * k,
                         E[f],
                     )
