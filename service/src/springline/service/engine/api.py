@@ -11,15 +11,12 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from springline.schemas import (
-    ConstraintResult,
-    Energies,
     FamilyRequest,
     FamilyResult,
     Problem,
     Reproduction,
     SensitivityRequest,
     SensitivityResult,
-    SolverInfo,
 )
 
 from . import geometry
@@ -86,7 +83,7 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     sol = state.sol
     x = sol.x
     en = energies(p, c.demos, c.el.node_of, x)
-    results: list[ConstraintResult] = []
+    results: list[dict] = []  # validated once with the whole document (cheaper than each)
     shaping: list[float] = []
     for k, (con, s) in enumerate(zip(p.constraints, c.point_specs, strict=True)):
         spec = c.specs[s]
@@ -106,18 +103,18 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
             if active and dual > 0:
                 shaping.append(conf)
         results.append(
-            ConstraintResult(
-                id=con.id,
-                kind="point",
-                node=spec.node,
-                dual=dual,
-                active=active,
-                value=value,
-                radius=con.radius,
-                perturbation=con.perturbation,
-                dual_unique=unique,
+            {
+                "id": con.id,
+                "kind": "point",
+                "node": spec.node,
+                "dual": dual,
+                "active": active,
+                "value": value,
+                "radius": con.radius,
+                "perturbation": con.perturbation,
+                "dual_unique": unique,
                 **extra,
-            )
+            }
         )
     pruned: list[str] = []
     critical_ids: list[str] = []
@@ -144,52 +141,54 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
                     critical_ids.append(cid)
                     shaping.append(state.sigma)
                 results.append(
-                    ConstraintResult(
-                        id=cid,
-                        kind="obstacle",
-                        node=j,
-                        dual=dual,
-                        active=bool(active_all[j]),
-                        value=float(value_all[j]),
-                        radius=float(radius[j]),
-                        perturbation=float(u_all[j]),
-                        dual_unique=unique,
-                        critical=crit,
-                        confidence=state.sigma if crit else 0.0,
-                        obstacle=oid,
-                    )
+                    {
+                        "id": cid,
+                        "kind": "obstacle",
+                        "node": j,
+                        "dual": dual,
+                        "active": bool(active_all[j]),
+                        "value": float(value_all[j]),
+                        "radius": float(radius[j]),
+                        "perturbation": float(u_all[j]),
+                        "dual_unique": unique,
+                        "critical": crit,
+                        "confidence": state.sigma if crit else 0.0,
+                        "obstacle": oid,
+                    }
                 )
     clearance = None
     if c.shapes:
         clearance = max(0.0, geometry.polyline_clearance(c.shapes, x[:, c.odims]))
     qp = sol.qp
-    return Reproduction(
-        reproduction=x.tolist(),
-        objective=float(sum(en.values())),
-        energies=Energies(**en),
-        constraints=results,
-        pruned=pruned,
-        critical=critical_ids,
-        confidence=min(shaping) if shaping else None,
-        clearance=clearance,
-        solver=SolverInfo(
-            name=qp.solver,
-            status=qp.status,
-            iterations=state.iterations,
-            setup_ms=state.setup_ms,
-            solve_ms=state.solve_ms,
-            rounds=state.rounds,
-            kkt_residual=qp.kkt,
-        ),
-        segments=[
-            {
-                "obstacle": p.obstacles[h.obstacle].id,
-                "segment": h.segment,
-                "node": h.node,
-                "dual": float(dv),
-            }
-            for h, dv in zip(sol.halfspaces, sol.hs_duals, strict=True)
-        ],
+    return Reproduction.model_validate(
+        {
+            "reproduction": x.tolist(),
+            "objective": float(sum(en.values())),
+            "energies": en,
+            "constraints": results,
+            "pruned": pruned,
+            "critical": critical_ids,
+            "confidence": min(shaping) if shaping else None,
+            "clearance": clearance,
+            "solver": {
+                "name": qp.solver,
+                "status": qp.status,
+                "iterations": state.iterations,
+                "setup_ms": state.setup_ms,
+                "solve_ms": state.solve_ms,
+                "rounds": state.rounds,
+                "kkt_residual": qp.kkt,
+            },
+            "segments": [
+                {
+                    "obstacle": p.obstacles[h.obstacle].id,
+                    "segment": h.segment,
+                    "node": h.node,
+                    "dual": float(dv),
+                }
+                for h, dv in zip(sol.halfspaces, sol.hs_duals, strict=True)
+            ],
+        }
     )
 
 
