@@ -176,9 +176,13 @@ class Problem(Model):
         """Refuse a demonstration that enters an obstacle, at a sample or between two
         (the method keeps reproductions near demonstrations that avoid the obstacles)."""
         for i, o in enumerate(self.obstacles):
+            lo, hi = obstacle_bounds(o, odims)
             for k, demo in enumerate(self.demonstrations):
                 pts = demo.points
                 for j, p in enumerate(pts):
+                    q = pts[j + 1] if j + 1 < len(pts) else p
+                    if _apart(p, q, lo, hi, odims):
+                        continue  # the sample and its segment miss the obstacle's bounds
                     if obstacle_contains(o, p, odims):
                         errors.add(
                             ("demonstrations", k, "points", j),
@@ -225,6 +229,27 @@ def demonstration_dim_errors(errors: LocatedErrors, demonstrations: list[Demonst
                 f"mismatched dimensions: {demo.dim} here, {d} in demonstrations[0]",
             )
     return d
+
+
+def obstacle_bounds(
+    o: BoxObstacle | SphereObstacle, dims: list[int]
+) -> tuple[dict[int, float], dict[int, float]]:
+    """The obstacle's bounding box over `dims` (lower and upper corner by dimension)."""
+    if isinstance(o, BoxObstacle):
+        return {j: o.min[j] for j in dims}, {j: o.max[j] for j in dims}
+    return {j: o.center[j] - o.radius for j in dims}, {j: o.center[j] + o.radius for j in dims}
+
+
+def _apart(
+    p: list[float], q: list[float], lo: dict[int, float], hi: dict[int, float], dims: list[int]
+) -> bool:
+    """True when the segment p-q (or the point, p = q) lies wholly beside the box lo..hi in
+    some dimension, so it cannot meet anything inside that box (a cheap first test)."""
+    for j in dims:
+        a, b = p[j], q[j]
+        if (a if a > b else b) <= lo[j] or (a if a < b else b) >= hi[j]:
+            return True
+    return False
 
 
 def obstacle_contains(o: BoxObstacle | SphereObstacle, p: list[float], dims: list[int]) -> bool:
