@@ -11,6 +11,8 @@ in ordering and Python-side slicing.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.linalg import lapack
 
@@ -89,22 +91,39 @@ class BandedFactor:
         x = self._lu_solve(b)
         if not self.refine:
             return x[self.pos] if np.all(np.isfinite(x)) else None
-        scale_b = float(np.abs(b).max(initial=0))
-        r = b - self._matvec(x)
-        res = float(np.abs(r).max(initial=0))
-        for _ in range(6):
-            scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
-            if res <= 1e-14 * scale:
-                break
-            x_new = x + self._lu_solve(r)
-            r_new = b - self._matvec(x_new)
-            res_new = float(np.abs(r_new).max(initial=0))
-            if res_new >= res:  # refinement stalled: keep the better iterate
-                break
-            x, r, res = x_new, r_new, res_new
-        scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
-        if not (res <= 1e-11 * max(scale, 1e-300)):
-            return None
-        if not np.all(np.isfinite(x)):
+        x = refined(x, b, self._lu_solve, lambda z: b - self._matvec(z), self.norm, 6)
+        if x is None:
             return None
         return x[self.pos]
+
+
+def refined(
+    x: np.ndarray,
+    rhs: np.ndarray,
+    once: Callable[[np.ndarray], np.ndarray | None],
+    residual: Callable[[np.ndarray], np.ndarray],
+    norm: float,
+    steps: int,
+) -> np.ndarray | None:
+    """Iterative refinement of x for K x = rhs (`once` solves approximately, `residual(x)` is
+    rhs - K x). Accepted when the residual is within 1e-11 of |rhs| + |K| |x|; otherwise the
+    system is taken as (numerically) singular and None returned."""
+    scale_b = float(np.abs(rhs).max(initial=0))
+    r = residual(x)
+    res = float(np.abs(r).max(initial=0))
+    for _ in range(steps):
+        if res <= 1e-14 * (scale_b + norm * float(np.abs(x).max(initial=0))):
+            break
+        dx = once(r)
+        if dx is None:
+            return None
+        x_new = x + dx
+        r_new = residual(x_new)
+        res_new = float(np.abs(r_new).max(initial=0))
+        if res_new >= res:  # refinement stalled: keep the better iterate
+            break
+        x, r, res = x_new, r_new, res_new
+    scale = scale_b + norm * float(np.abs(x).max(initial=0))
+    if not (res <= 1e-11 * max(scale, 1e-300)) or not np.all(np.isfinite(x)):
+        return None
+    return x

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from .banded import BandedFactor, BandedKKT
+from .banded import BandedFactor, BandedKKT, refined
 
 MINUS, PLUS, SUM = 1, 2, 3
 RANGE_MAX = 24  # up to this many rows, solve through H's Cholesky instead of a banded LU
@@ -299,23 +299,4 @@ class CompactFactor:
         x = self._once(rhs)
         if x is None:
             return None
-        scale_b = float(np.abs(rhs).max(initial=0))
-        r = self._residual(x, rhs)
-        res = float(np.abs(r).max(initial=0))
-        for _ in range(4):
-            scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
-            if res <= 1e-14 * scale:
-                break
-            dx = self._once(r)
-            if dx is None:
-                return None
-            x_new = x + dx
-            r_new = self._residual(x_new, rhs)
-            res_new = float(np.abs(r_new).max(initial=0))
-            if res_new >= res:  # refinement stalled: keep the better iterate
-                break
-            x, r, res = x_new, r_new, res_new
-        scale = scale_b + self.norm * float(np.abs(x).max(initial=0))
-        if not (res <= 1e-11 * max(scale, 1e-300)):
-            return None
-        return x if np.all(np.isfinite(x)) else None
+        return refined(x, rhs, self._once, lambda z: self._residual(z, rhs), self.norm, 4)

@@ -180,7 +180,6 @@ class StructuredIPM:
             fmask[flat] = True
             Zf = Z.reshape(-1)
             Zf[flat] = np.fromiter(fixed.values(), dtype=float)
-        free = ~fmask
 
         cols_nm = (node[:, None] * d + np.arange(d)[None, :]).ravel()
         Gm = sp.csr_matrix((coef.ravel(), (np.repeat(np.arange(R), d), cols_nm)), shape=(R, n))
@@ -246,9 +245,11 @@ class StructuredIPM:
                 return None
         else:
             return None
-        return self._to_structure(Z, w, up, lo, eq, l, u, free)
+        return self._to_structure(Z, w, up, lo, eq)
 
-    def _to_structure(self, Z, w, up, lo, eq, l, u, free) -> tuple[np.ndarray, np.ndarray]:
+    def _to_structure(
+        self, Z: np.ndarray, w: np.ndarray, up: np.ndarray, lo: np.ndarray, eq: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Map z and the multipliers of G z <= h back onto the QP's variables and rows."""
         N, d = self.N, self.d
         A = self.A
