@@ -81,18 +81,18 @@ class StructuredIPM:
             ab[(coo.row - coo.col) * d, coo.col * d + dd] += 2.0 * coo.data
         self.ab_P = ab
         self.A = A
-        block_rows = set()
+        in_block = np.zeros(A.shape[0], dtype=bool)
         for blk in blocks:
-            block_rows.update(blk.minus_rows.tolist())
-            block_rows.update(blk.plus_rows.tolist())
-            block_rows.add(int(blk.sum_row))
-        self.plain = np.asarray(sorted(set(range(A.shape[0])) - block_rows), dtype=np.int64)
+            in_block[blk.minus_rows] = True
+            in_block[blk.plus_rows] = True
+            in_block[blk.sum_row] = True
+        self.plain = np.flatnonzero(~in_block)
         self.blocks = blocks
         if any(len(b.z_cols) > MAX_FACET_DIMS for b in blocks):
             raise ValueError("an L1 ball with too many dimensions for facets")
         # plain rows: node and coefficients over the node's dims
-        sub = A[self.plain][:, : self.nz].tocsr() if len(self.plain) else sp.csr_matrix((0, n))
-        if len(self.plain) and A[self.plain][:, self.nz :].nnz:
+        sub = A[self.plain] if len(self.plain) else sp.csr_matrix((0, A.shape[1]))
+        if sub.nnz and int(sub.indices.max()) >= self.nz:
             raise ValueError("a plain row touches auxiliary variables")
         counts = np.diff(sub.indptr)
         if np.any(counts == 0):
@@ -138,10 +138,9 @@ class StructuredIPM:
         self.minus = np.concatenate([b.minus_rows for b in blocks]) if blocks else np.zeros(0, int)
         self.plus = np.concatenate([b.plus_rows for b in blocks]) if blocks else np.zeros(0, int)
         self.blk_of_t = np.repeat(np.arange(len(blocks)), sizes)
-        Az = A[:, : self.nz].tocsr()
-        self.Azt = Az.T.tocsr()
-        self.first_col = Az.indices[np.minimum(Az.indptr[:-1], max(Az.nnz - 1, 0))]
-        self.first_val = Az.data[np.minimum(Az.indptr[:-1], max(Az.nnz - 1, 0))]
+        first = np.minimum(A.indptr[:-1], max(A.nnz - 1, 0))
+        self.first_col = A.indices[first]  # of plain rows: their (only, for bounds) z entry
+        self.first_val = A.data[first]
 
     def _rows(self, l: np.ndarray, u: np.ndarray):
         """G (as node, coef), h, and the fixed coordinates, for these bounds."""
@@ -277,7 +276,7 @@ class StructuredIPM:
         y[self.plus] = 0.5 * (mu_t - lam[self.blk_of_t])
         v[self.t_cols] = np.abs(v[self.z_of_t] - self.e_of_t)
         # equality rows: their multiplier closes stationarity on the pinned coordinate
-        grad = (2.0 * (self.H @ Z) + self.q).T.reshape(-1) + self.Azt @ y
+        grad = (2.0 * (self.H @ Z) + self.q).T.reshape(-1) + (self.A.T @ y)[: self.nz]
         seen: set[int] = set()
         for r in self.plain[eq]:
             c = int(self.first_col[r])
