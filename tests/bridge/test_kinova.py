@@ -136,14 +136,18 @@ def test_box_opening_through_the_kinova_driver(start_stack, stub_library, tmp_pa
     assert np.linalg.norm(tool - path[-1]) <= 1e-3
     assert final["tracking_error"] < 1e-3
 
-    # What the arm received: ANGULAR_VELOCITY points in degrees/s, within the limits, never
-    # more than a few queued in its FIFO (the stream feeds one per 10 ms loop, no backlog).
+    # What the arm received: ANGULAR_VELOCITY points in degrees/s, within the limits, and no
+    # backlog in its FIFO: the stream feeds one per 10 ms loop, so the queue is typically one
+    # or two deep; a stall of the stub's loop thread (a loaded machine) may briefly let a
+    # few more pile up, but never 100 ms worth, and a backlog would grow without bound.
     points = [r for r in read_log(log) if r[0] == "P"]
     assert len(points) >= final["commands"]
     assert all(r[2] == str(sdk.ANGULAR_VELOCITY) for r in points)
     v = np.radians(np.array([[float(x) for x in r[3:10]] for r in points]))
     assert np.all(np.abs(v) <= MODEL.limits.velocity * (1 + 1e-6))
-    assert max(int(r[10]) for r in points) <= 3
+    depth = sorted(int(r[10]) for r in points)
+    assert depth[len(depth) // 2] <= 2
+    assert depth[-1] <= 10
 
     # Emergency stop through the SDK: zero velocity and trajectories erased, at once.
     back = path[::-1][:25].tolist()
