@@ -180,6 +180,7 @@ def children_rss(pid: int) -> float:
 
 def bench_streaming(rows: list, seconds: float, load: str) -> None:
     from springline.bridge.model import RobotModel
+    from springline.bridge.processes import stop as stop_process
     from springline.bridge.zenoh_config import open_session
 
     model = RobotModel("jaco2")
@@ -290,12 +291,7 @@ def bench_streaming(rows: list, seconds: float, load: str) -> None:
             sub.undeclare()
         session.close()
         for proc in (bridge, mock):
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop_process(proc)
 
 
 def verdict(label: str, value: str, target: str | None) -> str:

@@ -90,6 +90,7 @@ def main(limit: int | None, sigma: float, speed_scale: float) -> int:
         print(f"skipped: the Jaco2 recording is not at {DATA} (../shared/data beside the repo)")
         return 0
     from springline.bridge.model import RobotModel
+    from springline.bridge.processes import stop as stop_process
     from springline.bridge.zenoh_config import open_session
 
     demo, q0 = load_demonstration()
@@ -189,12 +190,7 @@ def main(limit: int | None, sigma: float, speed_scale: float) -> int:
             sub.undeclare()
         session.close()
         for proc in (bridge, mock):
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop_process(proc)
 
 
 if __name__ == "__main__":

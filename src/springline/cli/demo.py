@@ -22,6 +22,8 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from springline.bridge.processes import stop as stop_process
+
 
 def register(app: typer.Typer) -> None:
     """Add `demo` to `app`."""
@@ -89,7 +91,7 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
             log = stack.enter_context((output / f"{name}.log").open("w"))
             proc = subprocess.Popen([*cmd, *args], stdout=log, stderr=subprocess.STDOUT, env=env)
             procs[name] = proc
-            stack.callback(_stop, proc)
+            stack.callback(stop_process, proc)
 
         spawn(
             "service",
@@ -286,13 +288,3 @@ def _report(
     fig.savefig(output / "report.png", dpi=120)
     plt.close(fig)
     return report
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()

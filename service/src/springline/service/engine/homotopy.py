@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polish import polish
+from .polish import FlatBlocks, polish
 from .qp import QP
 
 MAX_EVENTS = 400
@@ -80,7 +80,7 @@ def walk(
     scale = 1.0 + float(np.abs(v).max(initial=0)) + float(np.abs(y).max(initial=0))
     tiny = 1e-13 * scale
     dropped = [b for b in blocks if not keep[b.t_cols[0]]]
-    flat = _Dropped(dropped)
+    flat = FlatBlocks(dropped)
     for _ in range(max_events):
         use = upper | lower
         for b in dropped:
@@ -166,7 +166,7 @@ def walk(
             lower[idx] = True
         elif kind == "activate":
             b = dropped.pop(idx)
-            flat = _Dropped(dropped)
+            flat = FlatBlocks(dropped)
             keep[b.t_cols] = True
             g = v[b.z_cols] - b.e
             v[b.t_cols] = np.abs(g)
@@ -202,22 +202,6 @@ def u_upper_step(
     except WalkFailed:
         return None
     return None
-
-
-class _Dropped:
-    """The eliminated L1 balls of a walk, flattened for vectorised ratio tests."""
-
-    def __init__(self, blocks: list) -> None:
-        empty = np.zeros(0, dtype=np.int64)
-        self.z = np.concatenate([b.z_cols for b in blocks]) if blocks else empty
-        self.t = np.concatenate([b.t_cols for b in blocks]) if blocks else empty
-        self.e = np.concatenate([b.e for b in blocks]) if blocks else np.zeros(0)
-        self.seg = (
-            np.concatenate([np.full(len(b.z_cols), i) for i, b in enumerate(blocks)])
-            if blocks
-            else empty
-        )
-        self.sums = np.array([b.sum_row for b in blocks], dtype=np.int64)
 
 
 def _sign_ahead(g: np.ndarray, dg: np.ndarray) -> np.ndarray:

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from .polish import L1Block
+from .polish import FlatBlocks, L1Block
 
 MAX_FACET_DIMS = 4
 MAX_ITER = 60
@@ -64,6 +64,7 @@ class StructuredIPM:
         layout: NodeLayout,
         A: sp.csr_matrix,
         blocks: list[L1Block],
+        flat: FlatBlocks,
         q: np.ndarray,
     ) -> None:
         N, d = layout.n_nodes, layout.dim
@@ -81,11 +82,10 @@ class StructuredIPM:
             ab[(coo.row - coo.col) * d, coo.col * d + dd] += 2.0 * coo.data
         self.ab_P = ab
         self.A = A
+        self.flat = flat
         in_block = np.zeros(A.shape[0], dtype=bool)
-        for blk in blocks:
-            in_block[blk.minus_rows] = True
-            in_block[blk.plus_rows] = True
-            in_block[blk.sum_row] = True
+        in_block[flat.minus] = in_block[flat.plus] = True
+        in_block[flat.sums] = True
         self.plain = np.flatnonzero(~in_block)
         self.blocks = blocks
         if any(len(b.z_cols) > MAX_FACET_DIMS for b in blocks):
@@ -130,14 +130,6 @@ class StructuredIPM:
         self.f_coef = np.concatenate(f_coef) if f_coef else np.zeros((0, d))
         self.f_off = np.concatenate(f_off) if f_off else np.zeros(0)
         self.f_blk = np.concatenate(f_blk) if f_blk else np.zeros(0, dtype=np.int64)
-        self.sum_rows = np.array([b.sum_row for b in blocks], dtype=np.int64)
-        # for mapping back: each block row with its block and dim position
-        self.z_of_t = np.concatenate([b.z_cols for b in blocks]) if blocks else np.zeros(0, int)
-        self.t_cols = np.concatenate([b.t_cols for b in blocks]) if blocks else np.zeros(0, int)
-        self.e_of_t = np.concatenate([b.e for b in blocks]) if blocks else np.zeros(0)
-        self.minus = np.concatenate([b.minus_rows for b in blocks]) if blocks else np.zeros(0, int)
-        self.plus = np.concatenate([b.plus_rows for b in blocks]) if blocks else np.zeros(0, int)
-        self.blk_of_t = np.repeat(np.arange(len(blocks)), sizes)
         first = np.minimum(A.indptr[:-1], max(A.nnz - 1, 0))
         self.first_col = A.indices[first]  # of plain rows: their (only, for bounds) z entry
         self.first_val = A.data[first]
@@ -157,7 +149,7 @@ class StructuredIPM:
         lo = ~eq & (pl > -BIG)
         node = np.concatenate([self.p_node[up], self.p_node[lo], self.f_node])
         coef = np.concatenate([self.p_coef[up], -self.p_coef[lo], self.f_coef])
-        b_blk = u[self.sum_rows]
+        b_blk = u[self.flat.sums]
         h = np.concatenate([pu[up], -pl[lo], self.f_off + b_blk[self.f_blk]])
         return node, coef, h, fixed_idx, up, lo, eq
 
@@ -262,19 +254,19 @@ class StructuredIPM:
         y[self.plain[lo]] -= wl
         nb = len(self.blocks)
         lam = np.bincount(self.f_blk, weights=wf, minlength=nb)
-        # per auxiliary variable: sum over its block's facets of w * sigma on its dim
-        dims_t = self.z_of_t // N
-        mu_t = np.zeros(len(self.t_cols))
+        F = self.flat
+        dims_t = F.z // N
+        mu_t = np.zeros(len(F.t))
         if nb:
-            # facet rows of block b are contiguous in groups; sum w * coef over facets of b
+            # per auxiliary variable: sum over its block's facets of w * sigma on its dim
             per = np.zeros((nb, d))
             for dd in range(d):
                 per[:, dd] = np.bincount(self.f_blk, weights=wf * self.f_coef[:, dd], minlength=nb)
-            mu_t = per[self.blk_of_t, dims_t]
-        y[self.sum_rows] = lam
-        y[self.minus] = 0.5 * (mu_t + lam[self.blk_of_t])
-        y[self.plus] = 0.5 * (mu_t - lam[self.blk_of_t])
-        v[self.t_cols] = np.abs(v[self.z_of_t] - self.e_of_t)
+            mu_t = per[F.seg, dims_t]
+        y[F.sums] = lam
+        y[F.minus] = 0.5 * (mu_t + lam[F.seg])
+        y[F.plus] = 0.5 * (mu_t - lam[F.seg])
+        v[F.t] = np.abs(v[F.z] - F.e)
         # equality rows: their multiplier closes stationarity on the pinned coordinate
         grad = (2.0 * (self.H @ Z) + self.q).T.reshape(-1) + (self.A.T @ y)[: self.nz]
         seen: set[int] = set()

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple, overload
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
 from springline.schemas import BoxObstacle, Problem
@@ -452,18 +451,12 @@ class Compiled:
     def _unconstrained(self) -> np.ndarray:
         """z minimising the objective alone (zeros when that is not unique)."""
         if self._cold is None:
-            # P = 2H on every dimension: one banded Cholesky of H for all of them
-            H = self.el.H.tocsr()
-            nb = min(2, self.n - 1)
-            ab = np.zeros((nb + 1, self.n))
-            for off in range(nb + 1):
-                ab[off, : self.n - off] = H.diagonal(-off)
-            rhs = -self._q_z.reshape(self.d, self.n).T / 2.0
-            try:
-                z = sla.solveh_banded(ab, rhs, lower=True, check_finite=False).T.reshape(-1)
-                self._cold = z if np.all(np.isfinite(z)) else np.zeros(len(self._q_z))
-            except (np.linalg.LinAlgError, ValueError):
-                self._cold = np.zeros(len(self._q_z))
+            self._cold = np.zeros(len(self._q_z))
+            if self.layout.chol is not None:  # P = 2H on every dimension
+                rhs = -self._q_z.reshape(self.d, self.n).T
+                z = self.layout.solve_P(np.ascontiguousarray(rhs)).T.reshape(-1)
+                if np.all(np.isfinite(z)):
+                    self._cold = z
         return self._cold
 
     def _dual(self, s: int, enc: str, ys: np.ndarray, b: float) -> tuple[float, bool]:

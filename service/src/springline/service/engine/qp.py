@@ -114,7 +114,7 @@ class QP:
         if self._ipm is None:
             try:
                 self._ipm = (
-                    StructuredIPM(self.layout, self.A_csr, self.blocks, self.q)
+                    StructuredIPM(self.layout, self.A_csr, self.blocks, self.flat, self.q)
                     if self.layout is not None
                     else False
                 )
