@@ -35,7 +35,14 @@ class RangeSpace:
         Ct = np.zeros((N, d, mc))  # C' node-major: entry (node, dim, row)
         np.add.at(Ct, (cc % N, cc // N, cr), cv)
         self.Ct = Ct.reshape(N * d, mc)
-        self.X = layout.solve_P(Ct.reshape(N, d * mc)).reshape(N * d, mc)  # P^-1 C'
+        # P^-1 C' from H^-1's columns at the nodes the rows touch (P^-1 = H^-1 / 2 on each
+        # dimension): as many banded solves as nodes, not rows times dimensions
+        nodes, which = np.unique(cc % N, return_inverse=True)
+        E = np.zeros((N, len(nodes)))
+        E[nodes, np.arange(len(nodes))] = 1.0
+        S = np.zeros((len(nodes), d * mc))
+        np.add.at(S, (which, (cc // N) * mc + cr), cv)
+        self.X = (layout.solve_P(E) @ S).reshape(N * d, mc)  # P^-1 C', node-major
         S = self.Ct.T @ self.X
         self.ok = True
         try:
@@ -75,17 +82,13 @@ class CompactKKT:
     ) -> None:
         self.full = full
         self.layout = layout  # NodeLayout: P = 2H on every dimension (range-space solves)
-        self.P, self.A, self.At = P, A, A.T.tocsr()
-        # a bound on the norm of any reduced system, for the refinement's tolerances
-        absA = abs(A)
-        self.norm = float(
-            max(
-                (abs(P).sum(axis=1).A1 + np.asarray(absA.sum(axis=0)).ravel()).max(initial=0.0),
-                np.asarray(absA.sum(axis=1)).ravel().max(initial=0.0),
-            )
-        )
+        self.P, self.A, self.At = P, A, A.T  # (A' as a CSC view: no conversion)
         self.nz = nz
         self.m, self.nvar = A.shape
+        # a bound on the norm of any reduced system, for the refinement's tolerances: the
+        # largest absolute row sum of the full KKT matrix, from its coordinate entries
+        absv = np.abs(full.v)
+        self.norm = float(np.bincount(full.i, weights=absv, minlength=full.size).max(initial=0.0))
         self.flat = flat
         self.node = full.node  # node of every item (variables, then rows)
         fi, fj, fv = full.i, full.j, full.v

@@ -20,7 +20,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from .polish import FlatBlocks, L1Block
+from . import kernel
+from .polish import FlatBlocks
 
 MAX_FACET_DIMS = 4
 MAX_ITER = 60
@@ -63,7 +64,6 @@ class StructuredIPM:
         self,
         layout: NodeLayout,
         A: sp.csr_matrix,
-        blocks: list[L1Block],
         flat: FlatBlocks,
         q: np.ndarray,
     ) -> None:
@@ -87,8 +87,8 @@ class StructuredIPM:
         in_block[flat.minus] = in_block[flat.plus] = True
         in_block[flat.sums] = True
         self.plain = np.flatnonzero(~in_block)
-        self.blocks = blocks
-        if any(len(b.z_cols) > MAX_FACET_DIMS for b in blocks):
+        sizes = np.bincount(flat.seg, minlength=flat.nb)
+        if flat.nb and sizes.max() > MAX_FACET_DIMS:
             raise ValueError("an L1 ball with too many dimensions for facets")
         # plain rows: node and coefficients over the node's dims
         sub = A[self.plain] if len(self.plain) else sp.csr_matrix((0, A.shape[1]))
@@ -110,11 +110,11 @@ class StructuredIPM:
         self.p_col = np.where(self.p_single, sub.indices[first] if len(first) else 0, -1)
         # facets: sigma'(z - e) <= b for every sign vector sigma, blocks grouped by size
         f_node, f_coef, f_off, f_blk = [], [], [], []
-        sizes = np.array([len(b.z_cols) for b in blocks], dtype=np.int64)
         for k in np.unique(sizes):
             which = np.flatnonzero(sizes == k)
-            zc = np.array([blocks[i].z_cols for i in which], dtype=np.int64)  # (nb, k)
-            e = np.array([blocks[i].e for i in which], dtype=float)
+            entries = sizes[flat.seg] == k  # each ball's entries contiguous, balls in order
+            zc = flat.z[entries].reshape(len(which), int(k))  # (nb, k)
+            e = flat.e[entries].reshape(len(which), int(k))
             signs = np.array(list(itertools.product((1.0, -1.0), repeat=int(k))))  # (F, k)
             nb, F = len(which), len(signs)
             c = np.zeros((nb, F, d))
@@ -172,6 +172,26 @@ class StructuredIPM:
             Zf = Z.reshape(-1)
             Zf[flat] = np.fromiter(fixed.values(), dtype=float)
 
+        scale_h = 1.0 + float(np.abs(h).max(initial=0))
+        scale_q = 1.0 + float(np.abs(self.q).max(initial=0))
+        s = h - np.einsum("ra,ra->r", coef, Z[node])
+        w = np.ones(R)
+        s = s + max(-1.5 * float(s.min(initial=1.0)), 0.0)
+        s = np.maximum(s, 1e-8 * scale_h)
+        sw = float(s @ w)
+        s = s + 0.5 * sw / max(float(w.sum()), 1e-300)
+        w = w + 0.5 * sw / max(float(s.sum()), 1e-300)
+        lib = kernel.load()
+        if lib is not None:  # the same iteration, compiled
+            Zf = np.ascontiguousarray(Z.reshape(-1))
+            status = kernel.iterate(
+                lib, self.ab_P, self.q.reshape(-1), node, coef, h, fmask, Zf, s, w,
+                tol, scale_h, scale_q, MAX_ITER, N, d,
+            )  # fmt: skip
+            if status < 0:
+                return None
+            return self._to_structure(Zf.reshape(N, d), w, up, lo, eq)
+
         cols_nm = (node[:, None] * d + np.arange(d)[None, :]).ravel()
         Gm = sp.csr_matrix((coef.ravel(), (np.repeat(np.arange(R), d), cols_nm)), shape=(R, n))
         Gm.eliminate_zeros()
@@ -183,21 +203,16 @@ class StructuredIPM:
         def Gt(w: np.ndarray) -> np.ndarray:
             return (GmT @ w).reshape(N, d)
 
-        scale_h = 1.0 + float(np.abs(h).max(initial=0))
-        scale_q = 1.0 + float(np.abs(self.q).max(initial=0))
-        s = h - G(Z)
-        w = np.ones(R)
-        s = s + max(-1.5 * float(s.min(initial=1.0)), 0.0)
-        s = np.maximum(s, 1e-8 * scale_h)
-        sw = float(s @ w)
-        s = s + 0.5 * sw / max(float(w.sum()), 1e-300)
-        w = w + 0.5 * sw / max(float(s.sum()), 1e-300)
         # the banded Newton matrix (lower storage, node-major): P plus, per node, the d x d
         # block sum_r D_r g_r g_r' of its rows, scattered by precomputed flat indices
         pairs = [(a, b) for a in range(d) for b in range(a + 1)]
         cab = np.stack([coef[:, a] * coef[:, b] for a, b in pairs], axis=1)  # (R, pairs)
         target = np.stack([(a - b) * n + node * d + b for a, b in pairs], axis=1).ravel()
         size = (self.k + 1) * n
+        # ab = ab_P + T D: T maps each row's D_r onto its entries g_r g_r' (one matvec)
+        T = sp.csc_matrix(
+            (cab.ravel(), (target, np.repeat(np.arange(R), len(pairs)))), shape=(size, R)
+        )
         fixed_flat = np.flatnonzero(fmask)
         zero_at = np.concatenate(
             [off * n + fixed_flat for off in range(self.k + 1)]
@@ -216,7 +231,7 @@ class StructuredIPM:
             ):
                 break
             D = w / s
-            ab = ab_P + np.bincount(target, weights=(D[:, None] * cab).ravel(), minlength=size)
+            ab = ab_P + T @ D
             ab[zero_at] = 0.0
             ab[fixed_flat] = 1.0
             c, info = lapack.dpbtrf(ab.reshape(self.k + 1, n), lower=1)
@@ -252,7 +267,7 @@ class StructuredIPM:
         wu, wl, wf = w[:nu], w[nu : nu + nl], w[nu + nl :]
         y[self.plain[up]] += wu
         y[self.plain[lo]] -= wl
-        nb = len(self.blocks)
+        nb = self.flat.nb
         lam = np.bincount(self.f_blk, weights=wf, minlength=nb)
         F = self.flat
         dims_t = F.z // N
@@ -305,7 +320,6 @@ class _Newton:
 
 def _step(x: np.ndarray, dx: np.ndarray) -> float:
     """Largest step in [0, inf) keeping x + step dx >= 0."""
-    neg = dx < 0
-    if not neg.any():
-        return np.inf
-    return float(np.min(-x[neg] / dx[neg]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(dx < 0, x / -dx, np.inf)
+    return float(ratio.min(initial=np.inf))

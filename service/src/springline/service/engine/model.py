@@ -21,7 +21,7 @@ from . import geometry
 from .assembly import Demos, Elastic
 from .errors import InfeasibleError, InvalidProblemError
 from .ipm import NodeLayout
-from .polish import L1Block
+from .polish import FlatBlocks
 from .qp import INF, QP, QPResult
 
 CRITICAL_REL = 1e-6
@@ -310,30 +310,20 @@ class Compiled:
         )
         spec_rows: list[np.ndarray] = []
         spec_all: list[np.ndarray] = []
-        blocks: list[L1Block] = []
-        starts = (np.cumsum(ks) - ks).tolist()
         rows_all = np.arange(m_spec + 1, dtype=np.int64)  # views of these, not new aranges
-        vars_all = np.arange(n_var + 1, dtype=np.int64)
-        r0s, ks_l, t0s, l1s = row0.tolist(), ks.tolist(), t_start.tolist(), is_l1.tolist()
+        r0s, ks_l, l1s = row0.tolist(), ks.tolist(), is_l1.tolist()
         for pos in range(ns):
             r0, k = r0s[pos], ks_l[pos]
             spec_all.append(rows_all[r0 : r0s[pos + 1]])
             if l1s[pos]:
                 spec_rows.append(rows_all[r0 + 2 * k : r0 + 2 * k + 1])
-                f = slice(starts[pos], starts[pos] + k)
-                t0 = t0s[pos]
-                blocks.append(
-                    L1Block(
-                        zc[f],
-                        vars_all[t0 : t0 + k],
-                        rows_all[r0 : r0 + k],
-                        rows_all[r0 + k : r0 + 2 * k],
-                        r0 + 2 * k,
-                        E[f],
-                    )
-                )
             else:
                 spec_rows.append(spec_all[-1])
+        # the L1 balls, flat: one entry per auxiliary variable, balls in spec order
+        ball_of = np.cumsum(is_l1) - 1  # index among the balls of each l1 spec
+        blocks = FlatBlocks.from_arrays(
+            zc[fl], tc, E[fl], r_minus, r_plus, ball_of[o_l].astype(np.int64), sums
+        )
         Pz = self._P_z
         P = (
             sp.csc_matrix(
@@ -428,8 +418,8 @@ class Compiled:
                 r0 = hs_prev.get((h.obstacle, h.segment, h.node))
                 if r0 is not None:
                     y[r] = py[r0]
-        for blk in st.qp.blocks:
-            v[blk.t_cols] = np.abs(v[blk.z_cols] - blk.e)
+        F = st.qp.flat
+        v[F.t] = np.abs(v[F.z] - F.e)
         return v, y
 
     def _opened_ball(
@@ -437,7 +427,7 @@ class Compiled:
     ) -> None:
         """Guess for an L1 ball that was pinned (multipliers nu of x_d = e_d, one per dim)
         and now has radius b > 0: its optimum moves by b along the largest |nu_d|."""
-        blk = st.qp.blocks[int(st.block_of[pos])]
+        blk = st.qp.flat.block(int(st.block_of[pos]))
         top = int(np.argmax(np.abs(nu)))
         lam = float(abs(nu[top]))
         if lam == 0.0:

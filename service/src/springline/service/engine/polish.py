@@ -51,20 +51,47 @@ class FlatBlocks:
 
     def __init__(self, blocks: list[L1Block]) -> None:
         empty = np.zeros(0, dtype=np.int64)
-        self.nb = len(blocks)
-        self.z = np.concatenate([b.z_cols for b in blocks]).astype(np.int64) if blocks else empty
-        self.t = np.concatenate([b.t_cols for b in blocks]).astype(np.int64) if blocks else empty
-        self.e = np.concatenate([b.e for b in blocks]).astype(float) if blocks else np.zeros(0)
-        self.minus = (
-            np.concatenate([b.minus_rows for b in blocks]).astype(np.int64) if blocks else empty
+        cat = (lambda xs: np.concatenate(xs).astype(np.int64)) if blocks else (lambda xs: empty)
+        sizes = np.fromiter((len(b.z_cols) for b in blocks), dtype=np.int64, count=len(blocks))
+        self._set(
+            cat([b.z_cols for b in blocks]),
+            cat([b.t_cols for b in blocks]),
+            np.concatenate([b.e for b in blocks]).astype(float) if blocks else np.zeros(0),
+            cat([b.minus_rows for b in blocks]),
+            cat([b.plus_rows for b in blocks]),
+            np.repeat(np.arange(len(blocks)), sizes),
+            np.fromiter((b.sum_row for b in blocks), dtype=np.int64, count=len(blocks)),
         )
-        self.plus = (
-            np.concatenate([b.plus_rows for b in blocks]).astype(np.int64) if blocks else empty
-        )
-        sizes = np.fromiter((len(b.z_cols) for b in blocks), dtype=np.int64, count=self.nb)
-        self.seg = np.repeat(np.arange(self.nb), sizes)
-        self.sums = np.fromiter((b.sum_row for b in blocks), dtype=np.int64, count=self.nb)
+
+    @classmethod
+    def from_arrays(
+        cls,
+        z: np.ndarray,
+        t: np.ndarray,
+        e: np.ndarray,
+        minus: np.ndarray,
+        plus: np.ndarray,
+        seg: np.ndarray,
+        sums: np.ndarray,
+    ) -> FlatBlocks:
+        """Straight from the flat arrays (entries of each ball contiguous, balls in order)."""
+        self = cls.__new__(cls)
+        self._set(z, t, e, minus, plus, seg, sums)
+        return self
+
+    def _set(self, z, t, e, minus, plus, seg, sums) -> None:
+        self.z, self.t, self.e = z, t, e
+        self.minus, self.plus, self.seg, self.sums = minus, plus, seg, sums
+        self.nb = len(sums)
         self.tol = 1e-9 * (1.0 + np.abs(self.e))
+        self.start = np.searchsorted(seg, np.arange(self.nb + 1))  # entries of ball i
+
+    def block(self, i: int) -> L1Block:
+        """Ball i as an L1Block (views of the flat arrays)."""
+        f = slice(int(self.start[i]), int(self.start[i + 1]))
+        return L1Block(
+            self.z[f], self.t[f], self.minus[f], self.plus[f], int(self.sums[i]), self.e[f]
+        )
 
     def t_rows_from_gap(
         self, v: np.ndarray, upper: np.ndarray, lower: np.ndarray, which: np.ndarray | None = None
@@ -214,11 +241,12 @@ class KKT:
         self.m, self.n = A.shape
         self._band: BandedKKT | None = None
         if var_node is not None:
-            pc, ac = self.P.tocoo(), self.A.tocoo()
+            p_row = np.repeat(np.arange(self.n), np.diff(self.P.indptr))
+            a_row = np.repeat(np.arange(self.m), np.diff(self.A.indptr))
             n = self.n
-            i = np.concatenate([pc.row, n + ac.row, ac.col])
-            j = np.concatenate([pc.col, ac.col, n + ac.row])
-            v = np.concatenate([pc.data, ac.data, ac.data])
+            i = np.concatenate([p_row, n + a_row, self.A.indices])
+            j = np.concatenate([self.P.indices, self.A.indices, n + a_row])
+            v = np.concatenate([self.P.data, self.A.data, self.A.data])
             first = np.minimum(self.A.indptr[:-1], max(self.A.nnz - 1, 0))
             var_node = np.asarray(var_node)
             row_node = var_node[self.A.indices[first]] if self.A.nnz else np.zeros(self.m)

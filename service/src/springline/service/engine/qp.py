@@ -74,12 +74,12 @@ class QP:
         P: sp.csc_matrix,
         q: np.ndarray,
         A: sp.csc_matrix,
-        blocks: list[L1Block] = (),
+        blocks: list[L1Block] | FlatBlocks = (),
         var_node: np.ndarray | None = None,
         layout: NodeLayout | None = None,
     ) -> None:
-        self.blocks = list(blocks)
-        self.flat = FlatBlocks(self.blocks)
+        self.flat = blocks if isinstance(blocks, FlatBlocks) else FlatBlocks(list(blocks))
+        self._blocks: list[L1Block] | None = None
         self.var_node = var_node  # node of each variable: KKT systems are banded in it
         self.layout = layout  # the elastic structure, for the interior-point start
         self._ipm: StructuredIPM | bool | None = None
@@ -94,6 +94,13 @@ class QP:
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
         self.active: tuple[np.ndarray, ActiveSet] | None = None  # last polished v, its set
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def blocks(self) -> list[L1Block]:
+        """The L1 balls one by one (made from the flat arrays on first use)."""
+        if self._blocks is None:
+            self._blocks = [self.flat.block(i) for i in range(self.flat.nb)]
+        return self._blocks
 
     @property
     def kkt(self) -> KKT:
@@ -114,7 +121,7 @@ class QP:
         if self._ipm is None:
             try:
                 self._ipm = (
-                    StructuredIPM(self.layout, self.A_csr, self.blocks, self.flat, self.q)
+                    StructuredIPM(self.layout, self.A_csr, self.flat, self.q)
                     if self.layout is not None
                     else False
                 )
