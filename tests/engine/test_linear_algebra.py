@@ -11,6 +11,8 @@ match cvxpy + Clarabel.
 
 from __future__ import annotations
 
+import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -21,9 +23,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _reference as ref
 
 from springline.schemas import Demonstration, PointConstraint, Problem, SphereObstacle
+from springline.service.engine import kernel, solve
 from springline.service.engine import model as model_mod
 from springline.service.engine import polish as polish_mod
-from springline.service.engine import solve
 from springline.service.engine.api import compile_problem
 from springline.service.engine.banded import BandedFactor
 from springline.service.engine.compact import CompactFactor
@@ -176,3 +178,40 @@ def test_compact_factor_used_in_polish() -> None:
     finally:
         polish_mod.KKT._factor = original
     assert CompactFactor in used
+
+
+def test_compiled_kernel_is_built_where_a_compiler_is() -> None:
+    """With a C compiler on the machine the interior point runs compiled (else every other
+    test would silently exercise only the numpy fallback)."""
+    if os.environ.get("SPRINGLINE_KERNEL") == "0":
+        pytest.skip("the compiled kernel is switched off")
+    if not any(shutil.which(c) for c in ("cc", "gcc", "clang")):
+        pytest.skip("no C compiler")
+    assert kernel.load() is not None
+
+
+@pytest.mark.parametrize(("n", "d", "bend"), [(150, 3, 0.0), (80, 2, 0.3), (120, 3, 0.5)])
+def test_compiled_and_numpy_interior_points_agree(
+    n: int, d: int, bend: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The compiled iteration and the numpy one are the same method: same iterate up to
+    rounding, and both polish to the same exact answer."""
+    if kernel.load() is None:
+        pytest.skip("no compiled kernel here")
+    problem = pressed_problem(n, d, bend=bend)
+    c = compile_problem(problem).c
+    b = np.asarray(c.radii, dtype=float).copy()
+    present = c.point_specs + sorted(int(s) for s in c.obstacle_specs.ravel())
+    st = c.structure(present, b, ())
+    lo, up = st.bounds(b)
+    compiled = st.qp.ipm_start(lo, up, np.zeros(st.qp.n))
+    monkeypatch.setattr(kernel, "load", lambda: None)
+    plain = st.qp.ipm_start(lo, up, np.zeros(st.qp.n))
+    assert compiled is not None and plain is not None
+    scale = 1.0 + np.abs(plain[0]).max()
+    assert np.abs(compiled[0] - plain[0]).max() <= 1e-7 * scale
+    assert np.abs(compiled[1] - plain[1]).max() <= 1e-6 * (1.0 + np.abs(plain[1]).max())
+    a = st.qp._polish(lo, up, *compiled)
+    p = st.qp._polish(lo, up, *plain)
+    assert a[2] <= KKT_TOL and p[2] <= KKT_TOL
+    assert np.abs(a[0] - p[0]).max() <= 1e-9 * scale
