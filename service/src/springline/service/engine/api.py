@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import gc
+import threading
 import time
 from collections.abc import Callable
 from typing import TypeVar
@@ -17,6 +20,7 @@ from springline.schemas import (
     Reproduction,
     SensitivityRequest,
     SensitivityResult,
+    SensitivitySample,
 )
 
 from . import geometry
@@ -36,14 +40,45 @@ F = TypeVar("F", bound=Callable)
 
 def single_threaded(fn: F) -> F:
     """Run with one BLAS thread: the engine's systems are small and banded, and a threaded
-    BLAS competing for two cores with the solver (or a worker pool) is many times slower."""
+    BLAS competing for two cores with the solver (or a worker pool) is many times slower.
+    The cyclic garbage collector waits until the call returns (see `_gc_paused`)."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        with _blas().limit(limits=1, user_api="blas"):
+        with _blas().limit(limits=1, user_api="blas"), _gc_paused():
             return fn(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]
+
+
+_gc_lock = threading.Lock()
+_gc_calls = 0  # engine calls in progress (threads) that paused the collector
+
+
+@contextlib.contextmanager
+def _gc_paused():
+    """Pause the cyclic garbage collector for one engine call. A call allocates thousands of
+    short-lived containers (result documents) that reference counting frees; left on, the
+    collector keeps re-scanning the whole heap for cycles, which doubled the time of small
+    calls and stalled one call in ~15 by tens of ms. Collection resumes when the last
+    concurrent call returns; nothing is lost, cycles are collected then."""
+    global _gc_calls
+    with _gc_lock:
+        if _gc_calls == 0:
+            was = gc.isenabled()
+            gc.disable()
+            _gc_state["enabled"] = was
+        _gc_calls += 1
+    try:
+        yield
+    finally:
+        with _gc_lock:
+            _gc_calls -= 1
+            if _gc_calls == 0 and _gc_state["enabled"]:
+                gc.enable()
+
+
+_gc_state = {"enabled": True}
 
 
 @functools.cache
@@ -226,34 +261,28 @@ def sensitivity(
     us = np.linspace(u_min, u_max, request.samples)
     path = rep.sweep(k, state0, us)
     objs = objectives(problem, c.demos, c.el.node_of, np.stack([x for x, _ in path])).tolist()
-    for u, (x, dual), obj in zip(us, path, objs, strict=True):
-        u = float(u)
+    # the samples are the engine's own numbers (Python floats, lists of floats): built
+    # without re-validation, which cost more than the whole sweep for small problems
+    for u, (x, dual), obj in zip(us.tolist(), path, objs, strict=True):
         samples.append(
-            {
-                "u": u,
-                "objective": obj,
-                "dual": dual,
-                "lower_bound": objective0 - dual0 * (u - con.perturbation),
-                "confidence": confidence(uu, u, con.radius) if dual0 > 0 else 0.0,
-                "reproduction": x.tolist() if request.reproductions else None,
-            }
+            SensitivitySample.model_construct(
+                u=u,
+                objective=obj,
+                dual=float(dual),
+                lower_bound=objective0 - dual0 * (u - con.perturbation),
+                confidence=confidence(uu, u, con.radius) if dual0 > 0 else 0.0,
+                reproduction=x.tolist() if request.reproductions else None,
+            )
         )
-    # one validation of the whole document (the samples as plain data) is far cheaper
-    # than a model per sample
-    return SensitivityResult.model_validate(
-        {
-            "constraint": con.id,
-            "radius": con.radius,
-            "objective0": objective0,
-            "dual0": dual0,
-            "u_upper": uu,
-            "u_upper_tol": tol,
-            "samples": samples,
-            "solver": {
-                "name": state0.sol.qp.solver,
-                "sweep_ms": (time.perf_counter() - t0) * 1e3,
-            },
-        }
+    return SensitivityResult.model_construct(
+        constraint=con.id,
+        radius=float(con.radius),
+        objective0=objective0,
+        dual0=float(dual0),
+        u_upper=None if uu is None else float(uu),
+        u_upper_tol=None if tol is None else float(tol),
+        samples=samples,
+        solver={"name": state0.sol.qp.solver, "sweep_ms": (time.perf_counter() - t0) * 1e3},
     )
 
 

@@ -263,6 +263,7 @@ class Reproducer:
         u_origin = b0 - con.radius
         steps = sorted((sign * (float(us[i]) - u_origin), i) for i in idx)
         nz = c.n * c.d
+        rows = st.spec_rows[pos]
         try:
             pieces = walk(
                 st.qp,
@@ -284,12 +285,13 @@ class Reproducer:
                     if events > SWEEP_EVENTS_BASE + SWEEP_EVENTS_PER_SAMPLE * done:
                         return  # cheaper to re-solve the remaining samples
                 done += 1
-                v, y = piece.at(max(step, 0.0))
-                x = v[:nz].reshape(c.d, c.n).T + c.anchors
+                t = max(step, 0.0) - piece.s0  # only the positions and this spec's rows
+                x = (piece.v[:nz] + t * piece.dv[:nz]).reshape(c.d, c.n).T + c.anchors
                 b = b0 + sign * step
                 if c.shapes and not self._certified(x, origin.b, sol):
                     continue
-                out[i] = (x, c._dual(s, enc, y[st.spec_rows[pos]], b)[0])
+                ys = piece.y[rows] + t * piece.dy[rows]
+                out[i] = (x, c._dual(s, enc, ys, b)[0])
         except (WalkFailed, StopIteration):
             return
 
