@@ -26,6 +26,7 @@ from springline.schemas import (
     SensitivityRequest,
     SphereObstacle,
 )
+from springline.service.engine import reproduce as reproduce_mod
 from springline.service.engine import sensitivity, solve
 
 
@@ -279,3 +280,29 @@ def test_u_upper_past_an_active_set_change(norm: str) -> None:
     rep = solve(problem)
     via = next(c for c in rep.constraints if c.id == "via")
     assert via.u_upper == pytest.approx(result.u_upper, abs=1e-9)
+
+
+def _walked_u_upper(problem: Problem, monkeypatch: pytest.MonkeyPatch) -> dict[str, float]:
+    """u_upper of every active point constraint by the homotopy walk (the fallback path)."""
+    with monkeypatch.context() as m:
+        m.setattr(reproduce_mod.Reproducer, "_u_upper_relaxed", lambda self, k, state: None)
+        rep = solve(problem.model_copy(update={"confidence": True}))
+    return {c.id: c.u_upper for c in rep.constraints if c.kind == "point" and c.dual > 0}
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
+@given(ref.problems(with_obstacles=True))
+def test_relaxed_u_upper_agrees_with_the_walk(problem: Problem) -> None:
+    """u_upper from the problem without the constraint (one exact solve) equals u_upper
+    found by walking the path of the perturbation until the multiplier reaches zero."""
+    monkeypatch = pytest.MonkeyPatch()
+    try:
+        rep = solve(problem.model_copy(update={"confidence": True}))
+        walked = _walked_u_upper(problem, monkeypatch)
+    finally:
+        monkeypatch.undo()
+    scale = 1.0 + max(abs(v) for pt in problem.demonstrations[0].points for v in pt)
+    for c in rep.constraints:
+        if c.kind != "point" or c.dual <= 0 or c.id not in walked:
+            continue
+        assert c.u_upper == pytest.approx(walked[c.id], abs=1e-6 * scale), c.id

@@ -484,9 +484,12 @@ class Compiled:
         prune: bool,
         segments: bool,
         deadline: float | None,
+        without: int | None = None,
     ) -> Solution:
-        """Solve with the point constraints and `included` obstacle constraints; add every
-        violated obstacle constraint (and segment half-space) and re-solve until none is."""
+        """Solve with the point constraints (all but `without`) and `included` obstacle
+        constraints; add every violated obstacle constraint (and segment half-space) and
+        re-solve until none is."""
+        points = [s for s in self.point_specs if s != without]
         included = set(included) if prune else set(self.obstacle_specs.ravel().tolist())
         hs_list = list(hs)
         rounds = 0
@@ -494,7 +497,7 @@ class Compiled:
         setup_ms = solve_ms = 0.0
         fresh = 0  # constraints the last round added
         while True:
-            present = self.point_specs + sorted(included)
+            present = points + sorted(included)
             sol = self.solve_once(
                 present, b, tuple(hs_list), deadline, active_set=fresh <= MANY_NEW_ROWS
             )

@@ -165,12 +165,42 @@ class Reproducer:
     def u_upper(self, k: int, state: State) -> tuple[float, float]:
         """Smallest u at which point constraint k becomes inactive, and its tolerance.
 
-        Exactly, by homotopy in the final structure, re-walked when a pruned constraint
-        turns out to be needed on the way; by bracketing re-solves when the walk cannot
-        be certified.
+        Exactly, from the problem without constraint k (`_u_upper_relaxed`); where that
+        optimum is not unique, by homotopy in the final structure, re-walked when a pruned
+        constraint turns out to be needed on the way; by bracketing re-solves when the walk
+        cannot be certified.
         """
+        exact = self._u_upper_relaxed(k, state)
+        if exact is not None:
+            return exact
         fast = self._u_upper_homotopy(k, state)
         return fast if fast is not None else self._u_upper_bracket(k, state)
+
+    def _u_upper_relaxed(self, k: int, state: State) -> tuple[float, float] | None:
+        """u_upper as the distance of the relaxed optimum: with a strictly convex objective,
+        the problem without constraint k has one optimum x'; constraint k's multiplier is
+        zero exactly when x' satisfies it (then x' is the optimum: it is feasible and
+        optimal for a relaxation), and no smaller radius admits x'. So the smallest
+        inactive radius is ||x'_node - centre||, and u_upper = that - radius: one exact
+        solve, where a walk needs a KKT solve per piece of the path."""
+        c = self.c
+        if c.layout.chol is None:  # the objective is not strictly convex: x' not unique
+            return None
+        s = c.point_specs[k]
+        spec = c.specs[s]
+        sol = c.solve_lazy(
+            state.b,
+            state.sol.included,
+            state.sol.halfspaces,
+            prune=c.problem.prune,
+            segments=c.problem.segment_clearance,
+            deadline=self.deadline,
+            without=s,
+        )
+        gap = np.abs(sol.z.reshape(c.d, c.n)[spec.dims, spec.node] - spec.e)
+        dist = float(gap.sum() if spec.norm == "l1" else gap.max(initial=0.0))
+        uu = dist - spec.radius
+        return uu, 1e-12 * (c.scale + abs(uu)) + c.tol
 
     def _u_upper_homotopy(self, k: int, state: State) -> tuple[float, float] | None:
         c = self.c
