@@ -182,16 +182,27 @@ class QP:
         deadline: float | None = None,
         guess: tuple[np.ndarray, np.ndarray] | None = None,
         active_set: bool = True,
+        *,
+        start: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> QPResult:
         """Solve for bounds l, u.
 
         First an exact active-set solve from the previous answer of this QP (or `guess`;
         skipped when `active_set` is false, for a guess far from the answer); when that
         does not certify, the structured interior-point start and the exact polish; then
-        OSQP (warm-started) and the polish; finally Clarabel and the polish.
+        OSQP (warm-started) and the polish; finally Clarabel and the polish. With `start`,
+        the solve begins there and leaves the previous answer as this QP's warm start (a
+        side question, such as the problem without one constraint).
         """
         if deadline is not None and time.perf_counter() > deadline:
             raise SolverTimeoutError("solver time limit reached")
+        if start is not None:
+            kept = self._warm, self.active
+            self._warm = start
+            try:
+                return self.solve(l, u, deadline, active_set=active_set)
+            finally:
+                self._warm, self.active = kept
         l = np.maximum(l, -INF)
         u = np.minimum(u, INF)
         start = self._warm if self._warm is not None else guess

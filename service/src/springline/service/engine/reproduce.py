@@ -10,8 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import SolverFailedError
 from .homotopy import WalkFailed, u_upper_step, walk
 from .model import CRITICAL_REL, Compiled, Solution
+from .qp import INF
 
 # A walk costs one KKT solve per piece and its pieces grow with N (every contact that
 # changes is one), while a warm re-solve costs a few: walks are abandoned past these.
@@ -188,19 +190,44 @@ class Reproducer:
             return None
         s = c.point_specs[k]
         spec = c.specs[s]
-        sol = c.solve_lazy(
-            state.b,
-            state.sol.included,
-            state.sol.halfspaces,
-            prune=c.problem.prune,
-            segments=c.problem.segment_clearance,
-            deadline=self.deadline,
-            without=s,
-        )
-        gap = np.abs(sol.z.reshape(c.d, c.n)[spec.dims, spec.node] - spec.e)
+        z = self._relaxed_in_place(k, state)
+        if z is None:  # the relaxed optimum needs constraints the structure lacks
+            z = c.solve_lazy(
+                state.b,
+                state.sol.included,
+                state.sol.halfspaces,
+                prune=c.problem.prune,
+                segments=c.problem.segment_clearance,
+                deadline=self.deadline,
+                without=s,
+            ).z
+        gap = np.abs(z.reshape(c.d, c.n)[spec.dims, spec.node] - spec.e)
         dist = float(gap.sum() if spec.norm == "l1" else gap.max(initial=0.0))
         uu = dist - spec.radius
         return uu, 1e-12 * (c.scale + abs(uu)) + c.tol
+
+    def _relaxed_in_place(self, k: int, state: State) -> np.ndarray | None:
+        """z of the problem without point constraint k, solved on the final structure itself
+        (k's rows freed, the polish warm-started from the final active set, no new
+        structure), or None when that optimum is not certified: a pruned obstacle
+        constraint or a segment it would need."""
+        c = self.c
+        sol = state.sol
+        st = sol.structure
+        pos = st.specs.index(c.point_specs[k])
+        lo, up = st.bounds(state.b)
+        mine = st.row_spec == pos
+        lo[mine], up[mine] = -INF, INF
+        try:
+            res = st.qp.solve(lo, up, self.deadline, start=(sol.qp.v, sol.qp.y))
+        except SolverFailedError:
+            return None
+        if res.status != "optimal":
+            return None
+        z = res.v[: c.n * c.d]
+        if c.shapes and not self._certified(z.reshape(c.d, c.n).T + c.anchors, state.b, sol):
+            return None
+        return z
 
     def _u_upper_homotopy(self, k: int, state: State) -> tuple[float, float] | None:
         c = self.c
