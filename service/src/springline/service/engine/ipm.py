@@ -147,11 +147,12 @@ class StructuredIPM:
             fixed_idx.setdefault(c, pu[r] / a)
         up = ~eq & (pu < BIG)
         lo = ~eq & (pl > -BIG)
-        node = np.concatenate([self.p_node[up], self.p_node[lo], self.f_node])
-        coef = np.concatenate([self.p_coef[up], -self.p_coef[lo], self.f_coef])
         b_blk = u[self.flat.sums]
-        h = np.concatenate([pu[up], -pl[lo], self.f_off + b_blk[self.f_blk]])
-        return node, coef, h, fixed_idx, up, lo, eq
+        fk = b_blk[self.f_blk] < BIG  # facets of balls with a finite radius
+        node = np.concatenate([self.p_node[up], self.p_node[lo], self.f_node[fk]])
+        coef = np.concatenate([self.p_coef[up], -self.p_coef[lo], self.f_coef[fk]])
+        h = np.concatenate([pu[up], -pl[lo], (self.f_off + b_blk[self.f_blk])[fk]])
+        return node, coef, h, fixed_idx, up, lo, eq, fk
 
     def solve(
         self, l: np.ndarray, u: np.ndarray, z0: np.ndarray, tol: float = 1e-8
@@ -159,7 +160,7 @@ class StructuredIPM:
         """(v, y) of the QP near its optimum (y in OSQP's sign convention), or None."""
         N, d, n = self.N, self.d, self.nz
         try:
-            node, coef, h, fixed, up, lo, eq = self._rows(l, u)
+            node, coef, h, fixed, up, lo, eq, fk = self._rows(l, u)
         except ValueError:
             return None
         R = len(h)
@@ -190,7 +191,7 @@ class StructuredIPM:
             )  # fmt: skip
             if status < 0:
                 return None
-            return self._to_structure(Zf.reshape(N, d), w, up, lo, eq)
+            return self._to_structure(Zf.reshape(N, d), w, up, lo, eq, fk)
 
         cols_nm = (node[:, None] * d + np.arange(d)[None, :]).ravel()
         Gm = sp.csr_matrix((coef.ravel(), (np.repeat(np.arange(R), d), cols_nm)), shape=(R, n))
@@ -251,10 +252,16 @@ class StructuredIPM:
                 return None
         else:
             return None
-        return self._to_structure(Z, w, up, lo, eq)
+        return self._to_structure(Z, w, up, lo, eq, fk)
 
     def _to_structure(
-        self, Z: np.ndarray, w: np.ndarray, up: np.ndarray, lo: np.ndarray, eq: np.ndarray
+        self,
+        Z: np.ndarray,
+        w: np.ndarray,
+        up: np.ndarray,
+        lo: np.ndarray,
+        eq: np.ndarray,
+        fk: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Map z and the multipliers of G z <= h back onto the QP's variables and rows."""
         N, d = self.N, self.d
@@ -264,7 +271,9 @@ class StructuredIPM:
         v[: self.nz] = Z.T.reshape(-1)
         y = np.zeros(m)
         nu, nl = int(up.sum()), int(lo.sum())
-        wu, wl, wf = w[:nu], w[nu : nu + nl], w[nu + nl :]
+        wu, wl = w[:nu], w[nu : nu + nl]
+        wf = np.zeros(len(fk))  # facets of balls without a radius (freed) carry nothing
+        wf[fk] = w[nu + nl :]
         y[self.plain[up]] += wu
         y[self.plain[lo]] -= wl
         nb = self.flat.nb

@@ -21,6 +21,7 @@ from .polish import KKT, ActiveSet, FlatBlocks, L1Block, polish
 INF = 1e30  # OSQP's infinity
 KKT_TOL = 1e-11  # an exact (polished) answer; ADMM iterates alone never pass
 KKT_LOOSE = 1e-8  # the last resort: an interior-point answer that no polish could sharpen
+WARM_ROUNDS = 8  # active-set corrections from a warm start before the interior point
 
 
 @dataclass
@@ -209,7 +210,10 @@ class QP:
         setup_ms = solve_ms = 0.0
         if start is not None and active_set:
             t0 = time.perf_counter()
-            v, y, kkt = self._polish(l, u, *start)
+            # with the interior point behind it, a start that needs many corrections is
+            # handed over early (each round is a factorization)
+            rounds = WARM_ROUNDS if self.layout is not None else 60
+            v, y, kkt = self._polish(l, u, *start, max_rounds=rounds)
             solve_ms = (time.perf_counter() - t0) * 1e3
             if kkt <= KKT_TOL:
                 self._warm = (v, y)
@@ -271,10 +275,10 @@ class QP:
         return fallback
 
     def _polish(
-        self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray
+        self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray, max_rounds: int = 60
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """Exact active-set polish of (v, y); returns the better of the two answers."""
-        out = polish(self.kkt, self.q, l, u, v, y, self.flat)
+        out = polish(self.kkt, self.q, l, u, v, y, self.flat, max_rounds=max_rounds)
         if out is not None:
             after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, out[0], out[1])
             if after <= KKT_TOL:
