@@ -5,15 +5,19 @@ requests.
 
     uv run python bench/service.py                 # default problem (confidence on)
     uv run python bench/service.py --no-confidence # the same without the u_upper re-solves
-    uv run python bench/service.py --requests 200 --memory 10000 --json out.json
+    uv run python bench/service.py --requests 200 --memory 2000 --json out.json
 
 The clients run on the same machine as the service and share its cores; figures are what this
-machine does, ratios are against the in-process engine measured here.
+machine does, ratios are against the in-process engine measured here. HTTP is measured twice:
+with a minimal keep-alive client (the stdlib's http.client: the service's own cost) and with
+httpx, the SDK's client, whose own Python-side cost per request (about 1 ms here) shows as the
+difference.
 """
 
 from __future__ import annotations
 
 import argparse
+import http.client
 import json
 import os
 import statistics
@@ -113,8 +117,32 @@ def load(
     return row
 
 
+def http_raw_caller(url: str, payload: bytes) -> Callable[[], int]:
+    """One keep-alive stdlib connection per thread, posting the same bytes: the least a
+    client can do, so that the figures are the service's own."""
+    local = threading.local()
+    host, port = url.removeprefix("http://").split(":")
+    headers = {"content-type": "application/json", "content-length": str(len(payload))}
+
+    def call() -> int:
+        conn = getattr(local, "conn", None)
+        if conn is None:
+            conn = local.conn = http.client.HTTPConnection(host, int(port), timeout=120)
+        try:
+            conn.request("POST", "/v1/reproduce", body=payload, headers=headers)
+            r = conn.getresponse()
+            r.read()
+            return r.status
+        except (OSError, http.client.HTTPException):
+            conn.close()
+            local.conn = None
+            return 599
+
+    return call
+
+
 def http_caller(url: str, payload: bytes) -> Callable[[], int]:
-    """One httpx client per thread, posting the same bytes."""
+    """One httpx client per thread (the SDK's HTTP client), posting the same bytes."""
     local = threading.local()
 
     def call() -> int:
@@ -217,7 +245,7 @@ def main() -> None:
     parser.add_argument("--confidence", action=argparse.BooleanOptionalAction, default=True)
     parser.add_argument("--requests", type=int, default=0, help="Per level (default: by speed).")
     parser.add_argument("--clients", type=int, nargs="+", default=[1, 8, 32])
-    parser.add_argument("--memory", type=int, default=2000, help="Requests for the memory check.")
+    parser.add_argument("--memory", type=int, default=10_000, help="Requests for the memory check.")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument(
         "--client-nice",
@@ -256,8 +284,9 @@ def main() -> None:
         with zenoh.open(cfg) as session:
             time.sleep(0.5)
             callers = {
-                "http": http_caller(svc.url, payload),
+                "http": http_raw_caller(svc.url, payload),
                 "zenoh": zenoh_caller(session, payload),
+                "http_httpx": http_caller(svc.url, payload),
             }
             for name, call in callers.items():
                 load(call, 4, 40)  # warm-up
@@ -276,12 +305,13 @@ def main() -> None:
     report["in_process_after"] = after
     engine_ms = min(engine_ms, after["engine_p50_ms"])
     print(f"in-process again after the service runs: engine p50 {after['engine_p50_ms']:.2f} ms")
-    for name in ("http", "zenoh"):
-        print(
-            f"\n{name}: POST /v1/reproduce"
-            if name == "http"
-            else "\nzenoh: springline/v1/reproduce"
-        )
+    titles = {
+        "http": "http: POST /v1/reproduce (stdlib keep-alive client)",
+        "zenoh": "zenoh: springline/v1/reproduce (one shared session)",
+        "http_httpx": "http through httpx (the SDK's client; its own cost included)",
+    }
+    for name, title in titles.items():
+        print(f"\n{title}")
         print(
             f"{'clients':>8} {'req/s':>9} {'p50 ms':>9} {'p99 ms':>9} {'p50/eng':>8} "
             f"{'solve ms':>9} {'overhead':>9} {'errors':>7}"
