@@ -25,7 +25,7 @@ from .polish import FlatBlocks
 from .qp import INF, QP, QPResult
 
 CRITICAL_REL = 1e-6
-MANY_NEW_ROWS = 40  # a lazy round adding more constraints than this goes to OSQP first
+MANY_NEW_ROWS = 8  # a lazy round adding more constraints than this goes to OSQP first
 
 
 class Spec(NamedTuple):

@@ -224,7 +224,7 @@ class KKT:
     active set) are cut out of it by index and their factorizations cached, so a sweep
     whose active set does not change costs one back-substitution per sample."""
 
-    DENSE_MAX = 250
+    DENSE_MAX = 60
     CACHE = 4
 
     def __init__(
