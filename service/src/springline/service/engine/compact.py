@@ -112,7 +112,7 @@ class CompactKKT:
         self.t_flat[F.t] = np.arange(len(F.t))
         self.Az = A  # plain rows touch positions only (checked below)
         arow = fi >= nvar
-        if np.any(arow & (fj >= nz) & (self.kind[np.where(arow, fi - nvar, 0)] == 0)):
+        if self.m and np.any(arow & (fj >= nz) & (self.kind[np.where(arow, fi - nvar, 0)] == 0)):
             self.ok = False
 
     def factor(self, rows: np.ndarray, cols: np.ndarray) -> CompactFactor | None:
@@ -195,7 +195,9 @@ class CompactFactor:
         c_val = [Az.data[take]]
         blk_row = np.full(F.nb, -1, dtype=np.int64)
         blk_row[blocks] = n_p + np.arange(n_s)
-        sf = np.flatnonzero(self.M | self.Pp)
+        # sign rows of balls with a row of their own (a kept ball that left its sum row has
+        # none: its multiplier is zero, its t's follow from their sign rows alone)
+        sf = np.flatnonzero((self.M | self.Pp) & (blk_row[F.seg] >= 0))
         c_row.append(blk_row[F.seg[sf]])
         c_col.append(F.z[sf])
         c_val.append(self.sign[sf])
