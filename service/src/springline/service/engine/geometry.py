@@ -29,6 +29,13 @@ class Sphere:
 Shape = Box | Sphere
 
 
+def bounding_box(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
+    """The shape's axis-aligned bounding box (lo, hi)."""
+    if isinstance(shape, Box):
+        return shape.lo, shape.hi
+    return shape.center - shape.radius, shape.center + shape.radius
+
+
 def l1_distance(shape: Shape, p: np.ndarray) -> np.ndarray:
     """min over q in the shape of ||p - q||_1, for points p of shape (n, k); 0 inside."""
     if isinstance(shape, Box):

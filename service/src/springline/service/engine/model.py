@@ -536,10 +536,17 @@ class Compiled:
     def penetrating(self, x: np.ndarray, have: set[tuple[int, int]]) -> list[tuple[int, int]]:
         """(obstacle, segment) pairs whose segment of x enters the obstacle, beyond `have`."""
         xo = x[:, self.odims]
+        p, q = xo[:-1], xo[1:]
+        seg_lo, seg_hi = np.minimum(p, q), np.maximum(p, q)
         out = []
         for k, shape in enumerate(self.shapes):
-            bad = np.flatnonzero(geometry.segment_penetrates(shape, xo[:-1], xo[1:], self.tol))
-            out += [(k, int(j)) for j in bad if (k, int(j)) not in have]
+            # only segments whose bounding box meets the shape's can enter it
+            lo, hi = geometry.bounding_box(shape)
+            near = np.flatnonzero(np.all((seg_hi > lo) & (seg_lo < hi), axis=1))
+            if not len(near):
+                continue
+            inside = geometry.segment_penetrates(shape, p[near], q[near], self.tol)
+            out += [(k, int(j)) for j in near[inside] if (k, int(j)) not in have]
         return out
 
     def _add_halfspaces(self, x: np.ndarray, hs_list: list[HalfSpace]) -> bool:

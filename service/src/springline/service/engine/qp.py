@@ -39,13 +39,14 @@ class QPResult:
     certificate: np.ndarray | None = None
 
 
-def kkt_residual(P, q, A, l, u, v: np.ndarray, y: np.ndarray) -> float:
-    """Largest scaled KKT violation: stationarity, feasibility, complementarity, sign."""
+def kkt_residual(P, q, A, l, u, v: np.ndarray, y: np.ndarray, AT=None) -> float:
+    """Largest scaled KKT violation: stationarity, feasibility, complementarity, sign
+    (`AT`: A' when the caller holds it, saving a transpose per check)."""
     Av = A @ v
     scale_b = 1.0 + _finite_max(l, u)
     primal = float(np.max(np.maximum(Av - u, l - Av), initial=0.0)) / scale_b
     Pv = P @ v
-    aty = A.T @ y
+    aty = (A.T if AT is None else AT) @ y
     scale_d = 1.0 + max(
         float(np.abs(q).max(initial=0)),
         float(np.abs(Pv).max(initial=0)),
@@ -90,6 +91,7 @@ class QP:
         self.q = q
         self.A = A.tocsc()
         self.A_csr = A.tocsr()
+        self.AT = self.A.T  # A' (a CSR view of the CSC arrays), for the KKT checks
         self._solver: osqp.OSQP | None = None
         self._setup_ms = 0.0
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
@@ -258,7 +260,9 @@ class QP:
         v = np.asarray(res.x, dtype=float).copy()
         y = np.asarray(res.y, dtype=float).copy()
         finite = bool(np.all(np.isfinite(v)) and np.all(np.isfinite(y)))
-        kkt = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y) if finite else np.inf
+        kkt = (
+            kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y, self.AT) if finite else np.inf
+        )
         if kkt > KKT_TOL and finite:
             t1 = time.perf_counter()
             v, y, kkt = self._polish(l, u, v, y)
@@ -280,11 +284,11 @@ class QP:
         """Exact active-set polish of (v, y); returns the better of the two answers."""
         out = polish(self.kkt, self.q, l, u, v, y, self.flat, max_rounds=max_rounds)
         if out is not None:
-            after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, out[0], out[1])
+            after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, out[0], out[1], self.AT)
             if after <= KKT_TOL:
                 self.active = (out[0], out[2])
                 return out[0], out[1], after
-        before = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y)
+        before = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y, self.AT)
         if out is None or after >= before:
             return v, y, before
         self.active = (out[0], out[2])
