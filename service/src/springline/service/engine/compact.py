@@ -11,10 +11,7 @@ several times cheaper. Any other shape of active set is left to the general path
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .banded import BandedFactor, BandedKKT, refined
@@ -26,35 +23,44 @@ RANGE_MAX = 24  # up to this many rows, solve through H's Cholesky instead of a 
 class RangeSpace:
     """[[P, C'], [C, 0]] through P's own factor (P = 2H per dimension, H banded definite):
     y = (C P^-1 C')^-1 (C P^-1 r - c), z = P^-1 (r - C'y). For few rows C it costs a few
-    banded solves with H and one tiny dense LU, where a factorization of the whole system
+    banded solves with H and one tiny dense Cholesky, where a factorization of the whole system
     costs O(N) Python-side work per active set."""
 
     def __init__(self, layout, cr: np.ndarray, cc: np.ndarray, cv: np.ndarray, mc: int) -> None:
         N, d = layout.n_nodes, layout.dim
         self.layout, self.N, self.d, self.mc = layout, N, d, mc
-        Ct = np.zeros((N, d, mc))  # C' node-major: entry (node, dim, row)
-        np.add.at(Ct, (cc % N, cc // N, cr), cv)
+        node, dim = cc % N, cc // N
+        Ct = np.zeros((N, d, mc))  # C' node-major: entry (node, dim, row); entries unique
+        Ct[node, dim, cr] = cv
         self.Ct = Ct.reshape(N * d, mc)
         # P^-1 C' from H^-1's columns at the nodes the rows touch (P^-1 = H^-1 / 2 on each
         # dimension): as many banded solves as nodes, not rows times dimensions
-        nodes, which = np.unique(cc % N, return_inverse=True)
+        seen = np.zeros(N, dtype=bool)
+        seen[node] = True
+        nodes = np.flatnonzero(seen)
+        which = (np.cumsum(seen) - 1)[node]
         E = np.zeros((N, len(nodes)))
         E[nodes, np.arange(len(nodes))] = 1.0
         S = np.zeros((len(nodes), d * mc))
-        np.add.at(S, (which, (cc // N) * mc + cr), cv)
+        S[which, dim * mc + cr] = cv
         self.X = (layout.solve_P(E) @ S).reshape(N * d, mc)  # P^-1 C', node-major
-        S = self.Ct.T @ self.X
         self.ok = True
+        self.inv: np.ndarray | None = None
+        if not mc:
+            return
+        # C P^-1 C' is positive definite when C has full row rank: its Cholesky factor
+        # judges that (pivots), and its explicit inverse (at most RANGE_MAX rows) makes
+        # every later solve one small product (the caller refines against the full system)
         try:
-            with warnings.catch_warnings():  # a singular S is judged by its pivots below
-                warnings.simplefilter("ignore", sla.LinAlgWarning)
-                self.lu = sla.lu_factor(S, check_finite=False) if mc else None
-        except (ValueError, np.linalg.LinAlgError):
+            L = np.linalg.cholesky(self.Ct.T @ self.X)
+        except np.linalg.LinAlgError:
             self.ok = False
             return
-        if mc:
-            piv = np.abs(np.diag(self.lu[0]))
-            self.ok = bool(piv.min() > 1e-13 * max(piv.max(), 1e-300))
+        piv = np.diag(L) ** 2
+        self.ok = bool(piv.min() > 1e-13 * max(piv.max(), 1e-300))
+        if self.ok:
+            Linv = np.linalg.inv(L)
+            self.inv = Linv.T @ Linv
 
     def solve(self, rhs: np.ndarray) -> np.ndarray | None:
         """[z (dimension-major); y] for the right-hand side [r (dimension-major); c]."""
@@ -65,7 +71,8 @@ class RangeSpace:
         r = rhs[:nz].reshape(d, N).T  # node-major (N, d)
         w = self.layout.solve_P(np.ascontiguousarray(r)).reshape(nz)
         if mc:
-            y = sla.lu_solve(self.lu, self.Ct.T @ w - rhs[nz:], check_finite=False)
+            assert self.inv is not None
+            y = self.inv @ (self.Ct.T @ w - rhs[nz:])
             z = w - self.X @ y
         else:
             y = np.zeros(0)
@@ -185,11 +192,9 @@ class CompactFactor:
         Az = ck.Az
         starts, ends = Az.indptr[plain_rows], Az.indptr[plain_rows + 1]
         counts = ends - starts
-        take = (
-            np.concatenate([np.arange(a, b) for a, b in zip(starts, ends, strict=True)])
-            if (n_p)
-            else np.zeros(0, dtype=np.int64)
-        )
+        # the entries of those rows: starts[r] + 0 .. counts[r] - 1, without a Python loop
+        first = np.cumsum(counts) - counts
+        take = np.repeat(starts - first, counts) + np.arange(int(counts.sum()))
         c_row = [np.repeat(np.arange(n_p), counts)]
         c_col = [Az.indices[take].astype(np.int64)]
         c_val = [Az.data[take]]
@@ -205,24 +210,23 @@ class CompactFactor:
         c_col.append(F.z[bflat])
         c_val.append(np.ones(n_b))
         cr, cc, cv = np.concatenate(c_row), np.concatenate(c_col), np.concatenate(c_val)
-        pi, pj, pv = ck.pz
-        i = np.concatenate([pi, nz + cr, cc])
-        j = np.concatenate([pj, cc, nz + cr])
-        v = np.concatenate([pv, cv, cv])
-        row_node = np.concatenate(
-            [
-                ck.node[ck.nvar + plain_rows],
-                ck.node[F.z[F.seg.searchsorted(blocks)]] if n_s else np.zeros(0, np.int64),
-                ck.node[F.z[bflat]],
-            ]
-        ).astype(np.int64)
-        size = nz + mc
         self.lu: BandedFactor | RangeSpace | None
         if mc <= RANGE_MAX and ck.layout is not None and ck.layout.chol is not None:
             self.lu = RangeSpace(ck.layout, cr, cc, cv, mc)
         else:
+            pi, pj, pv = ck.pz
+            i = np.concatenate([pi, nz + cr, cc])
+            j = np.concatenate([pj, cc, nz + cr])
+            v = np.concatenate([pv, cv, cv])
+            row_node = np.concatenate(
+                [
+                    ck.node[ck.nvar + plain_rows],
+                    ck.node[F.z[F.seg.searchsorted(blocks)]] if n_s else np.zeros(0, np.int64),
+                    ck.node[F.z[bflat]],
+                ]
+            ).astype(np.int64)
             band = BandedKKT(i, j, v, np.concatenate([ck.node[:nz], row_node]))
-            self.lu = band.factor(np.arange(size), refine=False)
+            self.lu = band.factor(np.arange(nz + mc), refine=False)
         self.blk_row = blk_row
         self.size = len(cols) + len(rows)
         self.norm = ck.norm
