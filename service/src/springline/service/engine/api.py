@@ -260,10 +260,12 @@ def sensitivity(
     t0 = time.perf_counter()
     us = np.linspace(u_min, u_max, request.samples)
     path = rep.sweep(k, state0, us)
-    objs = objectives(problem, c.demos, c.el.node_of, np.stack([x for x, _ in path])).tolist()
+    xs = np.stack([x for x, _ in path])
+    objs = objectives(problem, c.demos, c.el.node_of, xs).tolist()
+    reps = xs.tolist() if request.reproductions else [None] * len(path)
     # the samples are the engine's own numbers (Python floats, lists of floats): built
     # without re-validation, which cost more than the whole sweep for small problems
-    for u, (x, dual), obj in zip(us.tolist(), path, objs, strict=True):
+    for u, (_, dual), obj, x in zip(us.tolist(), path, objs, reps, strict=True):
         samples.append(
             SensitivitySample.model_construct(
                 u=u,
@@ -271,7 +273,7 @@ def sensitivity(
                 dual=float(dual),
                 lower_bound=objective0 - dual0 * (u - con.perturbation),
                 confidence=confidence(uu, u, con.radius) if dual0 > 0 else 0.0,
-                reproduction=x.tolist() if request.reproductions else None,
+                reproduction=x,
             )
         )
     return SensitivityResult.model_construct(
