@@ -117,11 +117,34 @@ def segment_distance(shape: Shape, p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 def polyline_clearance(shapes: list[Shape], x: np.ndarray) -> float:
-    """Smallest distance from the polyline x (N, k) to any shape, segments included."""
+    """Smallest distance from the polyline x (N, k) to any shape, segments included.
+
+    Exact on the segments that can hold the minimum: a segment's distance lies between
+    that of its bounding box to the shape's (below) and that of its nearer end (above),
+    so only segments whose lower bound is within the best upper bound are measured."""
+    if len(x) < 2:
+        return np.inf if len(x) == 0 else min(point_distance(s, x).min() for s in shapes)
+    p, q = x[:-1], x[1:]
+    seg_lo, seg_hi = np.minimum(p, q), np.maximum(p, q)
     best = np.inf
     for shape in shapes:
-        best = min(best, float(segment_distance(shape, x[:-1], x[1:]).min()))
+        lo, hi = bounding_box(shape)
+        gap = np.maximum(0.0, np.maximum(lo - seg_hi, seg_lo - hi))
+        below = np.sqrt((gap**2).sum(axis=1))
+        ends = point_distance(shape, x)
+        above = np.minimum(ends[:-1], ends[1:])
+        bound = min(float(above.min()), best)
+        near = np.flatnonzero(below <= bound * (1.0 + 1e-9) + 1e-12)  # rounding of the bounds
+        if len(near):
+            best = min(best, float(segment_distance(shape, p[near], q[near]).min()))
     return best
+
+
+def point_distance(shape: Shape, p: np.ndarray) -> np.ndarray:
+    """Euclidean distance from points p (n, k) to the shape (0 inside)."""
+    if isinstance(shape, Box):
+        return np.sqrt(((p - np.clip(p, shape.lo, shape.hi)) ** 2).sum(axis=1))
+    return np.maximum(np.sqrt(((p - shape.center) ** 2).sum(axis=1)) - shape.radius, 0.0)
 
 
 def separating_halfspace(shape: Shape, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, float]:
