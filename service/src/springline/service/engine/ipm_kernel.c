@@ -242,12 +242,3 @@ done:
     free(tmp);
     return status;
 }
-
-/* Banded Cholesky factor and solve for other callers (P's own factor), in place; inv
- * receives the reciprocal diagonal that the solves take. */
-idx band_factor(double *ab, idx n, idx k, double *inv) { return band_cholesky(ab, n, k, inv); }
-
-void band_solve_many(const double *L, const double *inv, idx n, idx k, double *x, idx nrhs) {
-    /* x holds nrhs right-hand sides one after another (each of length n) */
-    for (idx c = 0; c < nrhs; ++c) band_solve(L, inv, n, k, x + c * n);
-}

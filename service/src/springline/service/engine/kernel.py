@@ -1,10 +1,11 @@
 """The compiled interior-point kernel (ipm_kernel.c), built on first use and loaded by ctypes.
 
 The C source ships with the package; the shared library is compiled once per source
-version with the machine's C compiler ($CC, else cc or gcc) into the user's cache
-(~/.cache/springline, or $XDG_CACHE_HOME/springline) and reused by every process. Without
-a compiler, or with SPRINGLINE_KERNEL=0, `load()` returns None and the engine runs the
-same method in numpy (ipm.py), only slower.
+version with the machine's C compiler ($CC, else cc, gcc or clang) into the user's cache
+(~/.cache/springline, or $XDG_CACHE_HOME/springline; the temporary directory when that is
+not writable) and reused by every process. Without a compiler, or with
+SPRINGLINE_KERNEL=0, `load()` returns None and the engine runs the same method in numpy
+(ipm.py), only slower.
 """
 
 from __future__ import annotations
@@ -34,9 +35,16 @@ _L = ctypes.c_int64
 _D = ctypes.c_double
 
 
-def _cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "springline"
+def _cache_dirs() -> list[Path]:
+    """Where the compiled library may live: the user's cache, else the temporary dir."""
+    out = []
+    try:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        out.append(Path(base) / "springline")
+    except RuntimeError:  # no home directory
+        pass
+    out.append(Path(tempfile.gettempdir()) / f"springline-{os.getuid()}")
+    return out
 
 
 def _compiler() -> str | None:
@@ -51,9 +59,12 @@ def _build(target: Path) -> bool:
     cc = _compiler()
     if cc is None:
         return False
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
-    os.close(fd)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=target.parent)
+        os.close(fd)
+    except OSError:  # not writable
+        return False
     cmd = [cc, "-O3", "-shared", "-fPIC", "-o", tmp, str(SOURCE), "-lm"]
     try:
         done = subprocess.run(cmd, capture_output=True, timeout=120, check=False)
@@ -71,10 +82,6 @@ def _build(target: Path) -> bool:
 def _declare(lib: ctypes.CDLL) -> None:
     lib.ipm_iterate.restype = _L
     lib.ipm_iterate.argtypes = [_L, _L, _L, _d, _d, _L, _l, _d, _d, _u8, _d, _d, _d, _D, _D, _D, _L]
-    lib.band_factor.restype = _L
-    lib.band_factor.argtypes = [_d, _L, _L, _d]
-    lib.band_solve_many.restype = None
-    lib.band_solve_many.argtypes = [_d, _d, _L, _L, _d, _L]
 
 
 def load() -> ctypes.CDLL | None:
@@ -93,15 +100,18 @@ def load() -> ctypes.CDLL | None:
         except OSError:
             return None
         tag = f"{sys.implementation.cache_tag}-{sysconfig.get_platform()}".replace("/", "_")
-        target = _cache_dir() / f"ipm_kernel-{digest}-{tag}.so"
-        if not target.exists() and not _build(target):
-            return None
-        try:
-            lib = ctypes.CDLL(str(target))
-            _declare(lib)
-        except (OSError, AttributeError):
-            return None
-        _lib = lib
+        name = f"ipm_kernel-{digest}-{tag}.so"
+        for folder in _cache_dirs():
+            target = folder / name
+            if not target.exists() and not _build(target):
+                continue
+            try:
+                lib = ctypes.CDLL(str(target))
+                _declare(lib)
+            except (OSError, AttributeError):
+                continue
+            _lib = lib
+            break
         return _lib
 
 
