@@ -449,6 +449,16 @@ class Compiled:
                     self._cold = z
         return self._cold
 
+    def duals_along(self, s: int, enc: str, ys: np.ndarray) -> np.ndarray:
+        """`_dual` of spec s for many samples at once (rows of ys: one sample each)."""
+        spec = self.specs[s]
+        if enc == "l1":
+            return np.maximum(ys[:, 0], 0.0)
+        a = np.abs(ys)
+        if spec.norm == "l1" and len(spec.dims) > 1:  # pinned L1: smallest multiplier
+            return a.max(axis=1)
+        return a.sum(axis=1)
+
     def _dual(self, s: int, enc: str, ys: np.ndarray, b: float) -> tuple[float, bool]:
         spec = self.specs[s]
         if enc == "l1":

@@ -311,23 +311,20 @@ class _Factor:
 
 
 class _DenseFactor(_Factor):
-    """Dense LU with iterative refinement; refuses a singular matrix. These systems are
-    small (up to DENSE_MAX): the inverse is formed once from the LU, and every solve and
-    refinement step is one product."""
+    """Dense LU with iterative refinement; refuses a singular matrix."""
 
     def __init__(self, K: np.ndarray) -> None:
         self.K = K
         with warnings.catch_warnings():
             warnings.simplefilter("error", sla.LinAlgWarning)
-            lu = sla.lu_factor(K, check_finite=False)
-        d = np.abs(np.diag(lu[0]))
+            self.lu = sla.lu_factor(K, check_finite=False)
+        d = np.abs(np.diag(self.lu[0]))
         if d.size and d.min() <= 1e-13 * d.max():
             raise np.linalg.LinAlgError("singular KKT system")
-        self.inv = sla.lu_solve(lu, np.eye(len(K)), check_finite=False)
         self.norm = float(np.abs(K).sum(axis=1).max(initial=0.0))
 
     def solve(self, rhs: np.ndarray) -> np.ndarray | None:
-        x = self.inv @ rhs
+        x = sla.lu_solve(self.lu, rhs, check_finite=False)
         last = np.inf
         for _ in range(6):
             r = rhs - self.K @ x
@@ -340,7 +337,7 @@ class _DenseFactor(_Factor):
             ):
                 break
             last = res
-            x = x + self.inv @ r
+            x = x + sla.lu_solve(self.lu, r, check_finite=False)
         return x if np.all(np.isfinite(x)) else None
 
 

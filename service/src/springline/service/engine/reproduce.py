@@ -334,21 +334,34 @@ class Reproducer:
                 s_max=steps[-1][0] + 1.0,
             )
             piece = next(pieces)
-            events, done = 0, 0
-            for step, i in steps:
+            events = 0
+            group: list[tuple[float, int]] = []  # (step, sample) on the current piece
+
+            def flush() -> None:
+                """Every sample of the current piece at once: positions and this spec's
+                multipliers are affine in the step along a piece."""
+                if not group:
+                    return
+                t = np.maximum(np.array([g[0] for g in group]), 0.0) - piece.s0
+                X = piece.v[None, :nz] + t[:, None] * piece.dv[None, :nz]
+                X = X.reshape(len(t), c.d, c.n).transpose(0, 2, 1) + c.anchors
+                ys = piece.y[None, rows] + t[:, None] * piece.dy[None, rows]
+                duals = c.duals_along(s, enc, ys)
+                for g, (_, i) in enumerate(group):
+                    if c.shapes and not self._certified(X[g], origin.b, sol):
+                        continue
+                    out[i] = (X[g], float(duals[g]))
+                group.clear()
+
+            for done, (step, i) in enumerate(steps):  # done: samples read before this one
                 while step > piece.s1:
+                    flush()
                     piece = next(pieces)
                     events += 1
                     if events > SWEEP_EVENTS_BASE + SWEEP_EVENTS_PER_SAMPLE * done:
                         return  # cheaper to re-solve the remaining samples
-                done += 1
-                t = max(step, 0.0) - piece.s0  # only the positions and this spec's rows
-                x = (piece.v[:nz] + t * piece.dv[:nz]).reshape(c.d, c.n).T + c.anchors
-                b = b0 + sign * step
-                if c.shapes and not self._certified(x, origin.b, sol):
-                    continue
-                ys = piece.y[rows] + t * piece.dy[rows]
-                out[i] = (x, c._dual(s, enc, ys, b)[0])
+                group.append((step, i))
+            flush()
         except (WalkFailed, StopIteration):
             return
 
