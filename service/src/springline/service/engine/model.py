@@ -215,6 +215,7 @@ class Compiled:
         a = self.anchors
         self._q_z = np.concatenate([2.0 * (el.H @ a[:, k] - el.b[:, k]) for k in range(self.d)])
         self._cache: dict[tuple, Structure] = {}
+        self._P_cache: dict[int, sp.csr_matrix] = {}  # P by number of variables
         self._last: tuple[Structure, np.ndarray, np.ndarray] | None = None
         self._cold: np.ndarray | None = None
 
@@ -305,9 +306,7 @@ class Compiled:
             vals.append(np.asarray(h.h, dtype=float))
             l_const[r] = h.g - float(h.h @ self.anchors[h.node, self.odims])
             u_const[r] = INF
-        A = sp.csc_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m, n_var)
-        )
+        A = _csr(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), (m, n_var))
         spec_rows: list[np.ndarray] = []
         spec_all: list[np.ndarray] = []
         rows_all = np.arange(m_spec + 1, dtype=np.int64)  # views of these, not new aranges
@@ -324,15 +323,12 @@ class Compiled:
         blocks = FlatBlocks.from_arrays(
             zc[fl], tc, E[fl], r_minus, r_plus, ball_of[o_l].astype(np.int64), sums
         )
-        Pz = self._P_z
-        P = (
-            sp.csc_matrix(
-                (Pz.data, Pz.indices, np.concatenate([Pz.indptr, np.full(n_var - nz, Pz.nnz)])),
-                shape=(n_var, n_var),
-            )
-            if n_var > nz
-            else Pz
-        )
+        P = self._P_cache.get(n_var)
+        if P is None:  # P over (z, t): 2H per dimension, zero on t; symmetric, so the CSC
+            Pz = self._P_z  # arrays are its CSR arrays too
+            indptr = np.concatenate([Pz.indptr, np.full(n_var - nz, Pz.nnz)])
+            P = sp.csr_matrix((Pz.data, Pz.indices, indptr), shape=(n_var, n_var))
+            self._P_cache[n_var] = P
         q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
         var_node = np.concatenate([np.tile(np.arange(n), self.d), nodes[owner[fl]]])
         lens = np.fromiter((len(r) for r in spec_rows), dtype=np.int64, count=ns)
@@ -393,7 +389,7 @@ class Compiled:
         A pinned L1 ball opened to a small radius starts where it will end: moved by the
         radius along its largest multiplier, that multiplier now the ball's."""
         nz = self.n * self.d
-        m = st.qp.A.shape[0]
+        m = st.qp.A_csr.shape[0]
         v = np.zeros(st.qp.n)
         y = np.zeros(m)
         if self._last is None:
@@ -577,6 +573,15 @@ class Compiled:
             hs_list.append(HalfSpace(k, j, j, h, g))
             hs_list.append(HalfSpace(k, j, j + 1, h, g))
         return bool(pairs)
+
+
+def _csr(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, shape: tuple[int, int]):
+    """A CSR matrix from unique (row, col) entries, in canonical order, without scipy's
+    coordinate conversion (which costs more than the structure it builds for small QPs)."""
+    order = np.lexsort((cols, rows))
+    indptr = np.zeros(shape[0] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=shape[0]), out=indptr[1:])
+    return sp.csr_matrix((vals[order], cols[order].astype(np.int64), indptr), shape=shape)
 
 
 def _repeat_block(M: sp.csc_matrix, d: int) -> sp.csc_matrix:

@@ -89,14 +89,28 @@ class QP:
         self._P_upper: sp.csc_matrix | None = None
         self.P_full = P.tocsr()
         self.q = q
-        self.A = A.tocsc()
         self.A_csr = A.tocsr()
-        self.AT = self.A.T  # A' (a CSR view of the CSC arrays), for the KKT checks
+        self._A_csc: sp.csc_matrix | None = None
+        self._AT: sp.spmatrix | None = None
         self._solver: osqp.OSQP | None = None
         self._setup_ms = 0.0
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
         self.active: tuple[np.ndarray, ActiveSet] | None = None  # last polished v, its set
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def A(self) -> sp.csc_matrix:
+        """A in CSC form, as OSQP takes it (built on first use)."""
+        if self._A_csc is None:
+            self._A_csc = self.A_csr.tocsc()
+        return self._A_csc
+
+    @property
+    def AT(self) -> sp.spmatrix:
+        """A' (a CSC view of A's CSR arrays), for the KKT checks (built on first use)."""
+        if self._AT is None:
+            self._AT = self.A_csr.T
+        return self._AT
 
     @property
     def blocks(self) -> list[L1Block]:
