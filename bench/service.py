@@ -193,7 +193,7 @@ def rss_kib(pid: int) -> int:
 def healthz_under_load(url: str, payload: bytes, clients: int, seconds: float) -> dict[str, float]:
     """/healthz latency while `clients` keep every solver worker busy."""
     stop = threading.Event()
-    call = http_caller(url, payload)
+    call = http_raw_caller(url, payload)  # light clients: the GIL of this process stays free
 
     def hammer() -> None:
         while not stop.is_set():
@@ -204,14 +204,18 @@ def healthz_under_load(url: str, payload: bytes, clients: int, seconds: float) -
         t.start()
     time.sleep(0.5)
     latencies, busy = [], []
-    with httpx.Client(base_url=url, timeout=30) as c:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            t0 = time.perf_counter()
-            body = c.get("/healthz").json()
-            latencies.append(time.perf_counter() - t0)
-            busy.append(body["pool"]["busy"] == body["pool"]["workers"])
-            time.sleep(0.02)
+    host, port = url.removeprefix("http://").split(":")
+    conn = http.client.HTTPConnection(host, int(port), timeout=30)
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        t0 = time.perf_counter()
+        conn.request("GET", "/healthz")
+        raw = conn.getresponse().read()
+        latencies.append(time.perf_counter() - t0)
+        body = json.loads(raw)
+        busy.append(body["pool"]["busy"] == body["pool"]["workers"])
+        time.sleep(0.02)
+    conn.close()
     stop.set()
     for t in threads:
         t.join(timeout=120)
