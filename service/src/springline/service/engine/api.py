@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import gc
 import threading
@@ -45,40 +44,39 @@ def single_threaded(fn: F) -> F:
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        with _blas().limit(limits=1, user_api="blas"), _gc_paused():
+        with _blas().limit(limits=1, user_api="blas"), _gc_paused:
             return fn(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]
 
 
-_gc_lock = threading.Lock()
-_gc_calls = 0  # engine calls in progress (threads) that paused the collector
+class _CollectorPause:
+    """Pauses the cyclic garbage collector for the length of engine calls. A call allocates
+    thousands of short-lived containers (result documents) that reference counting frees;
+    left on, the collector keeps re-scanning the whole heap for cycles, which made small
+    calls ~30% slower and stalled about one call in 15 by 30-40 ms. Collection resumes when
+    the last concurrent call returns (if it was on before); cycles are collected then."""
 
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._calls = 0
+        self._was_enabled = False
 
-@contextlib.contextmanager
-def _gc_paused():
-    """Pause the cyclic garbage collector for one engine call. A call allocates thousands of
-    short-lived containers (result documents) that reference counting frees; left on, the
-    collector keeps re-scanning the whole heap for cycles, which doubled the time of small
-    calls and stalled one call in ~15 by tens of ms. Collection resumes when the last
-    concurrent call returns; nothing is lost, cycles are collected then."""
-    global _gc_calls
-    with _gc_lock:
-        if _gc_calls == 0:
-            was = gc.isenabled()
-            gc.disable()
-            _gc_state["enabled"] = was
-        _gc_calls += 1
-    try:
-        yield
-    finally:
-        with _gc_lock:
-            _gc_calls -= 1
-            if _gc_calls == 0 and _gc_state["enabled"]:
+    def __enter__(self) -> None:
+        with self._lock:
+            if self._calls == 0:
+                self._was_enabled = gc.isenabled()
+                gc.disable()
+            self._calls += 1
+
+    def __exit__(self, *exc: object) -> None:
+        with self._lock:
+            self._calls -= 1
+            if self._calls == 0 and self._was_enabled:
                 gc.enable()
 
 
-_gc_state = {"enabled": True}
+_gc_paused = _CollectorPause()
 
 
 @functools.cache
