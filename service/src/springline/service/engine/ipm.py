@@ -33,14 +33,31 @@ class NodeLayout:
     One per compiled problem, shared by all its structures (and its Cholesky of H)."""
 
     def __init__(self, n_nodes: int, dim: int, H: sp.spmatrix) -> None:
-        self.n_nodes, self.dim, self.H = n_nodes, dim, H
+        self.n_nodes, self.dim = n_nodes, dim
+        self.H = sp.csr_matrix(H)
         self._chol: np.ndarray | bool | None = None
+        self._band_P: tuple[int, np.ndarray] | None = None
+
+    @property
+    def band_P(self) -> tuple[int, np.ndarray]:
+        """(k, ab): P = 2H on every dimension in node-major order (index i * d + dim) as a
+        lower band of half-width k (LAPACK storage), the interior point's Newton base."""
+        if self._band_P is None:
+            d, n = self.dim, self.n_nodes * self.dim
+            coo = sp.tril(self.H).tocoo()
+            hb = int(np.max(coo.row - coo.col, initial=0))
+            k = max(d * hb, d - 1)
+            ab = np.zeros((k + 1, n))
+            for dd in range(d):
+                ab[(coo.row - coo.col) * d, coo.col * d + dd] += 2.0 * coo.data
+            self._band_P = (k, ab)
+        return self._band_P
 
     @property
     def chol(self) -> np.ndarray | None:
         """Banded Cholesky factor of H (lower, LAPACK storage), or None if H is not definite."""
         if self._chol is None:
-            H = sp.csr_matrix(self.H)
+            H = self.H
             n = self.n_nodes
             nb = min(2, n - 1)
             ab = np.zeros((nb + 1, n))
@@ -71,16 +88,8 @@ class StructuredIPM:
         self.N, self.d = N, d
         self.nz = N * d
         self.q = q[: self.nz].reshape(d, N).T.copy()  # node-major (N, d)
-        H = sp.csr_matrix(layout.H)
-        self.H = H
-        coo = sp.tril(H).tocoo()
-        hb = int(np.max(coo.row - coo.col, initial=0))
-        self.k = max(d * hb, d - 1)
-        n = self.nz
-        ab = np.zeros((self.k + 1, n))
-        for dd in range(d):
-            ab[(coo.row - coo.col) * d, coo.col * d + dd] += 2.0 * coo.data
-        self.ab_P = ab
+        self.H = layout.H
+        self.k, self.ab_P = layout.band_P  # shared by every structure of the problem
         self.A = A
         self.flat = flat
         in_block = np.zeros(A.shape[0], dtype=bool)

@@ -25,7 +25,7 @@ from .polish import FlatBlocks
 from .qp import INF, QP, QPResult
 
 CRITICAL_REL = 1e-6
-MANY_NEW_ROWS = 8  # a lazy round adding more constraints than this goes to OSQP first
+MANY_NEW_ROWS = 8  # a lazy round adding more constraints starts at the interior point
 
 
 class Spec(NamedTuple):
@@ -446,7 +446,8 @@ class Compiled:
         return self._cold
 
     def duals_along(self, s: int, enc: str, ys: np.ndarray) -> np.ndarray:
-        """`_dual` of spec s for many samples at once (rows of ys: one sample each)."""
+        """The dual of spec s from its rows' multipliers, for many samples at once (rows of
+        ys: one sample each); as `Structure.duals` judges it."""
         spec = self.specs[s]
         if enc == "l1":
             return np.maximum(ys[:, 0], 0.0)
@@ -454,15 +455,6 @@ class Compiled:
         if spec.norm == "l1" and len(spec.dims) > 1:  # pinned L1: smallest multiplier
             return a.max(axis=1)
         return a.sum(axis=1)
-
-    def _dual(self, s: int, enc: str, ys: np.ndarray, b: float) -> tuple[float, bool]:
-        spec = self.specs[s]
-        if enc == "l1":
-            return max(float(ys[0]), 0.0), True
-        a = np.abs(ys)
-        if spec.norm == "l1" and len(spec.dims) > 1:  # pinned L1: smallest multiplier
-            return float(a.max()), b > 0
-        return float(a.sum()), b > 0
 
     def _infeasible(self, st: Structure, res: QPResult) -> InfeasibleError:
         cert = res.certificate if res.certificate is not None else np.zeros(0)
