@@ -306,3 +306,71 @@ def test_relaxed_u_upper_agrees_with_the_walk(problem: Problem) -> None:
         if c.kind != "point" or c.dual <= 0 or c.id not in walked:
             continue
         assert c.u_upper == pytest.approx(walked[c.id], abs=1e-6 * scale), c.id
+
+
+def _qp_optimum(P, q, A, l, u) -> np.ndarray:
+    """min 1/2 v'Pv + q'v s.t. l <= Av <= u by cvxpy + Clarabel (infinite bounds dropped)."""
+    import cvxpy as cp
+
+    v = cp.Variable(P.shape[0])
+    up, lo = u < 1e29, l > -1e29
+    cons = []
+    if up.any():
+        cons.append(A[up] @ v <= u[up])
+    if lo.any():
+        cons.append(A[lo] @ v >= l[lo])
+    objective = cp.Minimize(0.5 * cp.quad_form(v, cp.psd_wrap(P)) + q @ v)
+    cp.Problem(objective, cons).solve(
+        solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12
+    )
+    return np.asarray(v.value)
+
+
+def _deletions(problem: Problem, monkeypatch: pytest.MonkeyPatch) -> list[tuple]:
+    """Every relaxed problem answered by deleting rows from the final factorization:
+    (QP, l, u, answer) for each, while solving `problem` with confidence."""
+    from springline.service.engine.qp import QP
+
+    calls: list[tuple] = []
+    original = QP.solve_without
+
+    def spy(self, l, u, freed, v):
+        res = original(self, l, u, freed, v)
+        calls.append((self, l.copy(), u.copy(), res))
+        return res
+
+    with monkeypatch.context() as m:
+        m.setattr(QP, "solve_without", spy)
+        solve(problem.model_copy(update={"confidence": True}))
+    return calls
+
+
+def test_deleted_rows_give_the_relaxed_optimum() -> None:
+    """On the service's sample problem every u_upper comes from the final factorization
+    with the constraint's rows deleted (no new factorization), and each such answer is the
+    optimum of the relaxed QP as cvxpy + Clarabel finds it."""
+    from springline.service.testing import sample_problem
+
+    problem = Problem.model_validate(sample_problem(30, confidence=True))
+    calls = _deletions(problem, pytest.MonkeyPatch())
+    assert len(calls) == 3 and all(res is not None for *_, res in calls)
+    for qp, l, u, res in calls:
+        ref_v = _qp_optimum(qp.P_full, qp.q, qp.A_csr, l, u)
+        nz = qp.layout.n_nodes * qp.layout.dim
+        assert np.abs(res.v[:nz] - ref_v[:nz]).max() <= 1e-6, "positions differ"
+        assert res.kkt <= 1e-11
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
+@given(ref.problems(with_obstacles=True))
+def test_deletion_answers_are_relaxed_optima(problem: Problem) -> None:
+    """Whatever the problem, an answer the row deletion accepts is the optimum of the
+    relaxed QP (checked against cvxpy + Clarabel), and a refused one falls back silently."""
+    calls = _deletions(problem, pytest.MonkeyPatch())
+    for qp, l, u, res in calls:
+        if res is None:
+            continue
+        ref_v = _qp_optimum(qp.P_full, qp.q, qp.A_csr, l, u)
+        nz = qp.layout.n_nodes * qp.layout.dim
+        scale = 1.0 + float(np.abs(ref_v[:nz]).max())
+        assert np.abs(res.v[:nz] - ref_v[:nz]).max() <= 1e-6 * scale

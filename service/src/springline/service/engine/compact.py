@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from .banded import BandedFactor, BandedKKT, refined
 
@@ -46,20 +47,22 @@ class RangeSpace:
         self.X = (layout.solve_P(E) @ S).reshape(N * d, mc)  # P^-1 C', node-major
         self.ok = True
         self.inv: np.ndarray | None = None
+        self.S: np.ndarray | None = None
         if not mc:
             return
         # C P^-1 C' is positive definite when C has full row rank: its Cholesky factor
         # judges that (pivots), and its explicit inverse (at most RANGE_MAX rows) makes
         # every later solve one small product (the caller refines against the full system)
-        try:
-            L = np.linalg.cholesky(self.Ct.T @ self.X)
-        except np.linalg.LinAlgError:
+        self.S = self.Ct.T @ self.X
+        L, info = lapack.dpotrf(self.S, lower=1, clean=1)
+        if info != 0:
             self.ok = False
             return
-        piv = np.diag(L) ** 2
+        piv = L.diagonal() ** 2
         self.ok = bool(piv.min() > 1e-13 * max(piv.max(), 1e-300))
         if self.ok:
-            Linv = np.linalg.inv(L)
+            Linv, info = lapack.dtrtri(L, lower=1)
+            self.ok = info == 0
             self.inv = Linv.T @ Linv
 
     def solve(self, rhs: np.ndarray) -> np.ndarray | None:
@@ -77,6 +80,27 @@ class RangeSpace:
         else:
             y = np.zeros(0)
             z = w
+        out = np.concatenate([z.reshape(N, d).T.reshape(nz), y])
+        return out if np.all(np.isfinite(out)) else None
+
+    def solve_without(self, rhs: np.ndarray, keep: np.ndarray) -> np.ndarray | None:
+        """As `solve`, for the system without the rows where `keep` is false (their
+        multipliers returned as 0): C P^-1 C' loses those rows and columns, P^-1 C' those
+        columns, so no new factorization is needed."""
+        if not self.ok or self.S is None:
+            return None
+        N, d, nz = self.N, self.d, self.N * self.d
+        w = self.layout.solve_P(np.ascontiguousarray(rhs[:nz].reshape(d, N).T)).reshape(nz)
+        y = np.zeros(self.mc)
+        if keep.any():
+            S = self.S[np.ix_(keep, keep)]
+            L, info = lapack.dpotrf(S, lower=1, clean=1)
+            if info != 0:
+                return None
+            y[keep], info = lapack.dpotrs(L, self.Ct[:, keep].T @ w - rhs[nz:][keep], lower=1)
+            if info != 0:
+                return None
+        z = w - self.X @ y
         out = np.concatenate([z.reshape(N, d).T.reshape(nz), y])
         return out if np.all(np.isfinite(out)) else None
 
@@ -232,6 +256,13 @@ class CompactFactor:
         self.norm = ck.norm
 
     def _once(self, rhs: np.ndarray) -> np.ndarray | None:
+        rhs_c, parts = self._reduce(rhs)
+        assert self.lu is not None
+        xc = self.lu.solve(rhs_c)
+        return None if xc is None else self._expand(xc, parts)
+
+    def _reduce(self, rhs: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """The compact right-hand side of a full one, and the pieces `_expand` needs."""
         ck, F, nz = self.ck, self.ck.flat, self.ck.nz
         nf = len(F.z)
         ncols = len(self.cols)
@@ -257,13 +288,18 @@ class CompactFactor:
         rhs_c = np.concatenate(
             [rz, rr[self.plain_pos], rhs_s[self.blocks], 0.5 * (rm + rp)[self.bflat]]
         )
-        assert self.lu is not None
-        xc = self.lu.solve(rhs_c)
-        if xc is None:
-            return None
+        return rhs_c, (rt, rm, rp, rs, tB, ys_known)
+
+    def _expand(self, xc: np.ndarray, parts: tuple) -> np.ndarray:
+        """The full reduced system's solution from the compact one."""
+        ck, F, nz = self.ck, self.ck.flat, self.ck.nz
+        rt, rm, rp, rs, tB, ys_known = parts
+        nf = len(F.z)
+        ncols = len(self.cols)
+        kind = self.kind
         z = xc[:nz]
         yc = xc[nz:]
-        ys = ys_known
+        ys = ys_known.copy()
         ys[self.blocks] = yc[self.n_p : self.n_p + self.n_s]
         mu = np.zeros(nf)
         mu[self.bflat] = yc[self.n_p + self.n_s :]
@@ -289,6 +325,49 @@ class CompactFactor:
         yr[sel] = ys[ck.row_blk[self.rows[sel]]]
         out[ncols:] = yr
         return out
+
+    def relaxed(self, rhs: np.ndarray, drop: np.ndarray) -> np.ndarray | None:
+        """The solution of this system without the rows where `drop` is true (positions in
+        `rows`), from this factorization: the compact rows they make are deleted from the
+        range-space system, nothing is factored again. The dropped rows are plain rows or
+        balls' sum rows (a ball's sign rows go with it; its t's come back meaningless and
+        every dropped row's multiplier as 0); None for any other shape, or when the factor
+        is not a range space."""
+        if not isinstance(self.lu, RangeSpace):
+            return None
+        ck, F = self.ck, self.ck.flat
+        kind = self.kind
+        sign_row = (kind == MINUS) | (kind == PLUS)
+        balls = ck.row_blk[self.rows[drop & (kind == SUM)]]
+        dropped = np.zeros(F.nb, dtype=bool)
+        dropped[balls] = True
+        in_ball = dropped[F.seg]
+        signs = np.flatnonzero(sign_row)
+        sign_ball = F.seg[ck.row_flat[self.rows[signs]]]  # the ball of each sign row
+        if np.any(drop[signs] & ~dropped[sign_ball]):
+            return None  # a sign row without its ball
+        if balls.size:
+            # a freed ball's sign rows go with it (t is then free above: they cannot bind)
+            drop = drop.copy()
+            drop[signs[dropped[sign_ball]]] = True
+            if self.free_blk[balls].any():
+                return None
+        keep = np.ones(self.lu.mc, dtype=bool)
+        keep[: self.n_p] = ~drop[self.plain_pos]
+        if balls.size:
+            pos = np.searchsorted(self.blocks, balls)
+            if np.any(pos >= len(self.blocks)) or not np.array_equal(self.blocks[pos], balls):
+                return None
+            keep[self.n_p + pos] = False
+            keep[self.n_p + self.n_s :] = ~in_ball[self.bflat]
+        rhs = rhs.copy()
+        ncols = len(self.cols)
+        rhs[ncols:][drop] = 0.0
+        if balls.size and np.any(rhs[ck.nz : ncols][in_ball[self.fk]] != 0.0):
+            return None  # a dropped ball's t with a cost of its own: not this case
+        rhs_c, parts = self._reduce(rhs)
+        xc = self.lu.solve_without(rhs_c, keep)
+        return None if xc is None else self._expand(xc, parts)
 
     def _residual(self, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """rhs - K x for the full reduced system, through the QP's own P and A."""

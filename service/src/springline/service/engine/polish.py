@@ -283,6 +283,12 @@ class KKT:
         f = self._factors[key]
         return None if f is None else f.solve(rhs)
 
+    def cached(self, active: ActiveSet) -> _Factor | BandedFactor | CompactFactor | None:
+        """The factorization made for `active` (a polished answer's set), if still cached."""
+        rows = np.flatnonzero(active.upper | active.lower)
+        cols = np.flatnonzero(active.keep_var)
+        return self._factors.get(rows.tobytes() + b"|" + cols.tobytes())
+
     def _factor(
         self, rows: np.ndarray, cols: np.ndarray
     ) -> _Factor | BandedFactor | CompactFactor | None:

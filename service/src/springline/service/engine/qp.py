@@ -14,6 +14,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from .compact import CompactFactor
 from .errors import SolverFailedError, SolverTimeoutError
 from .ipm import NodeLayout, StructuredIPM
 from .polish import KKT, ActiveSet, FlatBlocks, L1Block, polish
@@ -291,6 +292,43 @@ class QP:
         if fallback.status == "optimal":
             self._warm = (fallback.v, fallback.y)
         return fallback
+
+    def solve_without(
+        self, l: np.ndarray, u: np.ndarray, freed: np.ndarray, v: np.ndarray
+    ) -> QPResult | None:
+        """The optimum for bounds l, u, where they differ from the last answer `v` only by
+        freeing the rows `freed`: that answer's active set less those rows, solved through
+        its own factorization with them deleted (no new one). None unless this QP's last
+        polish made `v`, its factorization allows the deletion, and the result passes the
+        KKT check (then no constraint the deletion ignored is violated, no multiplier has
+        the wrong sign: it is the optimum)."""
+        if self.active is None or self.active[0] is not v:
+            return None
+        t0 = time.perf_counter()
+        active = self.active[1]
+        factor = self.kkt.cached(active)
+        if not isinstance(factor, CompactFactor):
+            return None
+        rows, cols = factor.rows, factor.cols
+        rhs = np.concatenate([-self.q[cols], np.where(active.upper[rows], u[rows], l[rows])])
+        x = factor.relaxed(rhs, freed[rows])
+        if x is None:
+            return None
+        m, n = self.A_csr.shape
+        v_new = np.zeros(n)
+        v_new[cols] = x[: len(cols)]
+        y_new = np.zeros(m)
+        y_new[rows] = x[len(cols) :]
+        y_new[freed] = 0.0
+        F = self.flat
+        if F.nb:  # balls out of the active set (or freed) take t = |z - e|
+            off = ~(active.upper & ~freed)[F.sums][F.seg]
+            v_new[F.t[off]] = np.abs(v_new[F.z[off]] - F.e[off])
+        kkt = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v_new, y_new, self.AT)
+        if not kkt <= KKT_TOL:
+            return None
+        ms = (time.perf_counter() - t0) * 1e3
+        return QPResult(v_new, y_new, "optimal", "active-set", 0, 0.0, ms, kkt)
 
     def _polish(
         self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray, max_rounds: int = 60

@@ -218,10 +218,13 @@ class Reproducer:
         lo, up = st.bounds(state.b)
         mine = st.row_spec == pos
         lo[mine], up[mine] = -INF, INF
-        try:
-            res = st.qp.solve(lo, up, self.deadline, start=(sol.qp.v, sol.qp.y))
-        except SolverFailedError:
-            return None
+        # first by deleting k's rows from the final factorization; else a warm polish
+        res = st.qp.solve_without(lo, up, mine, sol.qp.v)
+        if res is None:
+            try:
+                res = st.qp.solve(lo, up, self.deadline, start=(sol.qp.v, sol.qp.y))
+            except SolverFailedError:
+                return None
         if res.status != "optimal":
             return None
         z = res.v[: c.n * c.d]
