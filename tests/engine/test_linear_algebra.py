@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _reference as ref
@@ -29,7 +30,7 @@ from springline.service.engine import polish as polish_mod
 from springline.service.engine.api import compile_problem
 from springline.service.engine.banded import BandedFactor
 from springline.service.engine.compact import CompactFactor
-from springline.service.engine.qp import KKT_TOL, kkt_residual
+from springline.service.engine.qp import INF, KKT_TOL, kkt_residual, kkt_residual_numpy
 
 
 def pressed_problem(n: int, d: int = 3, *, via_radius: float = 0.01, bend: float = 0.0) -> Problem:
@@ -215,3 +216,48 @@ def test_compiled_and_numpy_interior_points_agree(
     p = st.qp._polish(lo, up, *plain)
     assert a[2] <= KKT_TOL and p[2] <= KKT_TOL
     assert np.abs(a[0] - p[0]).max() <= 1e-9 * scale
+
+
+def test_compiled_kkt_residual_is_the_numpy_one() -> None:
+    """The compiled KKT check computes exactly what the numpy one does (it is the engine's
+    acceptance test): on the QPs of a real solve at their answer, perturbed answers, and
+    random QPs with infinite bounds and NaNs."""
+    lib = kernel.load()
+    if lib is None:
+        pytest.skip("no compiled kernel here")
+    rng = np.random.default_rng(7)
+    cases = []
+    problem = pressed_problem(60)
+    c = compile_problem(problem).c
+    b = np.asarray(c.radii, dtype=float).copy()
+    st = c.structure(c.point_specs + sorted(int(s) for s in c.obstacle_specs.ravel()), b, ())
+    lo, up = st.bounds(b)
+    res = st.qp.solve(lo, up)
+    qp = st.qp
+    for scale in (0.0, 1e-9, 1e-3):
+        v = res.v + scale * rng.normal(size=res.v.shape)
+        y = res.y + scale * rng.normal(size=res.y.shape)
+        cases.append((qp.P_full, qp.q, qp.A_csr, lo, up, v, y))
+    for trial in range(200):
+        m, n = int(rng.integers(1, 40)), int(rng.integers(1, 40))
+        A = sp.random(m, n, density=0.3, random_state=trial, format="csr")
+        B = sp.random(n, n, density=0.2, random_state=trial + 1, format="csr")
+        P = (B @ B.T + sp.eye(n)).tocsr()
+        lo_r = rng.normal(size=m) - 1.0
+        up_r = lo_r + rng.random(m)
+        lo_r[rng.random(m) < 0.3] = -INF
+        up_r[rng.random(m) < 0.3] = INF
+        y = rng.normal(size=m) * (rng.random(m) < 0.5)
+        v = rng.normal(size=n)
+        if trial % 50 == 0:
+            v[0] = np.nan
+        cases.append((P, rng.normal(size=n), A, lo_r, up_r, v, y))
+    assert res.kkt <= KKT_TOL
+    for P, q, A, lo_c, up_c, v, y in cases:
+        fast = kernel.kkt_residual(lib, P, q, A, lo_c, up_c, v, y, INF)
+        ref = kkt_residual_numpy(P, q, A, lo_c, up_c, v, y)
+        assert fast is not None
+        if np.isnan(ref) or np.isnan(fast):
+            assert np.isnan(fast)
+        else:
+            assert fast == ref

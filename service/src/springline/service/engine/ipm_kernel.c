@@ -1,4 +1,5 @@
-/* The structured interior-point iteration of ipm.py in C.
+/* The engine's compiled kernels: the structured interior-point iteration of ipm.py, and
+ * (at the end) the KKT residual of qp.kkt_residual.
  *
  * Same method, same arithmetic as the numpy loop in ipm.py (which stays as the fallback
  * when no C compiler is available): Mehrotra predictor-corrector for
@@ -241,4 +242,68 @@ done:
     free(dw);
     free(tmp);
     return status;
+}
+
+/* The KKT residual of qp.kkt_residual in one pass over A and one over P (both CSR with
+ * 32-bit indices), same arithmetic: the largest of the scaled primal infeasibility,
+ * stationarity, complementarity and multiplier-sign violations of (v, y) for
+ *     min 1/2 v'Pv + q'v  s.t.  l <= Av <= u   (|bound| >= inf/2: none).
+ * `work` holds n doubles. Returns NaN when any quantity is NaN (the numpy version's max
+ * propagates NaN; every caller compares with <=, so NaN is a refusal). */
+double kkt_residual(idx m, idx n, const int32_t *Ap, const int32_t *Ai, const double *Ax,
+                    const int32_t *Pp, const int32_t *Pi, const double *Px, const double *q,
+                    const double *l, const double *u, const double *v, const double *y,
+                    double inf, double *work) {
+    int nan_seen = 0;
+    double bmax = 0.0, primal = 0.0, comp = 0.0, sign_bad = 0.0, ymax = 0.0;
+    double *aty = work;
+    for (idx j = 0; j < n; ++j) aty[j] = 0.0;
+    for (idx i = 0; i < m; ++i) {
+        double av = 0.0;
+        const double yi = y[i];
+        for (int32_t p = Ap[i]; p < Ap[i + 1]; ++p) {
+            av += Ax[p] * v[Ai[p]];
+            aty[Ai[p]] += Ax[p] * yi;
+        }
+        const double li = l[i], ui = u[i];
+        const double al = fabs(li), au = fabs(ui);
+        if (al < 1e29 && al > bmax) bmax = al;
+        if (au < 1e29 && au > bmax) bmax = au;
+        double viol = av - ui;
+        if (li - av > viol) viol = li - av;
+        if (isnan(viol) || isnan(yi)) nan_seen = 1;
+        if (viol > primal) primal = viol;
+        const double ypos = yi > 0.0 ? yi : 0.0, yneg = yi < 0.0 ? -yi : 0.0;
+        const double ugap = ui < inf / 2 ? ui - av : 0.0;
+        const double lgap = li > -inf / 2 ? av - li : 0.0;
+        const double bad = (ui >= inf / 2 ? ypos : 0.0) + (li <= -inf / 2 ? yneg : 0.0);
+        if (bad > sign_bad) sign_bad = bad;
+        const double c = ypos * fabs(ugap) + yneg * fabs(lgap);
+        if (isnan(c)) nan_seen = 1;
+        if (c > comp) comp = c;
+        if (fabs(yi) > ymax) ymax = fabs(yi);
+    }
+    double qmax = 0.0, pvmax = 0.0, atymax = 0.0, stat = 0.0;
+    for (idx j = 0; j < n; ++j) {
+        double pv = 0.0;
+        for (int32_t p = Pp[j]; p < Pp[j + 1]; ++p) pv += Px[p] * v[Pi[p]];
+        if (fabs(q[j]) > qmax) qmax = fabs(q[j]);
+        if (fabs(pv) > pvmax) pvmax = fabs(pv);
+        if (fabs(aty[j]) > atymax) atymax = fabs(aty[j]);
+        const double r = fabs(pv + q[j] + aty[j]);
+        if (isnan(r)) nan_seen = 1;
+        if (r > stat) stat = r;
+    }
+    if (nan_seen) return NAN;
+    const double scale_b = 1.0 + bmax;
+    double scale_d = qmax;
+    if (pvmax > scale_d) scale_d = pvmax;
+    if (atymax > scale_d) scale_d = atymax;
+    scale_d += 1.0;
+    ymax += 1.0;
+    double out = primal / scale_b;
+    if (stat / scale_d > out) out = stat / scale_d;
+    if (comp / (scale_b * ymax) > out) out = comp / (scale_b * ymax);
+    if (sign_bad / ymax > out) out = sign_bad / ymax;
+    return out;
 }

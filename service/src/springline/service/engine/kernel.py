@@ -82,6 +82,8 @@ def _build(target: Path) -> bool:
 def _declare(lib: ctypes.CDLL) -> None:
     lib.ipm_iterate.restype = _L
     lib.ipm_iterate.argtypes = [_L, _L, _L, _d, _d, _L, _l, _d, _d, _u8, _d, _d, _d, _D, _D, _D, _L]
+    lib.kkt_residual.restype = _D
+    lib.kkt_residual.argtypes = [_L, _L] + [ctypes.c_void_p] * 11 + [_D, ctypes.c_void_p]
 
 
 def load() -> ctypes.CDLL | None:
@@ -152,3 +154,43 @@ def iterate(
     args = (n_nodes, dim, k, ptr(ab_P), ptr(q), len(h), ptr(node, _l), ptr(coef), ptr(h))
     rest = (ptr(fixed, _u8), ptr(z), ptr(s), ptr(w), tol, scale_h, scale_q, max_iter)
     return int(lib.ipm_iterate(*args, *rest))
+
+
+def _f64(a: np.ndarray) -> bool:
+    return a.dtype == np.float64 and a.flags.c_contiguous
+
+
+def kkt_residual(lib: ctypes.CDLL, P, q, A, l, u, v, y, inf: float) -> float | None:
+    """qp.kkt_residual in C, or None when the arrays are not in the kernel's form (CSR
+    with 32-bit indices, contiguous float64 vectors): the caller then uses numpy."""
+    if A.format != "csr" or P.format != "csr":
+        return None
+    if A.indices.dtype != np.int32 or A.indptr.dtype != np.int32:
+        return None
+    if P.indices.dtype != np.int32 or P.indptr.dtype != np.int32:
+        return None
+    if not all(_f64(a) for a in (A.data, P.data, q, l, u, v, y)):
+        return None
+    m, n = A.shape
+    if P.shape != (n, n) or len(q) != n or len(v) != n or len(l) != m or len(u) != m or len(y) != m:
+        return None
+    work = np.empty(n)
+    return float(
+        lib.kkt_residual(
+            m,
+            n,
+            A.indptr.ctypes.data,
+            A.indices.ctypes.data,
+            A.data.ctypes.data,
+            P.indptr.ctypes.data,
+            P.indices.ctypes.data,
+            P.data.ctypes.data,
+            q.ctypes.data,
+            l.ctypes.data,
+            u.ctypes.data,
+            v.ctypes.data,
+            y.ctypes.data,
+            inf,
+            work.ctypes.data,
+        )
+    )

@@ -14,6 +14,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from . import kernel
 from .compact import CompactFactor
 from .errors import SolverFailedError, SolverTimeoutError
 from .ipm import NodeLayout, StructuredIPM
@@ -42,7 +43,18 @@ class QPResult:
 
 def kkt_residual(P, q, A, l, u, v: np.ndarray, y: np.ndarray, AT=None) -> float:
     """Largest scaled KKT violation: stationarity, feasibility, complementarity, sign
-    (`AT`: A' when the caller holds it, saving a transpose per check)."""
+    (`AT`: A' when the caller holds it, saving a transpose per check). In the compiled
+    kernel when it is available (the same arithmetic in two passes), else numpy."""
+    lib = kernel.load()
+    if lib is not None:
+        fast = kernel.kkt_residual(lib, P, q, A, l, u, v, y, INF)
+        if fast is not None:
+            return fast
+    return kkt_residual_numpy(P, q, A, l, u, v, y, AT)
+
+
+def kkt_residual_numpy(P, q, A, l, u, v: np.ndarray, y: np.ndarray, AT=None) -> float:
+    """kkt_residual in numpy (the reference for the compiled one)."""
     Av = A @ v
     scale_b = 1.0 + _finite_max(l, u)
     primal = float(np.max(np.maximum(Av - u, l - Av), initial=0.0)) / scale_b
