@@ -22,14 +22,13 @@ from springline.schemas import (
     SensitivitySample,
 )
 
-from . import geometry
+from . import geometry, objective
 from .assembly import (
     demos_of,
     elastic,
     energies,
     nearest_association,
     objectives,
-    time_association,
 )
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
@@ -88,16 +87,18 @@ def _blas() -> ThreadpoolController:
 def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:
     """Assemble the problem once; with `nearest` association, iterate it to a fixed point."""
     demos = demos_of(problem)
-    node_of = time_association(demos, problem.n_nodes)
-    rep = Reproducer(Compiled(problem, demos, elastic(problem, demos, node_of)), deadline)
+    obj = objective.for_time_association(problem, demos)
+    rep = Reproducer(Compiled(problem, demos, obj), deadline)
     if problem.association == "nearest":
+        node_of = obj.el.node_of
         for _ in range(problem.association_rounds):
             x = rep.reproduce().sol.x
             new = nearest_association(demos, x)
             if np.array_equal(new, node_of):
                 break
             node_of = new
-            rep = Reproducer(Compiled(problem, demos, elastic(problem, demos, node_of)), deadline)
+            obj = objective.build(problem, demos, elastic(problem, demos, node_of))
+            rep = Reproducer(Compiled(problem, demos, obj), deadline)
     return rep
 
 

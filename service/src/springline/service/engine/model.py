@@ -18,9 +18,9 @@ import scipy.sparse as sp
 from springline.schemas import BoxObstacle, Problem
 
 from . import geometry
-from .assembly import Demos, Elastic
+from .assembly import Demos
 from .errors import InfeasibleError, InvalidProblemError
-from .ipm import NodeLayout
+from .objective import Objective
 from .polish import FlatBlocks
 from .qp import INF, QP, QPResult
 
@@ -153,10 +153,11 @@ class Solution:
 class Compiled:
     """A Problem with its objective assembled and its constraints enumerated."""
 
-    def __init__(self, problem: Problem, demos: Demos, el: Elastic) -> None:
+    def __init__(self, problem: Problem, demos: Demos, objective: Objective) -> None:
         self.problem = problem
         self.demos = demos
-        self.el = el
+        self.objective = objective
+        self.el = objective.el
         self.n = problem.n_nodes
         self.d = problem.dim
         self.anchors = demos.anchors
@@ -209,15 +210,12 @@ class Compiled:
                 np.full(n_o * self.n, not one_dim),
             ]
         ).astype(bool)
-        self.layout = NodeLayout(self.n, self.d, el.H)
-        H2 = 2.0 * el.H
-        self._P_z = _repeat_block(sp.csc_matrix(H2), self.d)
-        a = self.anchors
-        self._q_z = np.concatenate([2.0 * (el.H @ a[:, k] - el.b[:, k]) for k in range(self.d)])
+        self.layout = objective.layout
+        self._P_z = objective.P_z
+        self._q_z = objective.q_z
         self._cache: dict[tuple, Structure] = {}
-        self._P_cache: dict[int, sp.csr_matrix] = {}  # P by number of variables
+        self._P_cache = objective.P_by_size  # P by number of variables
         self._last: tuple[Structure, np.ndarray, np.ndarray] | None = None
-        self._cold: np.ndarray | None = None
 
     # ----------------------------------------------------------------- structures
 
@@ -436,14 +434,16 @@ class Compiled:
 
     def _unconstrained(self) -> np.ndarray:
         """z minimising the objective alone (zeros when that is not unique)."""
-        if self._cold is None:
-            self._cold = np.zeros(len(self._q_z))
+        obj = self.objective
+        if obj.cold is None:
+            cold = np.zeros(len(self._q_z))
             if self.layout.chol is not None:  # P = 2H on every dimension
                 rhs = -self._q_z.reshape(self.d, self.n).T
                 z = self.layout.solve_P(np.ascontiguousarray(rhs)).T.reshape(-1)
                 if np.all(np.isfinite(z)):
-                    self._cold = z
-        return self._cold
+                    cold = z
+            obj.cold = cold
+        return obj.cold
 
     def duals_along(self, s: int, enc: str, ys: np.ndarray) -> np.ndarray:
         """The dual of spec s from its rows' multipliers, for many samples at once (rows of
@@ -574,18 +574,6 @@ def _csr(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, shape: tuple[int,
     indptr = np.zeros(shape[0] + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=shape[0]), out=indptr[1:])
     return sp.csr_matrix((vals[order], cols[order].astype(np.int64), indptr), shape=shape)
-
-
-def _repeat_block(M: sp.csc_matrix, d: int) -> sp.csc_matrix:
-    """blockdiag(M, ..., M) with d copies, straight from M's arrays (scipy's block_diag
-    costs more than the solve for a small problem)."""
-    if d == 1:
-        return M
-    n, nnz = M.shape[0], M.nnz
-    data = np.tile(M.data, d)
-    indices = np.concatenate([M.indices + k * n for k in range(d)])
-    indptr = np.concatenate([M.indptr[:-1] + k * nnz for k in range(d)] + [[d * nnz]])
-    return sp.csc_matrix((data, indices, indptr), shape=(d * n, d * n))
 
 
 def _shape(o, odims: np.ndarray) -> geometry.Shape:
