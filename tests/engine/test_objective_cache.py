@@ -26,9 +26,7 @@ def test_same_demonstrations_share_one_objective_and_answers_do_not_change() -> 
     objective.clear_cache()
     cold = solve(moved)
     assert compile_problem(moved).c.objective is not first
-    np.testing.assert_array_equal(
-        np.asarray(warm.reproduction), np.asarray(cold.reproduction)
-    )
+    np.testing.assert_array_equal(np.asarray(warm.reproduction), np.asarray(cold.reproduction))
     assert [c.dual for c in warm.constraints] == [c.dual for c in cold.constraints]
     assert [c.u_upper for c in warm.constraints] == [c.u_upper for c in cold.constraints]
 
