@@ -1,24 +1,33 @@
 """The solver pool: one process per core, so no solve ever runs on an event loop.
 
-Each worker process owns one pipe. A slot thread in the parent feeds it one request at a time
-and waits at most the time limit plus a grace period; a worker that overruns is killed and
-replaced, so a timed-out solve leaves no work behind. `submit` returns a
-`concurrent.futures.Future[Outcome]`: the HTTP front end awaits it with `asyncio.wrap_future`,
-the zenoh front end replies from its done-callback.
+Each worker process owns one end of a socket pair. The pool lives on an asyncio event
+loop (the HTTP server's own, or a thread of its own when there is none): it writes a
+request to an idle worker, reads the answer when the socket is readable, and keeps a
+timer per running task; a worker that overruns its time limit is killed and replaced, so
+a timed-out solve leaves no work behind, and a worker that dies is replaced as well. HTTP
+handlers on that loop await `solve` (no thread in between); other threads (zenoh
+callbacks, skill operations) call `submit`, which returns a `concurrent.futures.Future`.
+
+Messages use multiprocessing's framing (a 4-byte length, or -1 and an 8-byte one): a
+request is (time limit, name length, name, payload), an answer (status, seconds, body).
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import multiprocessing as mp
 import os
-import queue
 import signal
+import socket
+import struct
 import threading
 import time
-from concurrent.futures import Future
-from dataclasses import dataclass, field
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -30,6 +39,8 @@ from .app.problems import OVERLOADED, UNAVAILABLE, OperationError, Outcome, outc
 log = logging.getLogger("springline.service.pool")
 
 _READY = b"ready"
+_REQUEST = struct.Struct("!dI")  # time limit, length of the operation's name
+_ANSWER = struct.Struct("!Hd")  # status, seconds spent
 _WARMUP = (
     b'{"demonstrations": [{"points": [[0, 0], [0.5, 0.2], [1, 0.1], [1.5, 0.1], [2, 0]]}], '
     b'"constraints": [{"node": 0, "center": [0, 0]}, {"node": 2, "center": [1, 0.2], '
@@ -38,7 +49,7 @@ _WARMUP = (
 
 
 def _worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
-    """Worker process: answer (operation, payload, time limit) messages until told to stop.
+    """Worker process: answer requests until the socket closes.
 
     `nice` lowers the worker's priority so that the front end (HTTP, zenoh, /healthz) keeps
     the CPU it needs while every worker is busy.
@@ -55,15 +66,60 @@ def _worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
     conn.send_bytes(_READY)
     while True:
         try:
-            message = conn.recv()
+            message = conn.recv_bytes()
         except (EOFError, OSError):
             return
-        if message is None:
-            return
-        name, payload, time_limit = message
+        time_limit, size = _REQUEST.unpack_from(message)
+        start = _REQUEST.size
+        name = message[start : start + size].decode()
+        payload = message[start + size :]
         started = time.perf_counter()
         outcome = answer(name, payload, limits=limits, time_limit=time_limit)
-        conn.send((outcome.status, outcome.body, time.perf_counter() - started))
+        seconds = time.perf_counter() - started
+        try:
+            conn.send_bytes(_ANSWER.pack(outcome.status, seconds) + outcome.body)
+        except (EOFError, OSError):
+            return
+
+
+def _frame(data: bytes) -> bytes:
+    """`data` with multiprocessing's length header (what Connection.recv_bytes reads)."""
+    n = len(data)
+    if n > 0x7FFFFFFF:
+        return struct.pack("!iQ", -1, n) + data
+    return struct.pack("!i", n) + data
+
+
+class _Link(asyncio.Protocol):
+    """The pool's end of one worker's socket: frames in, a callback per complete frame."""
+
+    def __init__(self, on_frame: Callable[[bytes], None], on_lost: Callable[[], None]) -> None:
+        self.on_frame, self.on_lost = on_frame, on_lost
+        self.buffer = bytearray()
+        self.transport: asyncio.Transport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def data_received(self, data: bytes) -> None:
+        buf = self.buffer
+        buf += data
+        while len(buf) >= 4:
+            (n,) = struct.unpack_from("!i", buf)
+            head = 4
+            if n == -1:
+                if len(buf) < 12:
+                    return
+                (n,) = struct.unpack_from("!Q", buf, 4)
+                head = 12
+            if len(buf) < head + n:
+                return
+            frame = bytes(buf[head : head + n])
+            del buf[: head + n]
+            self.on_frame(frame)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.on_lost()
 
 
 @dataclass(slots=True)
@@ -71,11 +127,28 @@ class _Task:
     name: str
     payload: bytes
     time_limit: float
-    future: Future[Outcome] = field(default_factory=Future)
+    future: Future[Outcome] | asyncio.Future[Outcome]
+
+
+@dataclass(eq=False, slots=True)
+class _Worker:
+    proc: mp.process.BaseProcess
+    link: _Link
+    task: _Task | None = None
+    timer: asyncio.TimerHandle | None = None
+    alive: bool = True
+
+
+def _resolve(future: Future[Outcome] | asyncio.Future[Outcome], outcome: Outcome) -> None:
+    if not future.done():
+        future.set_result(outcome)
 
 
 class SolverPool:
-    """A fixed set of solver processes behind a queue (thread-safe, usable from any thread)."""
+    """A fixed set of solver processes behind a queue, driven by one event loop.
+
+    `submit` and `run` may be called from any thread, `solve` from the pool's loop.
+    """
 
     def __init__(
         self,
@@ -93,31 +166,40 @@ class SolverPool:
         self.grace = grace
         self.nice = nice
         self.on_solve = on_solve
-        self._queue: queue.SimpleQueue[_Task | None] = queue.SimpleQueue()
-        self._queued = 0
+        self.restarts = 0
+        self._pending: deque[_Task] = deque()
+        self._idle: list[_Worker] = []
+        self._live: set[_Worker] = set()
+        self._queued = 0  # submitted, not yet on a worker (any thread reads it)
         self._busy = 0
-        self._ready = 0
         self._lock = threading.Lock()
-        self._threads: list[threading.Thread] = []
-        self._closed = threading.Event()
+        self._closed = False
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._own_thread: threading.Thread | None = None
+        self._spawner = ThreadPoolExecutor(max(1, workers), thread_name_prefix="springline-spawn")
         # A fork server imports the engine once; workers (and replacements for killed ones)
         # fork from it, single-threaded, in milliseconds.
         self._ctx = mp.get_context("forkserver")
         self._ctx.set_forkserver_preload(["springline.service.app.operations"])
-        self.restarts = 0
 
     # -- lifecycle ---------------------------------------------------------------------------
 
-    def start(self) -> SolverPool:
-        """Start every worker (returns at once; `ready` turns true as they come up)."""
-        for i in range(self.workers):
-            t = threading.Thread(target=self._slot, name=f"springline-solver-{i}", daemon=True)
-            t.start()
-            self._threads.append(t)
+    def start(self, loop: asyncio.AbstractEventLoop | None = None) -> SolverPool:
+        """Start every worker (returns at once; `ready` turns true as they come up), on
+        `loop` (which must be running or about to run), else on a loop thread of its own."""
+        if loop is None:
+            loop = asyncio.new_event_loop()
+            self._own_thread = threading.Thread(
+                target=loop.run_forever, name="springline-pool", daemon=True
+            )
+            self._own_thread.start()
+        self._loop = loop
+        for _ in range(self.workers):
+            loop.call_soon_threadsafe(self._respawn)
         return self
 
     def wait_ready(self, timeout: float = 60.0) -> bool:
-        """Block until every worker is up (or the timeout passes)."""
+        """Block until every worker is up (or the timeout passes); not on the pool's loop."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.ready:
@@ -126,19 +208,31 @@ class SolverPool:
         return self.ready
 
     def close(self) -> None:
-        """Stop the workers; queued requests are answered 503."""
-        self._closed.set()
-        for _ in self._threads:
-            self._queue.put(None)
-        for t in self._threads:
-            t.join(timeout=5)
-        while True:
-            try:
-                task = self._queue.get_nowait()
-            except queue.Empty:
-                break
-            if task is not None and not task.future.done():
-                task.future.set_result(_unavailable("the service is shutting down"))
+        """Stop the workers; queued and running requests are answered 503."""
+        loop = self._loop
+        if self._closed or loop is None:
+            self._closed = True
+            return
+        self._closed = True
+        if self._on_loop():
+            self._shutdown()
+        elif loop.is_running():
+            done: Future[None] = Future()
+
+            def shut() -> None:
+                try:
+                    self._shutdown()
+                finally:
+                    done.set_result(None)
+
+            loop.call_soon_threadsafe(shut)
+            with contextlib.suppress(Exception):
+                done.result(timeout=15)
+        if self._own_thread is not None:
+            loop.call_soon_threadsafe(loop.stop)
+            self._own_thread.join(timeout=5)
+            loop.close()
+        self._spawner.shutdown(wait=False, cancel_futures=True)
 
     def __enter__(self) -> SolverPool:
         return self.start()
@@ -151,7 +245,7 @@ class SolverPool:
     @property
     def ready(self) -> bool:
         """True once every worker process answers."""
-        return self._ready == self.workers and not self._closed.is_set()
+        return len(self._live) == self.workers and not self._closed
 
     def status(self) -> PoolStatus:
         """Workers, busy workers and queued requests."""
@@ -164,41 +258,198 @@ class SolverPool:
 
     # -- work ---------------------------------------------------------------------------------
 
-    def submit(self, name: str, payload: bytes, time_limit: float | None = None) -> Future[Outcome]:
-        """Queue one operation; the future always resolves to an Outcome (never raises)."""
-        limit = (
-            self.limits.time_limit
-            if time_limit is None
-            else min(time_limit, self.limits.time_limit)
-        )
-        task = _Task(name, payload, limit)
+    def _limit(self, time_limit: float | None) -> float:
+        tl = self.limits.time_limit
+        return tl if time_limit is None else min(time_limit, tl)
+
+    def _admit(self) -> Outcome | None:
+        """Count one more queued request, or the refusal when that is not possible."""
         with self._lock:
-            if self._closed.is_set():
-                task.future.set_result(_unavailable("the service is shutting down"))
-                return task.future
+            if self._closed or self._loop is None:
+                return _unavailable("the service is shutting down")
             if self._queued >= self.max_queue:
-                task.future.set_result(
-                    outcome_for(
-                        OperationError.make(
-                            503,
-                            OVERLOADED,
-                            "Overloaded",
-                            f"{self._queued} solves are waiting (limit {self.max_queue})",
-                        )
-                    )
-                )
-                return task.future
+                detail = f"{self._queued} solves are waiting (limit {self.max_queue})"
+                return outcome_for(OperationError.make(503, OVERLOADED, "Overloaded", detail))
             self._queued += 1
-        self._queue.put(task)
-        return task.future
+        return None
+
+    def submit(self, name: str, payload: bytes, time_limit: float | None = None) -> Future[Outcome]:
+        """Queue one operation (from any thread); the future always resolves to an Outcome."""
+        future: Future[Outcome] = Future()
+        refused = self._admit()
+        if refused is not None:
+            future.set_result(refused)
+            return future
+        task = _Task(name, payload, self._limit(time_limit), future)
+        assert self._loop is not None
+        if self._on_loop():
+            self._enqueue(task)
+        else:
+            try:
+                self._loop.call_soon_threadsafe(self._enqueue, task)
+            except RuntimeError:  # the loop has closed
+                with self._lock:
+                    self._queued -= 1
+                future.set_result(_unavailable("the service is shutting down"))
+        return future
+
+    async def solve(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
+        """Run one operation, awaited on the pool's own loop (else through `submit`)."""
+        if not self._on_loop():
+            return await asyncio.wrap_future(self.submit(name, payload, time_limit))
+        refused = self._admit()
+        if refused is not None:
+            return refused
+        assert self._loop is not None
+        future: asyncio.Future[Outcome] = self._loop.create_future()
+        self._enqueue(_Task(name, payload, self._limit(time_limit), future))
+        return await future
 
     def run(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
-        """Submit and wait (for threads that may block)."""
+        """Submit and wait (for threads that may block; never on the pool's loop)."""
         return self.submit(name, payload, time_limit).result()
 
-    # -- the slot thread ----------------------------------------------------------------------
+    # -- on the loop ------------------------------------------------------------------------
+
+    def _on_loop(self) -> bool:
+        try:
+            return asyncio.get_running_loop() is self._loop
+        except RuntimeError:
+            return False
+
+    def _enqueue(self, task: _Task) -> None:
+        if self._closed:
+            with self._lock:
+                self._queued -= 1
+            _resolve(task.future, _unavailable("the service is shutting down"))
+            return
+        self._pending.append(task)
+        self._dispatch()
+
+    def _dispatch(self) -> None:
+        while self._idle and self._pending:
+            task = self._pending.popleft()
+            with self._lock:
+                self._queued -= 1
+            fut = task.future
+            if isinstance(fut, Future):
+                if not fut.set_running_or_notify_cancel():
+                    continue
+            elif fut.done():  # an awaiting handler went away
+                continue
+            worker = self._idle.pop()
+            worker.task = task
+            self._busy += 1
+            name = task.name.encode()
+            head = _REQUEST.pack(task.time_limit, len(name))
+            assert worker.link.transport is not None
+            worker.link.transport.write(_frame(head + name + task.payload))
+            assert self._loop is not None
+            deadline = task.time_limit + self.grace + 0.1 * task.time_limit
+            worker.timer = self._loop.call_later(deadline, self._overran, worker, deadline)
+
+    def _answered(self, worker: _Worker, frame: bytes) -> None:
+        task = worker.task
+        if task is None or not worker.alive:
+            return
+        if worker.timer is not None:
+            worker.timer.cancel()
+            worker.timer = None
+        worker.task = None
+        self._busy -= 1
+        status, seconds = _ANSWER.unpack_from(frame)
+        if self.on_solve is not None:
+            self.on_solve(task.name, status, seconds)
+        _resolve(task.future, Outcome(status, frame[_ANSWER.size :]))
+        self._idle.append(worker)
+        self._dispatch()
+
+    def _overran(self, worker: _Worker, deadline: float) -> None:
+        task = worker.task
+        if task is None or not worker.alive:
+            return
+        log.warning("%s ran past %.3g s: worker %s killed", task.name, deadline, worker.proc.pid)
+        self._retire(worker, _timeout(task.time_limit))
+
+    def _lost(self, worker: _Worker) -> None:
+        if not worker.alive:
+            return
+        if worker.task is not None:
+            log.error("solver worker %s died during %s", worker.proc.pid, worker.task.name)
+        self._retire(worker, _crashed())
+
+    def _retire(self, worker: _Worker, outcome: Outcome) -> None:
+        """Take a worker out for good (answering its task with `outcome`); replace it."""
+        worker.alive = False
+        if worker.timer is not None:
+            worker.timer.cancel()
+        if worker.task is not None:
+            self._busy -= 1
+            _resolve(worker.task.future, outcome)
+            worker.task = None
+        self._live.discard(worker)
+        if worker in self._idle:
+            self._idle.remove(worker)
+        if worker.link.transport is not None:
+            worker.link.transport.abort()
+        with contextlib.suppress(Exception):
+            worker.proc.kill()
+        with contextlib.suppress(RuntimeError):  # the spawner has shut down
+            self._spawner.submit(worker.proc.join, 5)
+        if not self._closed:
+            self.restarts += 1
+            self._respawn()
+
+    def _respawn(self) -> None:
+        """Start one worker in the background; it joins the pool when it answers."""
+        if self._closed:
+            return
+        assert self._loop is not None
+        loop = self._loop
+        started = loop.run_in_executor(self._spawner, self._spawn)
+
+        def attach(f: asyncio.Future) -> None:
+            got = None if f.cancelled() or f.exception() else f.result()
+            if got is None:
+                if not self._closed:
+                    log.error("solver worker failed to start; retrying")
+                    loop.call_later(1.0, self._respawn)
+                return
+            if self._closed:
+                _kill(*got)
+                return
+            loop.create_task(self._connect(*got))
+
+        started.add_done_callback(attach)
+
+    async def _connect(self, proc: mp.process.BaseProcess, conn: Connection) -> None:
+        sock = socket.socket(fileno=os.dup(conn.fileno()))
+        conn.close()
+        holder: list[_Worker] = []
+        link = _Link(lambda f: self._answered(holder[0], f), lambda: self._lost(holder[0]))
+        worker = _Worker(proc, link)
+        holder.append(worker)
+        assert self._loop is not None
+        try:
+            await self._loop.create_connection(lambda: link, sock=sock)
+        except OSError:
+            log.exception("could not attach solver worker %s; replacing it", proc.pid)
+            sock.close()
+            await asyncio.get_running_loop().run_in_executor(self._spawner, _kill_proc, proc)
+            self._respawn()
+            return
+        if self._closed:
+            worker.alive = False
+            assert link.transport is not None
+            link.transport.abort()
+            _kill_proc(proc)
+            return
+        self._live.add(worker)
+        self._idle.append(worker)
+        self._dispatch()
 
     def _spawn(self) -> tuple[mp.process.BaseProcess, Connection] | None:
+        """A new worker process, once it has said it is ready (on a spawner thread)."""
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(
             target=_worker_main,
@@ -207,7 +458,7 @@ class SolverPool:
         )
         proc.start()
         child.close()
-        while not self._closed.is_set():
+        while not self._closed:
             if parent.poll(0.1):
                 try:
                     if parent.recv_bytes() == _READY:
@@ -219,75 +470,42 @@ class SolverPool:
         _kill(proc, parent)
         return None
 
-    def _slot(self) -> None:
-        worker = None
-        while not self._closed.is_set():
-            if worker is None:
-                worker = self._spawn()
-                if worker is None:
-                    if self._closed.is_set():
-                        return
-                    log.error("solver worker failed to start; retrying")
-                    time.sleep(1.0)
-                    continue
-                with self._lock:
-                    self._ready += 1
-            task = self._queue.get()
-            if task is None:
-                break
+    def _shutdown(self) -> None:
+        """On the loop: refuse what waits, stop every worker (EOF first, then a kill)."""
+        while self._pending:
+            task = self._pending.popleft()
             with self._lock:
                 self._queued -= 1
-            if not task.future.set_running_or_notify_cancel():
-                continue
-            with self._lock:
-                self._busy += 1
-            try:
-                outcome, healthy = self._run(worker, task)
-            finally:
-                with self._lock:
-                    self._busy -= 1
-            task.future.set_result(outcome)
-            if not healthy:
-                with self._lock:
-                    self._ready -= 1
-                    self.restarts += 1
-                _kill(*worker)
-                worker = None
-        if worker is not None:
-            with self._lock:
-                self._ready -= 1
-            try:
-                worker[1].send(None)
-                worker[0].join(timeout=2)
-            except (OSError, ValueError):
-                pass
-            _kill(*worker)
+            _resolve(task.future, _unavailable("the service is shutting down"))
+        workers = list(self._live)
+        for w in workers:
+            w.alive = False
+            if w.timer is not None:
+                w.timer.cancel()
+            if w.task is not None:
+                self._busy -= 1
+                _resolve(w.task.future, _unavailable("the service is shutting down"))
+                w.task = None
+            if w.link.transport is not None:
+                w.link.transport.close()
+        self._live.clear()
+        self._idle.clear()
+        deadline = time.monotonic() + 2.0
+        for w in workers:
+            w.proc.join(timeout=max(0.0, deadline - time.monotonic()))
+            _kill_proc(w.proc)
 
-    def _run(
-        self, worker: tuple[mp.process.BaseProcess, Connection], task: _Task
-    ) -> tuple[Outcome, bool]:
-        """Run one task on `worker`; (outcome, worker still usable)."""
-        proc, conn = worker
-        try:
-            conn.send((task.name, task.payload, task.time_limit))
-            deadline = task.time_limit + self.grace + 0.1 * task.time_limit
-            if not conn.poll(deadline):
-                log.warning("%s ran past %.3g s: worker %s killed", task.name, deadline, proc.pid)
-                return _timeout(task.time_limit), False
-            status, body, seconds = conn.recv()
-        except (EOFError, OSError, BrokenPipeError):
-            log.error("solver worker %s died during %s", proc.pid, task.name)
-            return _crashed(), False
-        if self.on_solve is not None:
-            self.on_solve(task.name, status, seconds)
-        return Outcome(status, body), True
+
+def _kill_proc(proc: mp.process.BaseProcess) -> None:
+    """Stop a worker process for good."""
+    if proc.is_alive():
+        proc.kill()
+    proc.join(timeout=5)
 
 
 def _kill(proc: mp.process.BaseProcess, conn: Connection) -> None:
     """Stop a worker process for good and close its pipe."""
-    if proc.is_alive():
-        proc.kill()
-    proc.join(timeout=5)
+    _kill_proc(proc)
     conn.close()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from importlib.metadata import PackageNotFoundError, version
 
@@ -43,9 +44,10 @@ class Runtime:
         self.zenoh = None
         self.version = _version()
 
-    def start(self) -> Runtime:
-        """Start the pool (in the background), open the store and the zenoh session."""
-        self.pool.start()
+    def start(self, loop: asyncio.AbstractEventLoop | None = None) -> Runtime:
+        """Start the pool (in the background, on `loop`: the HTTP server's; else on a thread
+        of its own), open the store and the zenoh session."""
+        self.pool.start(loop)
         self.metrics.track_pool(
             lambda: self.pool.queue_depth, lambda: self.pool.status().busy, self.pool.workers
         )

@@ -67,7 +67,7 @@ def runtime(request: Request) -> Runtime:
 async def _operate(request: Request, name: str) -> Response:
     """Hand the raw body to the solver pool; the worker validates, solves and serialises."""
     body = await request.body()
-    outcome = await asyncio.wrap_future(runtime(request).pool.submit(name, body))
+    outcome = await runtime(request).pool.solve(name, body)
     return Response(outcome.body, status_code=outcome.status, media_type=outcome.media_type)
 
 

@@ -1,0 +1,139 @@
+"""The solver pool on its own: crashes, overload, shutdown, cancellation, every caller kind.
+
+The pool runs real worker processes (forked from its fork server) on an event loop; these
+tests drive it directly, from its own loop thread and from a loop it is handed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import pytest
+
+from springline.service.pool import SolverPool
+from springline.service.settings import Settings
+from springline.service.testing import sample_problem
+
+
+def _limits(**kw: Any):
+    return Settings(zenoh=False, **kw).limits()
+
+
+def _family(levels: int = 40) -> bytes:
+    """A family request that keeps a worker busy for a while (well under the limit)."""
+    return json.dumps(
+        {"problem": sample_problem(1500), "levels": [i / levels for i in range(levels)]}
+    ).encode()
+
+
+SMALL = json.dumps(sample_problem(20, confidence=False)).encode()
+
+
+def _busy_pid(pool: SolverPool, timeout: float = 30.0) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for w in list(pool._live):
+            if w.task is not None:
+                return w.proc.pid
+        time.sleep(0.01)
+    raise AssertionError("no worker became busy")
+
+
+@pytest.fixture()
+def pool():
+    p = SolverPool(2, _limits(time_limit=60.0)).start()
+    assert p.wait_ready(60)
+    yield p
+    p.close()
+
+
+def test_a_killed_worker_answers_500_and_is_replaced(pool: SolverPool) -> None:
+    future = pool.submit("family", _family())
+    os.kill(_busy_pid(pool), signal.SIGKILL)
+    outcome = future.result(timeout=60)
+    assert outcome.status == 500
+    assert json.loads(outcome.body)["title"] == "Solver process died"
+    assert pool.wait_ready(60) and pool.restarts == 1
+    again = pool.run("reproduce", SMALL)
+    assert again.status == 200, again.body[:200]
+    assert pool.status().busy == 0 and pool.status().queued == 0
+
+
+def test_overload_is_refused_with_503_and_nothing_is_lost(pool: SolverPool) -> None:
+    pool.max_queue = 2
+    heavy = [pool.submit("family", _family(20)) for _ in range(2)]
+    deadline = time.monotonic() + 30
+    while pool.status().busy < 2 and time.monotonic() < deadline:  # both workers busy
+        time.sleep(0.01)
+    queued = [pool.submit("reproduce", SMALL) for _ in range(2)]
+    refused = pool.submit("reproduce", SMALL).result(timeout=5)
+    assert refused.status == 503 and json.loads(refused.body)["type"].endswith("overloaded")
+    assert [f.result(timeout=120).status for f in heavy + queued] == [200] * 4
+    assert pool.status().queued == 0 and pool.status().busy == 0
+
+
+def test_close_answers_waiting_and_running_requests_with_503() -> None:
+    p = SolverPool(1, _limits(time_limit=60.0)).start()
+    assert p.wait_ready(60)
+    running = p.submit("family", _family())
+    _busy_pid(p)
+    waiting = [p.submit("reproduce", SMALL) for _ in range(3)]
+    p.close()
+    statuses = [f.result(timeout=10).status for f in [running, *waiting]]
+    assert statuses == [503] * 4
+    assert p.submit("reproduce", SMALL).result(timeout=1).status == 503
+    assert not p.ready
+
+
+def test_on_a_handed_loop_awaiting_callers_threads_and_cancellation_agree() -> None:
+    async def main() -> None:
+        p = SolverPool(2, _limits(time_limit=60.0)).start(asyncio.get_running_loop())
+        while not p.ready:
+            await asyncio.sleep(0.05)
+        direct = await p.solve("reproduce", SMALL)
+        with ThreadPoolExecutor(4) as ex:
+            threaded = await asyncio.gather(
+                *[asyncio.get_running_loop().run_in_executor(ex, p.run, "reproduce", SMALL)
+                  for _ in range(8)]
+            )  # fmt: skip
+        assert direct.status == 200
+        for o in threaded:  # the same answer (timings aside)
+            a, b = json.loads(o.body), json.loads(direct.body)
+            assert (a["reproduction"], a["constraints"]) == (b["reproduction"], b["constraints"])
+        # a handler that gives up: its slot is not leaked, the next call is served
+        slow = asyncio.ensure_future(p.solve("family", _family()))
+        await asyncio.sleep(0.2)
+        slow.cancel()
+        many = await asyncio.gather(*[p.solve("reproduce", SMALL) for _ in range(6)])
+        assert {o.status for o in many} == {200}
+        deadline = time.monotonic() + 60
+        while p.status().busy and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        assert p.status().busy == 0 and p.status().queued == 0
+        p.close()
+
+    asyncio.run(main())
+
+
+def test_a_worker_past_its_deadline_is_killed_answered_503_and_replaced() -> None:
+    """A worker that cannot answer (stopped here; a solve stuck in native code alike) is
+    killed when its time limit and grace have passed, and a new one takes its place."""
+    p = SolverPool(1, _limits(time_limit=0.5), grace=0.1).start()
+    assert p.wait_ready(60)
+    try:
+        future = p.submit("family", _family())
+        os.kill(_busy_pid(p), signal.SIGSTOP)
+        started = time.monotonic()
+        outcome = future.result(timeout=30)
+        assert outcome.status == 503 and json.loads(outcome.body)["type"].endswith("timeout")
+        assert time.monotonic() - started < 5
+        assert p.wait_ready(60) and p.restarts == 1
+        assert p.run("reproduce", SMALL).status == 200
+    finally:
+        p.close()
