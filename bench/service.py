@@ -9,9 +9,9 @@ requests.
 
 The clients run on the same machine as the service and share its cores; figures are what this
 machine does, ratios are against the in-process engine measured here. HTTP is measured twice:
-with a minimal keep-alive client (the stdlib's http.client: the service's own cost) and with
-httpx, the SDK's client, whose own Python-side cost per request (about 1 ms here) shows as the
-difference.
+with a minimal keep-alive client (a socket sending one prebuilt request: the service's own
+cost) and with httpx, the SDK's client, whose own Python-side cost per request (about 1 ms
+here) shows as the difference.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import argparse
 import http.client
 import json
 import os
+import socket
 import statistics
 import threading
 import time
@@ -118,24 +119,48 @@ def load(
 
 
 def http_raw_caller(url: str, payload: bytes) -> Callable[[], int]:
-    """One keep-alive stdlib connection per thread, posting the same bytes: the least a
-    client can do, so that the figures are the service's own."""
+    """One keep-alive socket per thread sending the same prebuilt request and reading the
+    answer by its Content-Length: the least a client can do (the stdlib's http.client
+    spends about 0.5 ms per request of this machine's two cores parsing headers), so that
+    the figures are the service's own."""
     local = threading.local()
     host, port = url.removeprefix("http://").split(":")
-    headers = {"content-type": "application/json", "content-length": str(len(payload))}
+    request = (
+        f"POST /v1/reproduce HTTP/1.1\r\nHost: {host}:{port}\r\n"
+        f"Content-Type: application/json\r\nContent-Length: {len(payload)}\r\n\r\n"
+    ).encode() + payload
 
     def call() -> int:
-        conn = getattr(local, "conn", None)
-        if conn is None:
-            conn = local.conn = http.client.HTTPConnection(host, int(port), timeout=120)
+        sock = getattr(local, "sock", None)
         try:
-            conn.request("POST", "/v1/reproduce", body=payload, headers=headers)
-            r = conn.getresponse()
-            r.read()
-            return r.status
-        except (OSError, http.client.HTTPException):
-            conn.close()
-            local.conn = None
+            if sock is None:
+                sock = local.sock = socket.create_connection((host, int(port)), timeout=120)
+                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                local.buf = b""
+            sock.sendall(request)
+            buf = local.buf
+            while b"\r\n\r\n" not in buf:
+                chunk = sock.recv(65536)
+                if not chunk:
+                    raise OSError("connection closed")
+                buf += chunk
+            head, _, rest = buf.partition(b"\r\n\r\n")
+            status = int(head[9:12])
+            length = 0
+            for line in head.split(b"\r\n")[1:]:
+                if line[:15].lower() == b"content-length:":
+                    length = int(line[15:])
+            while len(rest) < length:
+                chunk = sock.recv(65536)
+                if not chunk:
+                    raise OSError("connection closed")
+                rest += chunk
+            local.buf = rest[length:]
+            return status
+        except (OSError, ValueError):
+            if sock is not None:
+                sock.close()
+            local.sock = None
             return 599
 
     return call
@@ -310,7 +335,7 @@ def main() -> None:
     engine_ms = min(engine_ms, after["engine_p50_ms"])
     print(f"in-process again after the service runs: engine p50 {after['engine_p50_ms']:.2f} ms")
     titles = {
-        "http": "http: POST /v1/reproduce (stdlib keep-alive client)",
+        "http": "http: POST /v1/reproduce (minimal keep-alive socket client)",
         "zenoh": "zenoh: springline/v1/reproduce (one shared session)",
         "http_httpx": "http through httpx (the SDK's client; its own cost included)",
     }

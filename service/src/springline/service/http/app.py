@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -45,6 +46,10 @@ def create_app(settings: Settings | None = None, runtime: Runtime | None = None)
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         rt.start(asyncio.get_running_loop())  # the pool runs on the server's own loop
+        # everything built so far lives as long as the process: keep it out of the cyclic
+        # collector's scans, so that its pauses under load stay short
+        gc.collect()
+        gc.freeze()
         try:
             yield
         finally:
