@@ -241,21 +241,35 @@ def median_time(fn: Callable[[], Any], reps: int, warmup: int = 1) -> tuple[floa
     return statistics.median(times), out
 
 
+def cold(fn: Callable[[], Any]) -> Callable[[], Any]:
+    """`fn` with the engine's objective cache emptied first: every timed call assembles its
+    problem from scratch, as the baseline does."""
+    from springline.service.engine import objective
+
+    def run() -> Any:
+        objective.clear_cache()
+        return fn()
+
+    return run
+
+
 def run_engine(n: int, reps: int) -> dict:
     from springline.schemas import FamilyRequest, SensitivityRequest
     from springline.service.engine import family, sensitivity, solve
 
     problem = engine_problem(n)
-    t_solve, rep = median_time(lambda: solve(problem), reps)
+    t_solve, rep = median_time(cold(lambda: solve(problem)), reps)
+    t_warm, _ = median_time(lambda: solve(problem), reps)
     conf = engine_problem(n, confidence=True)
-    t_conf, _ = median_time(lambda: solve(conf), reps)
+    t_conf, _ = median_time(cold(lambda: solve(conf)), reps)
     req = SensitivityRequest(problem=problem, constraint="via", samples=SAMPLES)
-    t_sweep, sweep = median_time(lambda: sensitivity(req), reps)
+    t_sweep, sweep = median_time(cold(lambda: sensitivity(req)), reps)
     freq = FamilyRequest(problem=problem, levels=LEVELS)
-    t_fam, fam = median_time(lambda: family(freq), reps)
+    t_fam, fam = median_time(cold(lambda: family(freq)), reps)
     via = next(c for c in rep.constraints if c.id == "via")
     return {
         "solve_s": t_solve,
+        "solve_cached_objective_s": t_warm,
         "solve_confidence_s": t_conf,
         "sweep_s": t_sweep,
         "family_s": t_fam,
@@ -301,7 +315,7 @@ def run_1d(reps: int, baseline_reps: int) -> dict:
     problem = paper_1d_problem()
     req = SensitivityRequest(problem=problem, constraint="via", u_min=0.0, u_max=0.25,
                              samples=SAMPLES)  # fmt: skip
-    t_engine, sweep = median_time(lambda: sensitivity(req), reps)
+    t_engine, sweep = median_time(cold(lambda: sensitivity(req)), reps)
     x = paper_1d_demo().reshape(-1, 1)
     base = PaperBaseline(x, 8.0, 8.0, 1.0)
     point = [(0, x[0], 0.0), (22, x[22], 0.01), (49, x[49], 0.0)]
@@ -481,8 +495,16 @@ def main(argv: list[str] | None = None) -> int:
         "obstacle constraints; eng MB = tracemalloc peak of solve + sweep + family; RSS all / RSS "
         "solve = peak RSS (MB, fresh process, interpreter included) of those / of one solve; "
         "base MB = tracemalloc peak of one baseline solve; Δobj = relative objective difference "
-        "engine vs baseline (cvxpy default OSQP tolerances)."
+        "engine vs baseline (cvxpy default OSQP tolerances). Every engine time is cold: the "
+        "objective cache is emptied before each call."
     )
+    cached = [
+        f"N={n}: {r['engine']['solve_cached_objective_s'] * 1e3:.1f} ms"
+        for n, r in results["sizes"].items()
+        if "solve_cached_objective_s" in r["engine"]
+    ]
+    if cached:
+        console.print("solve with the objective cached (same demonstrations): " + ", ".join(cached))
     one = results["paper_1d_sweep"]
     console.print(
         f"paper 1-D sweep, 50 samples: engine {one['engine_s'] * 1e3:.2f} ms, cvxpy rebuild "
