@@ -8,6 +8,7 @@ maps to one cached OSQP instance, so sweeps and families only update bounds.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple, overload
@@ -326,6 +327,9 @@ class Compiled:
             Pz = self._P_z  # arrays are its CSR arrays too
             indptr = np.concatenate([Pz.indptr, np.full(n_var - nz, Pz.nnz)])
             P = sp.csr_matrix((Pz.data, Pz.indices, indptr), shape=(n_var, n_var))
+            if len(self._P_cache) >= 32:  # shared by every problem on these demonstrations
+                with contextlib.suppress(RuntimeError, StopIteration, KeyError):  # threads
+                    self._P_cache.pop(next(iter(self._P_cache)))
             self._P_cache[n_var] = P
         q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
         var_node = np.concatenate([np.tile(np.arange(n), self.d), nodes[owner[fl]]])
