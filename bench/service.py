@@ -17,11 +17,12 @@ here) shows as the difference.
 from __future__ import annotations
 
 import argparse
-import http.client
 import json
 import os
 import socket
 import statistics
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -215,10 +216,44 @@ def rss_kib(pid: int) -> int:
     return total
 
 
+def loop_lag(url: str) -> dict[str, float]:
+    """The service's own event-loop lag over the whole run, from its /metrics histogram:
+    timer samples, and how many ran more than 10 / 50 ms late (what /healthz would wait)."""
+    buckets: dict[float, float] = {}
+    for line in httpx.get(url + "/metrics").text.splitlines():
+        if line.startswith("springline_event_loop_lag_seconds_bucket"):
+            le = line.split('le="', 1)[1].split('"', 1)[0]
+            buckets[float("inf") if le == "+Inf" else float(le)] = float(line.rsplit(" ", 1)[1])
+    total = buckets.get(float("inf"), 0.0)
+    return {
+        "samples": total,
+        "over_10ms": total - buckets.get(0.01, total),
+        "over_50ms": total - buckets.get(0.05, total),
+    }
+
+
+_PROBE = """
+import http.client, json, sys, time
+host, port, seconds = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+conn = http.client.HTTPConnection(host, port, timeout=30)
+out = []
+deadline = time.monotonic() + seconds
+while time.monotonic() < deadline:
+    t0 = time.perf_counter()
+    conn.request("GET", "/healthz")
+    body = json.loads(conn.getresponse().read())
+    out.append((time.perf_counter() - t0, body["pool"]["busy"] == body["pool"]["workers"]))
+    time.sleep(0.02)
+print(json.dumps(out))
+"""
+
+
 def healthz_under_load(url: str, payload: bytes, clients: int, seconds: float) -> dict[str, float]:
-    """/healthz latency while `clients` keep every solver worker busy."""
+    """/healthz latency while `clients` keep every solver worker busy. The probe runs in a
+    process of its own: in this one it would wait on the load threads' GIL and collector,
+    which are not the service's latency."""
     stop = threading.Event()
-    call = http_raw_caller(url, payload)  # light clients: the GIL of this process stays free
+    call = http_raw_caller(url, payload)
 
     def hammer() -> None:
         while not stop.is_set():
@@ -228,25 +263,24 @@ def healthz_under_load(url: str, payload: bytes, clients: int, seconds: float) -
     for t in threads:
         t.start()
     time.sleep(0.5)
-    latencies, busy = [], []
     host, port = url.removeprefix("http://").split(":")
-    conn = http.client.HTTPConnection(host, int(port), timeout=30)
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        t0 = time.perf_counter()
-        conn.request("GET", "/healthz")
-        raw = conn.getresponse().read()
-        latencies.append(time.perf_counter() - t0)
-        body = json.loads(raw)
-        busy.append(body["pool"]["busy"] == body["pool"]["workers"])
-        time.sleep(0.02)
-    conn.close()
-    stop.set()
-    for t in threads:
-        t.join(timeout=120)
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _PROBE, host, port, str(seconds)],
+            capture_output=True,
+            text=True,
+            timeout=seconds + 60,
+            check=True,
+        )
+    finally:
+        stop.set()
+        for t in threads:
+            t.join(timeout=120)
+    samples = json.loads(done.stdout)
+    latencies = [lat for lat, _ in samples]
     return {
         "samples": len(latencies),
-        "saturated_fraction": sum(busy) / len(busy),
+        "saturated_fraction": sum(b for _, b in samples) / len(samples),
         "p50_ms": 1e3 * pct(latencies, 50),
         "p99_ms": 1e3 * pct(latencies, 99),
         "max_ms": 1e3 * max(latencies),
@@ -326,6 +360,7 @@ def main() -> None:
                     rows.append(row)
                 report[name] = rows
             report["healthz_saturated"] = healthz_under_load(svc.url, payload, 32, 5.0)
+            report["loop_lag"] = loop_lag(svc.url)
             small = json.dumps(sample_problem(20, confidence=False)).encode()
             assert svc.proc is not None
             report["memory"] = memory(svc.url, svc.proc.pid, small, args.memory)
@@ -361,6 +396,11 @@ def main() -> None:
     print(
         f"\n/healthz with 32 clients saturating the pool ({h['saturated_fraction']:.0%} of samples "
         f"saturated): p50 {h['p50_ms']:.2f} ms, p99 {h['p99_ms']:.2f} ms, max {h['max_ms']:.2f} ms"
+    )
+    lag = report["loop_lag"]
+    print(
+        f"the service's event loop over the whole run: {lag['samples']:.0f} timer samples, "
+        f"{lag['over_10ms']:.0f} more than 10 ms late, {lag['over_50ms']:.0f} more than 50 ms"
     )
     m = report["memory"]
     print(

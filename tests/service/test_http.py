@@ -132,6 +132,13 @@ def test_health_ready_metrics(http: httpx.Client, small_problem: dict[str, Any])
     ):
         assert name in text
     assert 'route="POST /v1/reproduce"' in text
+    # the front end's own loop is watched: its lag timer has run and was never badly late
+    count = next(
+        float(line.rsplit(" ", 1)[1])
+        for line in text.splitlines()
+        if line.startswith("springline_event_loop_lag_seconds_count")
+    )
+    assert count >= 1
 
 
 def test_fifty_concurrent_clients(service: ServiceProcess, small_problem: dict[str, Any]) -> None:

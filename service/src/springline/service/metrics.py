@@ -43,6 +43,13 @@ class Metrics:
             "springline_workers_busy", "Solver workers at work.", registry=self.registry
         )
         self.workers = Gauge("springline_workers", "Solver workers.", registry=self.registry)
+        self.loop_lag = Histogram(
+            "springline_event_loop_lag_seconds",
+            "How late the front end's event loop ran a 50 ms timer (what a request or "
+            "/healthz waits before it is even read).",
+            buckets=(0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1),
+            registry=self.registry,
+        )
         self.demonstrations = Counter(
             "springline_demonstrations_received",
             "Demonstrations published on zenoh, by outcome.",
@@ -70,3 +77,14 @@ class Metrics:
     def render(self) -> bytes:
         """The Prometheus text exposition."""
         return generate_latest(self.registry)
+
+
+async def watch_loop_lag(metrics: Metrics, period: float = 0.05) -> None:
+    """Measure the event loop's lag until cancelled: sleep `period`, record the overshoot."""
+    import asyncio
+    import time
+
+    while True:
+        t0 = time.perf_counter()
+        await asyncio.sleep(period)
+        metrics.loop_lag.observe(max(0.0, time.perf_counter() - t0 - period))

@@ -20,6 +20,7 @@ from springline.schemas import (
 )
 from springline.schemas.service import ProblemParameters, SkillCreate
 
+from ..metrics import watch_loop_lag
 from ..runtime import Runtime
 from ..settings import Settings
 from . import errors
@@ -50,9 +51,11 @@ def create_app(settings: Settings | None = None, runtime: Runtime | None = None)
         # collector's scans, so that its pauses under load stay short
         gc.collect()
         gc.freeze()
+        lag = asyncio.ensure_future(watch_loop_lag(rt.metrics))
         try:
             yield
         finally:
+            lag.cancel()
             rt.close()
 
     app = FastAPI(
