@@ -132,7 +132,7 @@ def test_health_ready_metrics(http: httpx.Client, small_problem: dict[str, Any])
     ):
         assert name in text
     assert 'route="POST /v1/reproduce"' in text
-    # the front end's own loop is watched: its lag timer has run and was never badly late
+    # the front end's own event loop is watched: its lag timer has run
     count = next(
         float(line.rsplit(" ", 1)[1])
         for line in text.splitlines()
