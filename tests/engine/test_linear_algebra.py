@@ -261,3 +261,39 @@ def test_compiled_kkt_residual_is_the_numpy_one() -> None:
             assert np.isnan(fast)
         else:
             assert fast == ref
+
+
+def test_projected_zero_gaps_match_the_l1_projection() -> None:
+    """The polish's first guess for a ball the point lies outside of: the dimensions that
+    the Euclidean projection onto the L1 ball zeroes, here against the projection computed
+    ball by ball (sort, threshold where the excess gaps sum to the radius)."""
+    from springline.service.engine.polish import FlatBlocks, projected_zero_gaps
+
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        nb = int(rng.integers(1, 6))
+        sizes = rng.integers(1, 5, size=nb)
+        seg = np.repeat(np.arange(nb), sizes)
+        nf = len(seg)
+        e = rng.normal(size=nf)
+        v = np.zeros(2 * nf)
+        v[:nf] = e + rng.normal(size=nf) * (rng.random(nf) < 0.8)
+        F = FlatBlocks.from_arrays(
+            np.arange(nf), np.arange(nf) + nf, e, np.arange(nf), np.arange(nf) + nf, seg,
+            np.arange(nb) + 2 * nf,
+        )  # fmt: skip
+        b = rng.random(nb) * 2
+        expected = np.zeros(nf, dtype=bool)
+        for i in range(nb):
+            idx = np.flatnonzero(seg == i)
+            a = np.abs(v[idx] - e[idx])
+            if a.sum() <= b[i] + F.tol_ball[i]:
+                continue
+            srt = np.sort(a)[::-1]
+            ks = np.arange(1, len(srt) + 1)
+            rho = int(np.max(ks[srt - (np.cumsum(srt) - b[i]) / ks > 0]))
+            lam = (np.cumsum(srt)[rho - 1] - b[i]) / rho
+            projected = np.sign(v[idx] - e[idx]) * np.maximum(a - lam, 0.0)
+            assert abs(np.abs(projected).sum() - b[i]) <= 1e-9 * (1 + b[i])
+            expected[idx] = projected == 0.0
+        np.testing.assert_array_equal(projected_zero_gaps(F, v, b), expected)

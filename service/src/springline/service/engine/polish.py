@@ -84,6 +84,7 @@ class FlatBlocks:
         self.minus, self.plus, self.seg, self.sums = minus, plus, seg, sums
         self.nb = len(sums)
         self.tol = 1e-9 * (1.0 + np.abs(self.e))
+        self.tol_ball = np.bincount(seg, weights=self.tol, minlength=self.nb)
         self.start = np.searchsorted(seg, np.arange(self.nb + 1))  # entries of ball i
 
     def block(self, i: int) -> L1Block:
@@ -106,6 +107,31 @@ class FlatBlocks:
         lower[mi] = False
         lower[pl] = gap <= tol  # z + t >= e is tight when z <= e
         upper[pl] = False
+
+
+def projected_zero_gaps(F: FlatBlocks, v: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Flat entries that end at zero gap when each ball's point is projected onto its L1
+    ball of radius b (Euclidean projection: gaps soft-thresholded at the level where they
+    sum to b); none for a ball already inside. With the same Hessian on every dimension a
+    ball's optimum lies on such a face, so its dimensions at zero gap are a good guess."""
+    if not len(F.z):
+        return np.zeros(0, dtype=bool)
+    a = np.abs(v[F.z] - F.e)
+    over = np.bincount(F.seg, weights=a, minlength=F.nb) > b + F.tol_ball
+    order = np.lexsort((-a, F.seg))
+    a_s, seg_s = a[order], F.seg[order]
+    cs = np.cumsum(a_s)
+    start = F.start[:-1]
+    base = np.concatenate([[0.0], cs])[start]  # sum before each ball's first entry
+    cs -= base[seg_s]
+    k = np.arange(len(a_s)) - start[seg_s] + 1
+    keep = a_s * k > cs - b[seg_s]  # a prefix of each ball's sorted entries
+    rho = np.bincount(seg_s, weights=keep, minlength=F.nb).astype(np.int64)
+    last = np.maximum(start + rho - 1, start)
+    lam = (cs[last] - b) / np.maximum(rho, 1)
+    zero = np.zeros(len(a), dtype=bool)
+    zero[order] = over[seg_s] & (rho[seg_s] > 0) & (a_s <= lam[seg_s])
+    return zero
 
 
 def polish(
@@ -140,6 +166,11 @@ def polish(
         centred = np.bincount(F.seg, weights=gap > F.tol, minlength=F.nb) == 0
         upper[F.sums] = ~centred & (slack < np.maximum(y[F.sums], 0.0) + feas_tol)
         F.t_rows_from_gap(v, upper, lower)
+        # a ball the point lies outside of: the dimensions its projection zeroes get both
+        # sign rows (the optimum of an L1 ball is typically on such a face)
+        both = projected_zero_gaps(F, v, u[F.sums])
+        upper[F.minus[both]] = True
+        lower[F.plus[both]] = True
     seen: set[bytes] = set()
     careful = False  # after a cycle: change one row per round (the worst offender)
     best, stale = 1 << 62, 0  # fewest offenders so far, rounds without fewer
