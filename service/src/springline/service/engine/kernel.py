@@ -160,6 +160,42 @@ def _f64(a: np.ndarray) -> bool:
     return a.dtype == np.float64 and a.flags.c_contiguous
 
 
+class KKTCheck:
+    """kkt_residual for one QP's fixed P, q and A: their pointers taken once (the per-call
+    cost is then the bounds and iterate only). None from `__call__`: not the kernel's form."""
+
+    def __init__(self, lib: ctypes.CDLL, P, q, A) -> None:
+        self.lib = lib
+        self.ok = (
+            A.format == "csr"
+            and P.format == "csr"
+            and all(a.dtype == np.int32 for a in (A.indices, A.indptr, P.indices, P.indptr))
+            and all(_f64(a) for a in (A.data, P.data, q))
+            and P.shape == (A.shape[1], A.shape[1])
+            and len(q) == A.shape[1]
+        )
+        self.m, self.n = A.shape
+        self._keep = (P, q, A)  # the arrays behind the pointers stay alive
+        self.ptrs = (
+            A.indptr.ctypes.data, A.indices.ctypes.data, A.data.ctypes.data,
+            P.indptr.ctypes.data, P.indices.ctypes.data, P.data.ctypes.data, q.ctypes.data,
+        ) if self.ok else ()  # fmt: skip
+        self.work = np.empty(self.n)
+
+    def __call__(self, l, u, v, y, inf: float) -> float | None:
+        if not self.ok or not all(_f64(a) for a in (l, u, v, y)):
+            return None
+        m, n = self.m, self.n
+        if len(l) != m or len(u) != m or len(y) != m or len(v) != n:
+            return None
+        return float(
+            self.lib.kkt_residual(
+                m, n, *self.ptrs, l.ctypes.data, u.ctypes.data, v.ctypes.data, y.ctypes.data,
+                inf, self.work.ctypes.data,
+            )
+        )  # fmt: skip
+
+
 def kkt_residual(lib: ctypes.CDLL, P, q, A, l, u, v, y, inf: float) -> float | None:
     """qp.kkt_residual in C, or None when the arrays are not in the kernel's form (CSR
     with 32-bit indices, contiguous float64 vectors): the caller then uses numpy."""

@@ -109,6 +109,7 @@ class QP:
         self._setup_ms = 0.0
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
         self.active: tuple[np.ndarray, ActiveSet] | None = None  # last polished v, its set
+        self._check: kernel.KKTCheck | bool | None = None
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -287,9 +288,7 @@ class QP:
         v = np.asarray(res.x, dtype=float).copy()
         y = np.asarray(res.y, dtype=float).copy()
         finite = bool(np.all(np.isfinite(v)) and np.all(np.isfinite(y)))
-        kkt = (
-            kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y, self.AT) if finite else np.inf
-        )
+        kkt = self.kkt_check(l, u, v, y) if finite else np.inf
         if kkt > KKT_TOL and finite:
             t1 = time.perf_counter()
             v, y, kkt = self._polish(l, u, v, y)
@@ -304,6 +303,19 @@ class QP:
         if fallback.status == "optimal":
             self._warm = (fallback.v, fallback.y)
         return fallback
+
+    def kkt_check(self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray) -> float:
+        """kkt_residual of (v, y) for this QP under bounds l, u (compiled when possible)."""
+        if self._check is None:
+            lib = kernel.load()
+            self._check = (
+                kernel.KKTCheck(lib, self.P_full, self.q, self.A_csr) if lib is not None else False
+            )
+        if self._check is not False:
+            fast = self._check(l, u, v, y, INF)
+            if fast is not None:
+                return fast
+        return kkt_residual_numpy(self.P_full, self.q, self.A_csr, l, u, v, y, self.AT)
 
     def solve_without(
         self, l: np.ndarray, u: np.ndarray, freed: np.ndarray, v: np.ndarray
@@ -336,7 +348,7 @@ class QP:
         if F.nb:  # balls out of the active set (or freed) take t = |z - e|
             off = ~(active.upper & ~freed)[F.sums][F.seg]
             v_new[F.t[off]] = np.abs(v_new[F.z[off]] - F.e[off])
-        kkt = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v_new, y_new, self.AT)
+        kkt = self.kkt_check(l, u, v_new, y_new)
         if not kkt <= KKT_TOL:
             return None
         ms = (time.perf_counter() - t0) * 1e3
@@ -348,11 +360,11 @@ class QP:
         """Exact active-set polish of (v, y); returns the better of the two answers."""
         out = polish(self.kkt, self.q, l, u, v, y, self.flat, max_rounds=max_rounds)
         if out is not None:
-            after = kkt_residual(self.P_full, self.q, self.A_csr, l, u, out[0], out[1], self.AT)
+            after = self.kkt_check(l, u, out[0], out[1])
             if after <= KKT_TOL:
                 self.active = (out[0], out[2])
                 return out[0], out[1], after
-        before = kkt_residual(self.P_full, self.q, self.A_csr, l, u, v, y, self.AT)
+        before = self.kkt_check(l, u, v, y)
         if out is None or after >= before:
             return v, y, before
         self.active = (out[0], out[2])
