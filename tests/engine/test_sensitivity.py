@@ -334,8 +334,8 @@ def _deletions(problem: Problem, monkeypatch: pytest.MonkeyPatch) -> list[tuple]
     calls: list[tuple] = []
     original = QP.solve_without
 
-    def spy(self, l, u, freed, v):
-        res = original(self, l, u, freed, v)
+    def spy(self, l, u, freed, v, bounds=None):
+        res = original(self, l, u, freed, v, bounds)
         calls.append((self, l.copy(), u.copy(), res))
         return res
 

@@ -48,6 +48,7 @@ class RangeSpace:
         self.ok = True
         self.inv: np.ndarray | None = None
         self.S: np.ndarray | None = None
+        self._w: tuple[bytes, np.ndarray] | None = None
         if not mc:
             return
         # C P^-1 C' is positive definite when C has full row rank: its Cholesky factor
@@ -90,7 +91,11 @@ class RangeSpace:
         if not self.ok or self.S is None:
             return None
         N, d, nz = self.N, self.d, self.N * self.d
-        w = self.layout.solve_P(np.ascontiguousarray(rhs[:nz].reshape(d, N).T)).reshape(nz)
+        key = rhs[:nz].tobytes()
+        if self._w is None or self._w[0] != key:  # P^-1 r: the same for every deletion
+            r = np.ascontiguousarray(rhs[:nz].reshape(d, N).T)
+            self._w = (key, self.layout.solve_P(r).reshape(nz))
+        w = self._w[1]
         y = np.zeros(self.mc)
         if keep.any():
             S = self.S[np.ix_(keep, keep)]
@@ -252,6 +257,7 @@ class CompactFactor:
             band = BandedKKT(i, j, v, np.concatenate([ck.node[:nz], row_node]))
             self.lu = band.factor(np.arange(nz + mc), refine=False)
         self.blk_row = blk_row
+        self._reduced: tuple[bytes, tuple] | None = None  # the last `relaxed` reduction
         self.size = len(cols) + len(rows)
         self.norm = ck.norm
 
@@ -360,12 +366,15 @@ class CompactFactor:
                 return None
             keep[self.n_p + pos] = False
             keep[self.n_p + self.n_s :] = ~in_ball[self.bflat]
-        rhs = rhs.copy()
         ncols = len(self.cols)
-        rhs[ncols:][drop] = 0.0
         if balls.size and np.any(rhs[ck.nz : ncols][in_ball[self.fk]] != 0.0):
             return None  # a dropped ball's t with a cost of its own: not this case
-        rhs_c, parts = self._reduce(rhs)
+        # the dropped rows' entries of rhs reach only dropped compact rows and the dropped
+        # balls' t (meaningless here), so one reduction serves every deletion from `rhs`
+        key = rhs.tobytes()
+        if self._reduced is None or self._reduced[0] != key:
+            self._reduced = (key, self._reduce(rhs))
+        rhs_c, parts = self._reduced[1]
         xc = self.lu.solve_without(rhs_c, keep)
         return None if xc is None else self._expand(xc, parts)
 

@@ -318,14 +318,20 @@ class QP:
         return kkt_residual_numpy(self.P_full, self.q, self.A_csr, l, u, v, y, self.AT)
 
     def solve_without(
-        self, l: np.ndarray, u: np.ndarray, freed: np.ndarray, v: np.ndarray
+        self,
+        l: np.ndarray,
+        u: np.ndarray,
+        freed: np.ndarray,
+        v: np.ndarray,
+        bounds: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> QPResult | None:
         """The optimum for bounds l, u, where they differ from the last answer `v` only by
         freeing the rows `freed`: that answer's active set less those rows, solved through
         its own factorization with them deleted (no new one). None unless this QP's last
         polish made `v`, its factorization allows the deletion, and the result passes the
         KKT check (then no constraint the deletion ignored is violated, no multiplier has
-        the wrong sign: it is the optimum)."""
+        the wrong sign: it is the optimum). `bounds`: those of `v`'s own problem, so that
+        several deletions from one answer share the reduction of its right-hand side."""
         if self.active is None or self.active[0] is not v:
             return None
         t0 = time.perf_counter()
@@ -334,7 +340,8 @@ class QP:
         if not isinstance(factor, CompactFactor):
             return None
         rows, cols = factor.rows, factor.cols
-        rhs = np.concatenate([-self.q[cols], np.where(active.upper[rows], u[rows], l[rows])])
+        l0, u0 = bounds if bounds is not None else (l, u)
+        rhs = np.concatenate([-self.q[cols], np.where(active.upper[rows], u0[rows], l0[rows])])
         x = factor.relaxed(rhs, freed[rows])
         if x is None:
             return None

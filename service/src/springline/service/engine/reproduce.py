@@ -215,11 +215,12 @@ class Reproducer:
         sol = state.sol
         st = sol.structure
         pos = st.specs.index(c.point_specs[k])
-        lo, up = st.bounds(state.b)
+        lo0, up0 = st.bounds(state.b)
         mine = st.row_spec == pos
+        lo, up = lo0.copy(), up0.copy()
         lo[mine], up[mine] = -INF, INF
         # first by deleting k's rows from the final factorization; else a warm polish
-        res = st.qp.solve_without(lo, up, mine, sol.qp.v)
+        res = st.qp.solve_without(lo, up, mine, sol.qp.v, (lo0, up0))
         if res is None:
             try:
                 res = st.qp.solve(lo, up, self.deadline, start=(sol.qp.v, sol.qp.y))
