@@ -471,7 +471,9 @@ class SolverPool:
         return None
 
     def _shutdown(self) -> None:
-        """On the loop: refuse what waits, stop every worker (EOF first, then a kill)."""
+        """On the loop: refuse what waits and what runs, kill every worker (what they were
+        doing is answered already, and a socket closed from a blocked loop would not reach
+        them before the next turn of the loop)."""
         while self._pending:
             task = self._pending.popleft()
             with self._lock:
@@ -487,12 +489,12 @@ class SolverPool:
                 _resolve(w.task.future, _unavailable("the service is shutting down"))
                 w.task = None
             if w.link.transport is not None:
-                w.link.transport.close()
+                w.link.transport.abort()
+            with contextlib.suppress(Exception):
+                w.proc.kill()
         self._live.clear()
         self._idle.clear()
-        deadline = time.monotonic() + 2.0
         for w in workers:
-            w.proc.join(timeout=max(0.0, deadline - time.monotonic()))
             _kill_proc(w.proc)
 
 
