@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import time
 from collections.abc import Callable
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
@@ -81,9 +83,6 @@ class Metrics:
 
 async def watch_loop_lag(metrics: Metrics, period: float = 0.05) -> None:
     """Measure the event loop's lag until cancelled: sleep `period`, record the overshoot."""
-    import asyncio
-    import time
-
     while True:
         t0 = time.perf_counter()
         await asyncio.sleep(period)

@@ -288,8 +288,7 @@ class SolverPool:
             try:
                 self._loop.call_soon_threadsafe(self._enqueue, task)
             except RuntimeError:  # the loop has closed
-                with self._lock:
-                    self._queued -= 1
+                self._unqueue()
                 future.set_result(_unavailable("the service is shutting down"))
         return future
 
@@ -317,10 +316,14 @@ class SolverPool:
         except RuntimeError:
             return False
 
+    def _unqueue(self) -> None:
+        """One admitted request has left the queue (to a worker, or refused)."""
+        with self._lock:
+            self._queued -= 1
+
     def _enqueue(self, task: _Task) -> None:
         if self._closed:
-            with self._lock:
-                self._queued -= 1
+            self._unqueue()
             _resolve(task.future, _unavailable("the service is shutting down"))
             return
         self._pending.append(task)
@@ -329,8 +332,7 @@ class SolverPool:
     def _dispatch(self) -> None:
         while self._idle and self._pending:
             task = self._pending.popleft()
-            with self._lock:
-                self._queued -= 1
+            self._unqueue()
             fut = task.future
             if isinstance(fut, Future):
                 if not fut.set_running_or_notify_cancel():
@@ -348,15 +350,32 @@ class SolverPool:
             deadline = task.time_limit + self.grace + 0.1 * task.time_limit
             worker.timer = self._loop.call_later(deadline, self._overran, worker, deadline)
 
-    def _answered(self, worker: _Worker, frame: bytes) -> None:
-        task = worker.task
-        if task is None or not worker.alive:
-            return
+    def _finish(self, worker: _Worker) -> _Task | None:
+        """Take the worker's task off it (its timer stopped), if it has one."""
         if worker.timer is not None:
             worker.timer.cancel()
             worker.timer = None
-        worker.task = None
-        self._busy -= 1
+        task, worker.task = worker.task, None
+        if task is not None:
+            self._busy -= 1
+        return task
+
+    def _stop(self, worker: _Worker, outcome: Outcome) -> None:
+        """Kill a worker for good, answering its task (if any) with `outcome`."""
+        worker.alive = False
+        task = self._finish(worker)
+        if task is not None:
+            _resolve(task.future, outcome)
+        if worker.link.transport is not None:
+            worker.link.transport.abort()
+        with contextlib.suppress(Exception):
+            worker.proc.kill()
+
+    def _answered(self, worker: _Worker, frame: bytes) -> None:
+        if worker.task is None or not worker.alive:
+            return
+        task = self._finish(worker)
+        assert task is not None
         status, seconds = _ANSWER.unpack_from(frame)
         if self.on_solve is not None:
             self.on_solve(task.name, status, seconds)
@@ -380,20 +399,10 @@ class SolverPool:
 
     def _retire(self, worker: _Worker, outcome: Outcome) -> None:
         """Take a worker out for good (answering its task with `outcome`); replace it."""
-        worker.alive = False
-        if worker.timer is not None:
-            worker.timer.cancel()
-        if worker.task is not None:
-            self._busy -= 1
-            _resolve(worker.task.future, outcome)
-            worker.task = None
+        self._stop(worker, outcome)
         self._live.discard(worker)
         if worker in self._idle:
             self._idle.remove(worker)
-        if worker.link.transport is not None:
-            worker.link.transport.abort()
-        with contextlib.suppress(Exception):
-            worker.proc.kill()
         with contextlib.suppress(RuntimeError):  # the spawner has shut down
             self._spawner.submit(worker.proc.join, 5)
         if not self._closed:
@@ -439,9 +448,7 @@ class SolverPool:
             self._respawn()
             return
         if self._closed:
-            worker.alive = False
-            assert link.transport is not None
-            link.transport.abort()
+            self._stop(worker, _unavailable("the service is shutting down"))
             _kill_proc(proc)
             return
         self._live.add(worker)
@@ -476,22 +483,11 @@ class SolverPool:
         them before the next turn of the loop)."""
         while self._pending:
             task = self._pending.popleft()
-            with self._lock:
-                self._queued -= 1
+            self._unqueue()
             _resolve(task.future, _unavailable("the service is shutting down"))
         workers = list(self._live)
         for w in workers:
-            w.alive = False
-            if w.timer is not None:
-                w.timer.cancel()
-            if w.task is not None:
-                self._busy -= 1
-                _resolve(w.task.future, _unavailable("the service is shutting down"))
-                w.task = None
-            if w.link.transport is not None:
-                w.link.transport.abort()
-            with contextlib.suppress(Exception):
-                w.proc.kill()
+            self._stop(w, _unavailable("the service is shutting down"))
         self._live.clear()
         self._idle.clear()
         for w in workers:

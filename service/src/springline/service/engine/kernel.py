@@ -199,34 +199,4 @@ class KKTCheck:
 def kkt_residual(lib: ctypes.CDLL, P, q, A, l, u, v, y, inf: float) -> float | None:
     """qp.kkt_residual in C, or None when the arrays are not in the kernel's form (CSR
     with 32-bit indices, contiguous float64 vectors): the caller then uses numpy."""
-    if A.format != "csr" or P.format != "csr":
-        return None
-    if A.indices.dtype != np.int32 or A.indptr.dtype != np.int32:
-        return None
-    if P.indices.dtype != np.int32 or P.indptr.dtype != np.int32:
-        return None
-    if not all(_f64(a) for a in (A.data, P.data, q, l, u, v, y)):
-        return None
-    m, n = A.shape
-    if P.shape != (n, n) or len(q) != n or len(v) != n or len(l) != m or len(u) != m or len(y) != m:
-        return None
-    work = np.empty(n)
-    return float(
-        lib.kkt_residual(
-            m,
-            n,
-            A.indptr.ctypes.data,
-            A.indices.ctypes.data,
-            A.data.ctypes.data,
-            P.indptr.ctypes.data,
-            P.indices.ctypes.data,
-            P.data.ctypes.data,
-            q.ctypes.data,
-            l.ctypes.data,
-            u.ctypes.data,
-            v.ctypes.data,
-            y.ctypes.data,
-            inf,
-            work.ctypes.data,
-        )
-    )
+    return KKTCheck(lib, P, q, A)(l, u, v, y, inf)

@@ -8,7 +8,6 @@ maps to one cached OSQP instance, so sweeps and families only update bounds.
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple, overload
@@ -212,10 +211,8 @@ class Compiled:
             ]
         ).astype(bool)
         self.layout = objective.layout
-        self._P_z = objective.P_z
         self._q_z = objective.q_z
         self._cache: dict[tuple, Structure] = {}
-        self._P_cache = objective.P_by_size  # P by number of variables
         self._last: tuple[Structure, np.ndarray, np.ndarray] | None = None
 
     # ----------------------------------------------------------------- structures
@@ -322,15 +319,7 @@ class Compiled:
         blocks = FlatBlocks.from_arrays(
             zc[fl], tc, E[fl], r_minus, r_plus, ball_of[o_l].astype(np.int64), sums
         )
-        P = self._P_cache.get(n_var)
-        if P is None:  # P over (z, t): 2H per dimension, zero on t; symmetric, so the CSC
-            Pz = self._P_z  # arrays are its CSR arrays too
-            indptr = np.concatenate([Pz.indptr, np.full(n_var - nz, Pz.nnz)])
-            P = sp.csr_matrix((Pz.data, Pz.indices, indptr), shape=(n_var, n_var))
-            if len(self._P_cache) >= 32:  # shared by every problem on these demonstrations
-                with contextlib.suppress(RuntimeError, StopIteration, KeyError):  # threads
-                    self._P_cache.pop(next(iter(self._P_cache)))
-            self._P_cache[n_var] = P
+        P = self.objective.P(n_var)
         q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
         var_node = np.concatenate([np.tile(np.arange(n), self.d), nodes[owner[fl]]])
         lens = np.fromiter((len(r) for r in spec_rows), dtype=np.int64, count=ns)
@@ -438,16 +427,7 @@ class Compiled:
 
     def _unconstrained(self) -> np.ndarray:
         """z minimising the objective alone (zeros when that is not unique)."""
-        obj = self.objective
-        if obj.cold is None:
-            cold = np.zeros(len(self._q_z))
-            if self.layout.chol is not None:  # P = 2H on every dimension
-                rhs = -self._q_z.reshape(self.d, self.n).T
-                z = self.layout.solve_P(np.ascontiguousarray(rhs)).T.reshape(-1)
-                if np.all(np.isfinite(z)):
-                    cold = z
-            obj.cold = cold
-        return obj.cold
+        return self.objective.unconstrained()
 
     def duals_along(self, s: int, enc: str, ys: np.ndarray) -> np.ndarray:
         """The dual of spec s from its rows' multipliers, for many samples at once (rows of

@@ -9,6 +9,7 @@ small LRU keyed by a hash of that content; constraints and obstacles are never p
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import threading
 from collections import OrderedDict
@@ -35,8 +36,35 @@ class Objective:
     layout: NodeLayout
     P_z: sp.csc_matrix
     q_z: np.ndarray
-    P_by_size: dict[int, sp.csr_matrix] = field(default_factory=dict)  # P over (z, t)
-    cold: np.ndarray | None = None  # the unconstrained optimum, once computed
+    _P_by_size: dict[int, sp.csr_matrix] = field(default_factory=dict)
+    _cold: np.ndarray | None = None
+
+    def P(self, n_var: int) -> sp.csr_matrix:
+        """P over (z, t) with n_var variables: 2H per dimension, zero on t (the last 32
+        sizes kept). P_z is symmetric, so its CSC arrays are its CSR arrays too."""
+        P = self._P_by_size.get(n_var)
+        if P is None:
+            Pz, nz = self.P_z, self.P_z.shape[0]
+            indptr = np.concatenate([Pz.indptr, np.full(n_var - nz, Pz.nnz)])
+            P = sp.csr_matrix((Pz.data, Pz.indices, indptr), shape=(n_var, n_var))
+            if len(self._P_by_size) >= 32:
+                with contextlib.suppress(RuntimeError, StopIteration, KeyError):  # threads
+                    self._P_by_size.pop(next(iter(self._P_by_size)))
+            self._P_by_size[n_var] = P
+        return P
+
+    def unconstrained(self) -> np.ndarray:
+        """z minimising the objective alone (zeros when that is not unique), computed once."""
+        if self._cold is None:
+            cold = np.zeros(len(self.q_z))
+            if self.layout.chol is not None:  # P = 2H on every dimension
+                n, d = self.layout.n_nodes, self.layout.dim
+                rhs = np.ascontiguousarray(-self.q_z.reshape(d, n).T)
+                z = self.layout.solve_P(rhs).T.reshape(-1)
+                if np.all(np.isfinite(z)):
+                    cold = z
+            self._cold = cold
+        return self._cold
 
 
 def build(problem: Problem, demos: Demos, el: Elastic) -> Objective:
