@@ -65,6 +65,32 @@ def test_a_killed_worker_answers_500_and_is_replaced(pool: SolverPool) -> None:
     assert pool.status().busy == 0 and pool.status().queued == 0
 
 
+def test_threads_hand_requests_to_idle_workers_themselves_and_nothing_is_lost(
+    pool: SolverPool,
+) -> None:
+    """`submit` from a thread writes to an idle worker at once (the loop writes what the
+    socket did not take): racing threads, and requests far larger than a socket takes in
+    one write, are each answered once, with nothing leaked."""
+    big = SMALL + b" " * 3_000_000  # the same problem after trailing blanks: many writes
+    expected = json.loads(pool.run("reproduce", SMALL).body)
+    with ThreadPoolExecutor(8) as ex:
+        bodies = [SMALL if i % 4 else big for i in range(48)]
+        outcomes = list(ex.map(lambda b: pool.run("reproduce", b), bodies))
+    assert [o.status for o in outcomes] == [200] * 48
+    for o in outcomes:
+        got = json.loads(o.body)
+        assert (got["reproduction"], got["constraints"]) == (
+            expected["reproduction"],
+            expected["constraints"],
+        )
+    assert pool.status().busy == 0 and pool.status().queued == 0
+    assert len(pool._idle) == pool.workers and all(w.task is None for w in pool._idle)
+    deadline = time.monotonic() + 5  # the deadline check stops once no worker is busy
+    while pool._watching and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not pool._watching
+
+
 def test_overload_is_refused_with_503_and_nothing_is_lost(pool: SolverPool) -> None:
     pool.max_queue = 2
     heavy = [pool.submit("family", _family(20)) for _ in range(2)]

@@ -2,11 +2,21 @@
 
 Each worker process owns one end of a socket pair. The pool lives on an asyncio event
 loop (the HTTP server's own, or a thread of its own when there is none): it writes a
-request to an idle worker, reads the answer when the socket is readable, and keeps a
-timer per running task; a worker that overruns its time limit is killed and replaced, so
-a timed-out solve leaves no work behind, and a worker that dies is replaced as well. HTTP
+request to an idle worker, reads the answer when the socket is readable, and, while any
+worker is busy, checks every tenth of a second for one past its deadline; a worker that
+overruns its time limit is killed and replaced, so a timed-out solve leaves no work
+behind, and a worker that dies is replaced as well. HTTP
 handlers on that loop await `solve` (no thread in between); other threads (zenoh
-callbacks, skill operations) call `submit`, which returns a `concurrent.futures.Future`.
+callbacks, skill operations) call `submit`, which returns a `concurrent.futures.Future`
+and, when a worker is idle, writes the request to it at once from the calling thread: the
+loop is not woken (unless the socket did not take the whole request, or the deadline check
+is not running yet), for every wake-up of another thread costs a request ~0.1-0.3 ms on a
+virtual machine.
+
+Which workers are idle, what waits and what runs is guarded by one lock, so that a thread
+can take an idle worker; a worker's socket is written from a thread only under that lock
+while the worker is alive (its teardown marks it dead under the lock before the socket
+closes).
 
 Messages use multiprocessing's framing (a 4-byte length, or -1 and an 8-byte one): a
 request is (time limit, name length, name, payload), an answer (status, seconds, body).
@@ -128,14 +138,15 @@ class _Task:
     payload: bytes
     time_limit: float
     future: Future[Outcome] | asyncio.Future[Outcome]
+    deadline: float = 0.0  # monotonic time past which its worker is killed
 
 
 @dataclass(eq=False, slots=True)
 class _Worker:
     proc: mp.process.BaseProcess
     link: _Link
+    sock: socket.socket
     task: _Task | None = None
-    timer: asyncio.TimerHandle | None = None
     alive: bool = True
 
 
@@ -157,6 +168,7 @@ class SolverPool:
         *,
         max_queue: int = 1000,
         grace: float = 0.5,
+        tick: float = 0.1,
         nice: int = 0,
         on_solve: Any = None,
     ) -> None:
@@ -164,6 +176,7 @@ class SolverPool:
         self.limits = limits
         self.max_queue = max_queue
         self.grace = grace
+        self.tick = tick
         self.nice = nice
         self.on_solve = on_solve
         self.restarts = 0
@@ -172,6 +185,7 @@ class SolverPool:
         self._live: set[_Worker] = set()
         self._queued = 0  # submitted, not yet on a worker (any thread reads it)
         self._busy = 0
+        self._watching = False  # the deadline check is scheduled
         self._lock = threading.Lock()
         self._closed = False
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -284,7 +298,7 @@ class SolverPool:
         assert self._loop is not None
         if self._on_loop():
             self._enqueue(task)
-        else:
+        elif not self._hand_over(task):
             try:
                 self._loop.call_soon_threadsafe(self._enqueue, task)
             except RuntimeError:  # the loop has closed
@@ -308,7 +322,7 @@ class SolverPool:
         """Submit and wait (for threads that may block; never on the pool's loop)."""
         return self.submit(name, payload, time_limit).result()
 
-    # -- on the loop ------------------------------------------------------------------------
+    # -- any thread -------------------------------------------------------------------------
 
     def _on_loop(self) -> bool:
         try:
@@ -321,48 +335,105 @@ class SolverPool:
         with self._lock:
             self._queued -= 1
 
+    def _hand_over(self, task: _Task) -> bool:
+        """From a thread: write `task` to an idle worker at once when nothing waits before
+        it (False: it must queue). The loop is woken only to write what the socket did not
+        take, or to start the deadline check."""
+        with self._lock:
+            if self._closed or self._pending or not self._idle:
+                return False
+            worker = self._idle.pop()
+            self._queued -= 1
+            watch = self._assign(worker, task)
+        task.future.set_running_or_notify_cancel()  # type: ignore[union-attr]  # not shared yet
+        data = _request(task)
+        sent = 0
+        with self._lock:  # the socket stays open while the worker is alive
+            if worker.alive:
+                with contextlib.suppress(OSError):  # full, or broken: the loop's write tells
+                    sent = worker.sock.send(data)
+        if sent < len(data) or watch:
+            assert self._loop is not None
+            with contextlib.suppress(RuntimeError):  # the loop has closed: shutdown answered
+                self._loop.call_soon_threadsafe(self._started, worker, task, data[sent:], watch)
+        return True
+
+    def _assign(self, worker: _Worker, task: _Task) -> bool:
+        """Under the lock: `task` runs on `worker` from now; True when the deadline check
+        must be started."""
+        limit = task.time_limit
+        task.deadline = time.monotonic() + limit + self.grace + 0.1 * limit
+        worker.task = task
+        self._busy += 1
+        watch, self._watching = not self._watching, True
+        return watch
+
+    # -- on the loop ------------------------------------------------------------------------
+
     def _enqueue(self, task: _Task) -> None:
-        if self._closed:
-            self._unqueue()
+        with self._lock:
+            closed = self._closed
+            if closed:
+                self._queued -= 1
+            else:
+                self._pending.append(task)
+        if closed:
             _resolve(task.future, _unavailable("the service is shutting down"))
             return
-        self._pending.append(task)
         self._dispatch()
 
     def _dispatch(self) -> None:
-        while self._idle and self._pending:
-            task = self._pending.popleft()
-            self._unqueue()
-            fut = task.future
-            if isinstance(fut, Future):
-                if not fut.set_running_or_notify_cancel():
+        while True:
+            with self._lock:
+                if not (self._idle and self._pending):
+                    return
+                task = self._pending.popleft()
+                self._queued -= 1
+                fut = task.future
+                if isinstance(fut, Future):
+                    if not fut.set_running_or_notify_cancel():
+                        continue
+                elif fut.done():  # an awaiting handler went away
                     continue
-            elif fut.done():  # an awaiting handler went away
-                continue
-            worker = self._idle.pop()
-            worker.task = task
-            self._busy += 1
-            name = task.name.encode()
-            head = _REQUEST.pack(task.time_limit, len(name))
+                worker = self._idle.pop()
+                watch = self._assign(worker, task)
+            self._started(worker, task, _request(task), watch)
+
+    def _started(self, worker: _Worker, task: _Task, data: bytes, watch: bool) -> None:
+        """Write what remains of `task`'s request to its worker (unless the worker has
+        answered it, or died, already); start the deadline check if asked to."""
+        assert self._loop is not None
+        if watch:
+            self._loop.call_later(self.tick, self._watch)
+        if data and worker.task is task and worker.alive:
             assert worker.link.transport is not None
-            worker.link.transport.write(_frame(head + name + task.payload))
+            worker.link.transport.write(data)
+
+    def _watch(self) -> None:
+        """Kill every worker past its task's deadline; run again while any is busy."""
+        now = time.monotonic()
+        for worker in list(self._live):
+            task = worker.task
+            if task is not None and worker.alive and now >= task.deadline:
+                self._overran(worker)
+        with self._lock:
+            self._watching = self._busy > 0
+        if self._watching:
             assert self._loop is not None
-            deadline = task.time_limit + self.grace + 0.1 * task.time_limit
-            worker.timer = self._loop.call_later(deadline, self._overran, worker, deadline)
+            self._loop.call_later(self.tick, self._watch)
 
     def _finish(self, worker: _Worker) -> _Task | None:
-        """Take the worker's task off it (its timer stopped), if it has one."""
-        if worker.timer is not None:
-            worker.timer.cancel()
-            worker.timer = None
-        task, worker.task = worker.task, None
-        if task is not None:
-            self._busy -= 1
+        """Take the worker's task off it, if it has one."""
+        with self._lock:
+            task, worker.task = worker.task, None
+            if task is not None:
+                self._busy -= 1
         return task
 
     def _stop(self, worker: _Worker, outcome: Outcome) -> None:
         """Kill a worker for good, answering its task (if any) with `outcome`."""
-        worker.alive = False
+        with self._lock:
+            worker.alive = False  # before its socket can close: no thread writes to it now
         task = self._finish(worker)
         if task is not None:
             _resolve(task.future, outcome)
@@ -380,14 +451,15 @@ class SolverPool:
         if self.on_solve is not None:
             self.on_solve(task.name, status, seconds)
         _resolve(task.future, Outcome(status, frame[_ANSWER.size :]))
-        self._idle.append(worker)
+        with self._lock:
+            self._idle.append(worker)
         self._dispatch()
 
-    def _overran(self, worker: _Worker, deadline: float) -> None:
+    def _overran(self, worker: _Worker) -> None:
         task = worker.task
-        if task is None or not worker.alive:
-            return
-        log.warning("%s ran past %.3g s: worker %s killed", task.name, deadline, worker.proc.pid)
+        assert task is not None
+        allowed = task.time_limit + self.grace + 0.1 * task.time_limit
+        log.warning("%s ran past %.3g s: worker %s killed", task.name, allowed, worker.proc.pid)
         self._retire(worker, _timeout(task.time_limit))
 
     def _lost(self, worker: _Worker) -> None:
@@ -401,8 +473,9 @@ class SolverPool:
         """Take a worker out for good (answering its task with `outcome`); replace it."""
         self._stop(worker, outcome)
         self._live.discard(worker)
-        if worker in self._idle:
-            self._idle.remove(worker)
+        with self._lock:
+            if worker in self._idle:
+                self._idle.remove(worker)
         with contextlib.suppress(RuntimeError):  # the spawner has shut down
             self._spawner.submit(worker.proc.join, 5)
         if not self._closed:
@@ -436,7 +509,7 @@ class SolverPool:
         conn.close()
         holder: list[_Worker] = []
         link = _Link(lambda f: self._answered(holder[0], f), lambda: self._lost(holder[0]))
-        worker = _Worker(proc, link)
+        worker = _Worker(proc, link, sock)
         holder.append(worker)
         assert self._loop is not None
         try:
@@ -452,7 +525,8 @@ class SolverPool:
             _kill_proc(proc)
             return
         self._live.add(worker)
-        self._idle.append(worker)
+        with self._lock:
+            self._idle.append(worker)
         self._dispatch()
 
     def _spawn(self) -> tuple[mp.process.BaseProcess, Connection] | None:
@@ -481,17 +555,25 @@ class SolverPool:
         """On the loop: refuse what waits and what runs, kill every worker (what they were
         doing is answered already, and a socket closed from a blocked loop would not reach
         them before the next turn of the loop)."""
-        while self._pending:
-            task = self._pending.popleft()
-            self._unqueue()
+        with self._lock:
+            pending = list(self._pending)
+            self._pending.clear()
+            self._queued -= len(pending)
+            self._idle.clear()
+        for task in pending:
             _resolve(task.future, _unavailable("the service is shutting down"))
         workers = list(self._live)
         for w in workers:
             self._stop(w, _unavailable("the service is shutting down"))
         self._live.clear()
-        self._idle.clear()
         for w in workers:
             _kill_proc(w.proc)
+
+
+def _request(task: _Task) -> bytes:
+    """The framed request message for `task`."""
+    name = task.name.encode()
+    return _frame(_REQUEST.pack(task.time_limit, len(name)) + name + task.payload)
 
 
 def _kill_proc(proc: mp.process.BaseProcess) -> None:
