@@ -553,11 +553,13 @@ class Compiled:
 
 def _csr(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, shape: tuple[int, int]):
     """A CSR matrix from unique (row, col) entries, in canonical order, without scipy's
-    coordinate conversion (which costs more than the structure it builds for small QPs)."""
+    coordinate conversion (which costs more than the structure it builds for small QPs).
+    Indices come as int32 when they fit, as scipy would store them (it converts otherwise)."""
     order = np.lexsort((cols, rows))
-    indptr = np.zeros(shape[0] + 1, dtype=np.int64)
+    index = np.int32 if max(*shape, len(rows)) < 2**31 else np.int64
+    indptr = np.zeros(shape[0] + 1, dtype=index)
     np.cumsum(np.bincount(rows, minlength=shape[0]), out=indptr[1:])
-    return sp.csr_matrix((vals[order], cols[order].astype(np.int64), indptr), shape=shape)
+    return sp.csr_matrix((vals[order], cols[order].astype(index), indptr), shape=shape)
 
 
 def _shape(o, odims: np.ndarray) -> geometry.Shape:
