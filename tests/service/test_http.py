@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -110,6 +111,49 @@ def test_streamed_body_past_the_limit(http: httpx.Client) -> None:
             yield b" " * 100_000
 
     _problem(http.post("/v1/reproduce", content=chunks()), 413)
+
+
+def _read_response(sock: socket.socket, buf: bytearray) -> tuple[int, dict[str, str], bytes]:
+    """One HTTP/1.1 response off a raw socket (by its Content-Length); the rest stays."""
+    while b"\r\n\r\n" not in buf:
+        chunk = sock.recv(65536)
+        assert chunk, "connection closed mid-response"
+        buf += chunk
+    head, _, _ = bytes(buf).partition(b"\r\n\r\n")
+    lines = head.decode("latin-1").split("\r\n")
+    headers = dict(line.lower().split(": ", 1) for line in lines[1:])
+    size = len(head) + 4 + int(headers["content-length"])
+    while len(buf) < size:
+        chunk = sock.recv(65536)
+        assert chunk, "connection closed mid-body"
+        buf += chunk
+    body = bytes(buf[len(head) + 4 : size])
+    del buf[:size]
+    return int(lines[0].split()[1]), headers, body
+
+
+def test_pipelined_responses_arrive_whole_and_in_order(
+    service: ServiceProcess, small_problem: dict[str, Any]
+) -> None:
+    """A response's head and body leave in one write (HttpProtocol): three requests sent
+    in one piece on a keep-alive socket get three whole responses, in order."""
+    host, port = service.url.removeprefix("http://").split(":")
+    body = json.dumps(small_problem).encode()
+    post = (
+        b"POST /v1/reproduce HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\n"
+        b"Content-Length: %d\r\n\r\n%s" % (len(body), body)
+    )
+    bad = b"POST /v1/reproduce HTTP/1.1\r\nHost: t\r\nContent-Length: 2\r\n\r\n{}"
+    health = b"GET /healthz HTTP/1.1\r\nHost: t\r\n\r\n"
+    with socket.create_connection((host, int(port)), timeout=60) as sock:
+        sock.sendall(post + bad + health)
+        buf = bytearray()
+        first, second, third = (_read_response(sock, buf) for _ in range(3))
+        assert not buf
+    expected = json.loads(run_operation("reproduce", small_problem))
+    assert first[0] == 200 and _without_timings(json.loads(first[2])) == _without_timings(expected)
+    assert second[0] == 422 and second[1]["content-type"].startswith(PROBLEM_JSON)
+    assert third[0] == 200 and json.loads(third[2])["status"] == "ok"
 
 
 def test_unknown_route_and_method(http: httpx.Client) -> None:
