@@ -407,8 +407,65 @@ def main() -> None:
         f"memory over {m['requests']} requests after warm-up: {m['rss_before_mib']:.1f} MiB -> "
         f"{m['rss_after_mib']:.1f} MiB ({m['growth']:+.1%})"
     )
+    report["targets"] = targets(report, engine_ms, min(app_ms, after["app_p50_ms"]))
+    print("\ntargets (issue 3, this 2-core machine):")
+    for t in report["targets"]:
+        print(f"  {'met' if t['met'] else 'NOT met':>7}  {t['what']}: {t['value']}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))
+
+
+def targets(report: dict[str, Any], engine_ms: float, app_ms: float) -> list[dict[str, Any]]:
+    """The service targets against this run's figures (overhead: the client's p50 at one
+    client minus the in-process engine p50; beside it, minus the in-process application
+    layer, which also parses the request and writes the answer)."""
+
+    def at(name: str, clients: int) -> dict[str, Any] | None:
+        return next((r for r in report[name] if r["clients"] == clients), None)
+
+    out: list[dict[str, Any]] = []
+    for name, limit in (("http", 2.0), ("zenoh", 1.0)):
+        one = at(name, 1)
+        if one is not None:
+            over, over_app = one["p50_ms"] - engine_ms, one["p50_ms"] - app_ms
+            out.append(
+                {
+                    "what": f"{name} transport overhead p50 <= {limit:g} ms",
+                    "value": f"{over:.2f} ms over the engine ({over_app:.2f} ms over the "
+                    "application layer)",
+                    "met": over <= limit,
+                }
+            )
+    for name in ("http", "zenoh"):
+        eight = at(name, 8)
+        if eight is not None:
+            out.append(
+                {
+                    "what": f"{name} >= 300 requests/s with 8 clients",
+                    "value": f"{eight['rps']:.1f} req/s",
+                    "met": eight["rps"] >= 300,
+                }
+            )
+    errors = sum(r["errors"] for name in ("http", "zenoh", "http_httpx") for r in report[name])
+    out.append({"what": "no error at any level", "value": f"{errors}", "met": errors == 0})
+    h = report["healthz_saturated"]
+    out.append(
+        {
+            "what": "/healthz < 50 ms with the pool saturated",
+            "value": f"max {h['max_ms']:.2f} ms",
+            "met": h["max_ms"] < 50,
+        }
+    )
+    m = report["memory"]
+    if m["requests"]:
+        out.append(
+            {
+                "what": "memory growth <= 10% over the requests after warm-up",
+                "value": f"{m['growth']:+.1%} over {m['requests']}",
+                "met": m["growth"] <= 0.10,
+            }
+        )
+    return out
 
 
 if __name__ == "__main__":
