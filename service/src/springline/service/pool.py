@@ -416,9 +416,9 @@ class SolverPool:
             task = worker.task
             if task is not None and worker.alive and now >= task.deadline:
                 self._overran(worker)
-        with self._lock:
-            self._watching = self._busy > 0
-        if self._watching:
+        with self._lock:  # decided under the lock: a thread may start a new check after it
+            again = self._watching = self._busy > 0
+        if again:
             assert self._loop is not None
             self._loop.call_later(self.tick, self._watch)
 
