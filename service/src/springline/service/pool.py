@@ -470,16 +470,19 @@ class SolverPool:
         self._retire(worker, _crashed())
 
     def _retire(self, worker: _Worker, outcome: Outcome) -> None:
-        """Take a worker out for good (answering its task with `outcome`); replace it."""
-        self._stop(worker, outcome)
+        """Take a worker out for good (answering its task with `outcome`); replace it.
+        The pool's counts change before the task is answered, so that whoever it wakes sees
+        the pool one worker short (not ready) and the restart counted."""
         self._live.discard(worker)
         with self._lock:
             if worker in self._idle:
                 self._idle.remove(worker)
+        if not self._closed:
+            self.restarts += 1
+        self._stop(worker, outcome)
         with contextlib.suppress(RuntimeError):  # the spawner has shut down
             self._spawner.submit(worker.proc.join, 5)
         if not self._closed:
-            self.restarts += 1
             self._respawn()
 
     def _respawn(self) -> None:
