@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import httpx
 import pytest
 from pydantic import ValidationError
 
 from springline.service.settings import Settings
-from springline.service.testing import ServiceProcess
+from springline.service.testing import ServiceProcess, sample_problem
 
 
 def test_non_loopback_needs_a_token_or_explicit_opt_out() -> None:
@@ -33,3 +35,12 @@ def test_token_is_enforced() -> None:
         ok = c.get("/v1/limits", headers={"Authorization": "Bearer s3cret"})
         assert ok.status_code == 200
         assert c.get("/healthz").status_code == 200
+        # the operations' own path (fastpath.py) refuses exactly as the framework's routes
+        body = json.dumps(sample_problem(12, confidence=False))
+        for auth in (None, "Basic s3cret", "Bearer", "Bearer wrong", "bearer s3cret"):
+            headers = {"Authorization": auth} if auth else {}
+            framework = c.get("/v1/limits", headers=headers)
+            fast = c.post("/v1/reproduce", content=body, headers=headers)
+            assert fast.status_code == framework.status_code, auth
+            assert fast.headers.get("www-authenticate") == framework.headers.get("www-authenticate")
+            assert fast.content == framework.content or fast.status_code == 200, auth
