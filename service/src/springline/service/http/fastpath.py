@@ -15,6 +15,7 @@ from typing import Any
 from fastapi.responses import Response
 from starlette.routing import BaseRoute
 
+from ..app.problems import problem_for
 from ..runtime import Runtime
 from .auth import token_refusal
 from .errors import BodyTooLarge, problem_response, too_large
@@ -61,6 +62,10 @@ class OperationsFastPath:
             await problem_response(too_large(exc.limit))(scope, receive, send)
             return
         body = chunks[0] if len(chunks) == 1 else b"".join(chunks)
-        outcome = await self.runtime.pool.solve(name, body)
+        try:
+            outcome = await self.runtime.pool.solve(name, body)
+        except Exception as exc:  # as the framework's last handler: a problem document
+            await problem_response(problem_for(exc))(scope, receive, send)
+            return
         response = Response(outcome.body, status_code=outcome.status, media_type=outcome.media_type)
         await response(scope, receive, send)
