@@ -339,30 +339,31 @@ class SolverPool:
         """From a thread: write `task` to an idle worker at once when nothing waits before
         it (False: it must queue). The loop is woken only to write what the socket did not
         take, or to start the deadline check."""
-        with self._lock:
+        data = _request(task)
+        sent = 0
+        with self._lock:  # an idle worker is alive, and its socket open, while this is held
             if self._closed or self._pending or not self._idle:
                 return False
             worker = self._idle.pop()
             self._queued -= 1
             watch = self._assign(worker, task)
-        task.future.set_running_or_notify_cancel()  # type: ignore[union-attr]  # not shared yet
-        data = _request(task)
-        sent = 0
-        with self._lock:  # the socket stays open while the worker is alive
-            if worker.alive:
-                with contextlib.suppress(OSError):  # full, or broken: the loop's write tells
-                    sent = worker.sock.send(data)
+            task.future.set_running_or_notify_cancel()  # type: ignore[union-attr]  # not shared
+            with contextlib.suppress(OSError):  # full, or broken: the loop's write tells
+                sent = worker.sock.send(data)
         if sent < len(data) or watch:
             assert self._loop is not None
             with contextlib.suppress(RuntimeError):  # the loop has closed: shutdown answered
                 self._loop.call_soon_threadsafe(self._started, worker, task, data[sent:], watch)
         return True
 
+    def _allowed(self, task: _Task) -> float:
+        """Seconds a task may run before its worker is killed: its limit, 10% and the grace."""
+        return task.time_limit * 1.1 + self.grace
+
     def _assign(self, worker: _Worker, task: _Task) -> bool:
         """Under the lock: `task` runs on `worker` from now; True when the deadline check
         must be started."""
-        limit = task.time_limit
-        task.deadline = time.monotonic() + limit + self.grace + 0.1 * limit
+        task.deadline = time.monotonic() + self._allowed(task)
         worker.task = task
         self._busy += 1
         watch, self._watching = not self._watching, True
@@ -458,7 +459,7 @@ class SolverPool:
     def _overran(self, worker: _Worker) -> None:
         task = worker.task
         assert task is not None
-        allowed = task.time_limit + self.grace + 0.1 * task.time_limit
+        allowed = self._allowed(task)
         log.warning("%s ran past %.3g s: worker %s killed", task.name, allowed, worker.proc.pid)
         self._retire(worker, _timeout(task.time_limit))
 

@@ -10,7 +10,14 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from springline.schemas import ErrorItem, ProblemDocument
 from springline.schemas.errors import INVALID, NOT_FOUND
 
-from ..app.problems import HTTP_ERROR, PROBLEM_JSON, TOO_LARGE, OperationError, problem_for
+from ..app.problems import (
+    HTTP_ERROR,
+    PROBLEM_JSON,
+    TOO_LARGE,
+    OperationError,
+    Outcome,
+    problem_for,
+)
 
 
 class BodyTooLarge(Exception):
@@ -31,6 +38,17 @@ def problem_response(doc: ProblemDocument, headers: dict[str, str] | None = None
     )
 
 
+def refusal_response(exc: OperationError) -> Response:
+    """The response for a refusal (a 401 names the scheme it wants)."""
+    headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+    return problem_response(exc.problem, headers)
+
+
+def outcome_response(outcome: Outcome) -> Response:
+    """The response carrying what a solver worker answered (its bytes as they are)."""
+    return Response(outcome.body, status_code=outcome.status, media_type=outcome.media_type)
+
+
 def too_large(limit: int) -> ProblemDocument:
     """413 for a body past the limit."""
     return ProblemDocument(
@@ -47,8 +65,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(OperationError)
     async def _operation(_: Request, exc: OperationError) -> Response:
-        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
-        return problem_response(exc.problem, headers)
+        return refusal_response(exc)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> Response:

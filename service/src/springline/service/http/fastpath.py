@@ -12,13 +12,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi.responses import Response
 from starlette.routing import BaseRoute
 
 from ..app.problems import problem_for
 from ..runtime import Runtime
 from .auth import token_refusal
-from .errors import BodyTooLarge, problem_response, too_large
+from .errors import BodyTooLarge, outcome_response, problem_response, refusal_response, too_large
 
 OPERATIONS = ("reproduce", "sensitivity", "family")
 
@@ -46,8 +45,7 @@ class OperationsFastPath:
             self.token, authorization.decode("latin-1") if authorization else None
         )
         if refusal is not None:
-            headers = {"WWW-Authenticate": "Bearer"}
-            await problem_response(refusal.problem, headers)(scope, receive, send)
+            await refusal_response(refusal)(scope, receive, send)
             return
         chunks: list[bytes] = []
         try:
@@ -67,5 +65,4 @@ class OperationsFastPath:
         except Exception as exc:  # as the framework's last handler: a problem document
             await problem_response(problem_for(exc))(scope, receive, send)
             return
-        response = Response(outcome.body, status_code=outcome.status, media_type=outcome.media_type)
-        await response(scope, receive, send)
+        await outcome_response(outcome)(scope, receive, send)

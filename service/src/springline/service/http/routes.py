@@ -15,6 +15,7 @@ from ..app.problems import JSON
 from ..runtime import Runtime
 from . import examples
 from .auth import require_token
+from .errors import outcome_response
 
 v1 = APIRouter(prefix="/v1", dependencies=[Depends(require_token)])
 health = APIRouter()
@@ -68,7 +69,7 @@ async def _operate(request: Request, name: str) -> Response:
     """Hand the raw body to the solver pool; the worker validates, solves and serialises."""
     body = await request.body()
     outcome = await runtime(request).pool.solve(name, body)
-    return Response(outcome.body, status_code=outcome.status, media_type=outcome.media_type)
+    return outcome_response(outcome)
 
 
 _ERRORS = problem_responses(401, 413, 422, 503)
