@@ -12,6 +12,10 @@ machine does, ratios are against the in-process engine measured here. HTTP is me
 with a minimal keep-alive client (a socket sending one prebuilt request: the service's own
 cost) and with httpx, the SDK's client, whose own Python-side cost per request (about 1 ms
 here) shows as the difference.
+
+The transport overhead at one client (the issue's target) is measured apart: short blocks of
+in-process solves and of single-client calls over each transport, alternating, so that the
+machine's phases (it runs at different speeds for seconds to minutes) fall on both sides.
 """
 
 from __future__ import annotations
@@ -62,6 +66,55 @@ def in_process(payload: bytes, repeats: int) -> dict[str, float]:
         "engine_p50_ms": 1e3 * statistics.median(solve_times),
         "app_p50_ms": 1e3 * statistics.median(app_times),
     }
+
+
+def interleaved_overhead(
+    payload: bytes, callers: dict[str, Callable[[], int]], rounds: int, per_round: int
+) -> dict[str, Any]:
+    """One client's overhead over the in-process engine, measured in alternating short
+    blocks (engine, application layer, each transport; the order turns every round) so
+    that the machine's slow and fast phases, which last seconds to minutes here, fall on
+    both sides alike. Per round: each transport's p50 minus the engine's p50 (and minus the
+    application layer's); the figures are the medians over the rounds."""
+    problem = Problem.model_validate_json(payload)
+
+    def engine_call() -> int:
+        engine.solve(problem)
+        return 200
+
+    def app_call() -> int:
+        run_operation("reproduce", payload)
+        return 200
+
+    blocks: dict[str, Callable[[], int]] = {"engine": engine_call, "app": app_call, **callers}
+    p50s: dict[str, list[float]] = {name: [] for name in blocks}
+    for r in range(rounds):
+        order = list(blocks) if r % 2 == 0 else list(blocks)[::-1]
+        for name in order:
+            call = blocks[name]
+            times = []
+            for _ in range(per_round):
+                t = time.perf_counter()
+                if call() != 200:
+                    raise RuntimeError(f"{name} failed during the overhead measurement")
+                times.append(time.perf_counter() - t)
+            p50s[name].append(1e3 * statistics.median(times))
+    out: dict[str, Any] = {
+        "rounds": rounds,
+        "per_round": per_round,
+        "engine_p50_ms": statistics.median(p50s["engine"]),
+        "app_p50_ms": statistics.median(p50s["app"]),
+    }
+    for name in callers:
+        over = [a - b for a, b in zip(p50s[name], p50s["engine"], strict=True)]
+        over_app = [a - b for a, b in zip(p50s[name], p50s["app"], strict=True)]
+        out[name] = {
+            "p50_ms": statistics.median(p50s[name]),
+            "over_engine_ms": statistics.median(over),
+            "over_engine_range_ms": [min(over), max(over)],
+            "over_app_ms": statistics.median(over_app),
+        }
+    return out
 
 
 def worker_seconds(url: str) -> tuple[float, float]:
@@ -309,6 +362,9 @@ def main() -> None:
     parser.add_argument("--requests", type=int, default=0, help="Per level (default: by speed).")
     parser.add_argument("--clients", type=int, nargs="+", default=[1, 8, 32])
     parser.add_argument("--memory", type=int, default=10_000, help="Requests for the memory check.")
+    parser.add_argument(
+        "--rounds", type=int, default=15, help="Rounds of the interleaved overhead measurement."
+    )
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument(
         "--client-nice",
@@ -351,8 +407,12 @@ def main() -> None:
                 "zenoh": zenoh_caller(session, payload),
                 "http_httpx": http_caller(svc.url, payload),
             }
-            for name, call in callers.items():
+            for call in callers.values():
                 load(call, 4, 40)  # warm-up
+            report["overhead"] = interleaved_overhead(
+                payload, {k: callers[k] for k in ("http", "zenoh")}, args.rounds, 40
+            )
+            for name, call in callers.items():
                 rows = []
                 for clients in args.clients:
                     row = load(call, clients, max(per_level, clients * 2), svc.url)
@@ -407,7 +467,21 @@ def main() -> None:
         f"memory over {m['requests']} requests after warm-up: {m['rss_before_mib']:.1f} MiB -> "
         f"{m['rss_after_mib']:.1f} MiB ({m['growth']:+.1%})"
     )
-    report["targets"] = targets(report, engine_ms, min(app_ms, after["app_p50_ms"]))
+    o = report["overhead"]
+    print(
+        f"\none client, interleaved with the in-process engine ({o['rounds']} rounds of "
+        f"{o['per_round']} calls each): engine p50 {o['engine_p50_ms']:.2f} ms, application "
+        f"layer {o['app_p50_ms']:.2f} ms"
+    )
+    for name in ("http", "zenoh"):
+        r = o[name]
+        lo, hi = r["over_engine_range_ms"]
+        print(
+            f"  {name:>6}: p50 {r['p50_ms']:.2f} ms, {r['over_engine_ms']:.2f} ms over the "
+            f"engine (rounds {lo:.2f} to {hi:.2f}), {r['over_app_ms']:.2f} ms over the "
+            "application layer"
+        )
+    report["targets"] = targets(report)
     print("\ntargets (issue 3, this 2-core machine):")
     for t in report["targets"]:
         print(f"  {'met' if t['met'] else 'NOT met':>7}  {t['what']}: {t['value']}")
@@ -415,9 +489,9 @@ def main() -> None:
         args.json.write_text(json.dumps(report, indent=2))
 
 
-def targets(report: dict[str, Any], engine_ms: float, app_ms: float) -> list[dict[str, Any]]:
-    """The service targets against this run's figures (overhead: the client's p50 at one
-    client minus the in-process engine p50; beside it, minus the in-process application
+def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
+    """The service targets against this run's figures (overhead: one client's p50 minus the
+    in-process engine's, measured interleaved; beside it, minus the in-process application
     layer, which also parses the request and writes the answer)."""
 
     def at(name: str, clients: int) -> dict[str, Any] | None:
@@ -425,17 +499,16 @@ def targets(report: dict[str, Any], engine_ms: float, app_ms: float) -> list[dic
 
     out: list[dict[str, Any]] = []
     for name, limit in (("http", 2.0), ("zenoh", 1.0)):
-        one = at(name, 1)
-        if one is not None:
-            over, over_app = one["p50_ms"] - engine_ms, one["p50_ms"] - app_ms
-            out.append(
-                {
-                    "what": f"{name} transport overhead p50 <= {limit:g} ms",
-                    "value": f"{over:.2f} ms over the engine ({over_app:.2f} ms over the "
-                    "application layer)",
-                    "met": over <= limit,
-                }
-            )
+        o = report["overhead"][name]
+        lo, hi = o["over_engine_range_ms"]
+        out.append(
+            {
+                "what": f"{name} transport overhead p50 <= {limit:g} ms",
+                "value": f"{o['over_engine_ms']:.2f} ms over the engine (rounds {lo:.2f} to "
+                f"{hi:.2f}; {o['over_app_ms']:.2f} ms over the application layer)",
+                "met": o["over_engine_ms"] <= limit,
+            }
+        )
     for name in ("http", "zenoh"):
         eight = at(name, 8)
         if eight is not None:

@@ -163,3 +163,48 @@ def test_a_worker_past_its_deadline_is_killed_answered_503_and_replaced() -> Non
         assert p.run("reproduce", SMALL).status == 200
     finally:
         p.close()
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (from /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_a_spinning_worker_answers_inside_and_after_its_window_then_sleeps() -> None:
+    """With a poll window after each answer, requests arriving inside it, after it and
+    from threads are all answered with the same result as without one; once the window
+    has passed the worker uses no CPU; one killed inside its window is replaced."""
+    from springline.service.app.operations import answer
+
+    def result(body: bytes) -> dict[str, Any]:
+        doc = json.loads(body)
+        for timing in ("setup_ms", "solve_ms"):
+            doc["solver"].pop(timing)
+        return doc
+
+    expected = result(answer("reproduce", SMALL, limits=_limits()).body)
+    p = SolverPool(1, _limits(), spin=0.2).start()
+    assert p.wait_ready(60)
+    try:
+        for _ in range(3):  # back to back: each arrives while the worker polls
+            assert result(p.run("reproduce", SMALL).body) == expected
+        time.sleep(0.3)  # past the window: the worker blocks in recv
+        assert result(p.run("reproduce", SMALL).body) == expected
+        (worker,) = p._live
+        time.sleep(0.3)
+        before = _cpu_seconds(worker.proc.pid)
+        time.sleep(0.5)
+        assert _cpu_seconds(worker.proc.pid) - before < 0.05
+        with ThreadPoolExecutor(4) as threads:
+            outcomes = list(threads.map(lambda _: p.run("reproduce", SMALL), range(8)))
+        assert all(result(o.body) == expected for o in outcomes)
+        os.kill(worker.proc.pid, signal.SIGKILL)  # inside its window
+        deadline = time.monotonic() + 60
+        while p.restarts == 0 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert p.wait_ready(60) and p.restarts == 1
+        assert result(p.run("reproduce", SMALL).body) == expected
+    finally:
+        p.close()

@@ -29,6 +29,7 @@ import contextlib
 import logging
 import multiprocessing as mp
 import os
+import select
 import signal
 import socket
 import struct
@@ -58,11 +59,12 @@ _WARMUP = (
 )
 
 
-def _worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
+def _worker_main(conn: Connection, limits_json: str, nice: int = 0, spin: float = 0.0) -> None:
     """Worker process: answer requests until the socket closes.
 
     `nice` lowers the worker's priority so that the front end (HTTP, zenoh, /healthz) keeps
-    the CPU it needs while every worker is busy.
+    the CPU it needs while every worker is busy. For `spin` seconds after each answer the
+    worker polls for its next request before it blocks (`_await_request`).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if nice > 0:
@@ -74,8 +76,11 @@ def _worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
     limits = Limits.model_validate_json(limits_json)
     answer("reproduce", _WARMUP)  # load the solver's lazy imports before the first request
     conn.send_bytes(_READY)
+    poller = select.poll()
+    poller.register(conn.fileno(), select.POLLIN)
     while True:
         try:
+            _await_request(poller, spin)
             message = conn.recv_bytes()
         except (EOFError, OSError):
             return
@@ -90,6 +95,21 @@ def _worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
             conn.send_bytes(_ANSWER.pack(outcome.status, seconds) + outcome.body)
         except (EOFError, OSError):
             return
+
+
+def _await_request(poller: select.poll, spin: float) -> None:
+    """Poll for the next request for up to `spin` seconds, yielding the CPU to anything
+    else that is runnable on it. A CPU left idle between requests loses its warm state:
+    on this kind of virtual machine a solve started after a 1 ms idle gap took 0.5-0.7 ms
+    longer than one started at once. Under load the next request is already waiting (no
+    poll); when nothing comes, the worker blocks in `recv` as before."""
+    if spin <= 0:
+        return
+    end = time.perf_counter() + spin
+    while not poller.poll(0):
+        if time.perf_counter() >= end:
+            return
+        os.sched_yield()
 
 
 def _frame(data: bytes) -> bytes:
@@ -170,6 +190,7 @@ class SolverPool:
         grace: float = 0.5,
         tick: float = 0.1,
         nice: int = 0,
+        spin: float = 0.0,
         on_solve: Any = None,
     ) -> None:
         self.workers = workers
@@ -178,6 +199,7 @@ class SolverPool:
         self.grace = grace
         self.tick = tick
         self.nice = nice
+        self.spin = spin
         self.on_solve = on_solve
         self.restarts = 0
         self._pending: deque[_Task] = deque()
@@ -449,12 +471,14 @@ class SolverPool:
         task = self._finish(worker)
         assert task is not None
         status, seconds = _ANSWER.unpack_from(frame)
-        if self.on_solve is not None:
-            self.on_solve(task.name, status, seconds)
-        _resolve(task.future, Outcome(status, frame[_ANSWER.size :]))
+        # In order of who waits: the worker for queued work, the caller for its answer
+        # (a zenoh reply leaves from inside `_resolve`), then the metrics.
         with self._lock:
             self._idle.append(worker)
         self._dispatch()
+        _resolve(task.future, Outcome(status, frame[_ANSWER.size :]))
+        if self.on_solve is not None:
+            self.on_solve(task.name, status, seconds)
 
     def _overran(self, worker: _Worker) -> None:
         task = worker.task
@@ -538,7 +562,7 @@ class SolverPool:
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(
             target=_worker_main,
-            args=(child, self.limits.model_dump_json(), self.nice),
+            args=(child, self.limits.model_dump_json(), self.nice, self.spin),
             daemon=True,
         )
         proc.start()

@@ -37,6 +37,7 @@ class Runtime:
             max_queue=settings.max_queue,
             grace=settings.kill_grace,
             nice=settings.worker_nice,
+            spin=settings.worker_spin,
             on_solve=self.metrics.observe_solve,
         )
         self.store: SkillStore | None = None
