@@ -176,26 +176,22 @@ class Problem(Model):
         """Refuse a demonstration that enters an obstacle, at a sample or between two
         (the method keeps reproductions near demonstrations that avoid the obstacles)."""
         for i, o in enumerate(self.obstacles):
-            lo, hi = obstacle_bounds(o, odims)
             for k, demo in enumerate(self.demonstrations):
-                pts = demo.points
-                for j, p in enumerate(pts):
-                    q = pts[j + 1] if j + 1 < len(pts) else p
-                    if _apart(p, q, lo, hi, odims):
-                        continue  # the sample and its segment miss the obstacle's bounds
-                    if obstacle_contains(o, p, odims):
-                        errors.add(
-                            ("demonstrations", k, "points", j),
-                            f"demonstration point enters obstacle {o.id!r} (obstacles[{i}])",
-                        )
-                        break
-                    if j + 1 < len(pts) and segment_enters(o, p, pts[j + 1], odims):
-                        errors.add(
-                            ("demonstrations", k, "points", j + 1),
-                            f"demonstration passes through obstacle {o.id!r} (obstacles[{i}]) "
-                            f"between samples {j} and {j + 1}",
-                        )
-                        break
+                entry = first_entry(o, demo.points, odims)
+                if entry is None:
+                    continue
+                j, at_sample = entry
+                if at_sample:
+                    errors.add(
+                        ("demonstrations", k, "points", j),
+                        f"demonstration point enters obstacle {o.id!r} (obstacles[{i}])",
+                    )
+                else:
+                    errors.add(
+                        ("demonstrations", k, "points", j),
+                        f"demonstration passes through obstacle {o.id!r} (obstacles[{i}]) "
+                        f"between samples {j - 1} and {j}",
+                    )
 
     @property
     def dim(self) -> int:
@@ -240,16 +236,31 @@ def obstacle_bounds(
     return {j: o.center[j] - o.radius for j in dims}, {j: o.center[j] + o.radius for j in dims}
 
 
-def _apart(
-    p: list[float], q: list[float], lo: dict[int, float], hi: dict[int, float], dims: list[int]
-) -> bool:
-    """True when the segment p-q (or the point, p = q) lies wholly beside the box lo..hi in
-    some dimension, so it cannot meet anything inside that box (a cheap first test)."""
-    for j in dims:
-        a, b = p[j], q[j]
-        if (a if a > b else b) <= lo[j] or (a if a < b else b) >= hi[j]:
-            return True
-    return False
+def first_entry(
+    o: BoxObstacle | SphereObstacle, pts: list[list[float]], dims: list[int]
+) -> tuple[int, bool] | None:
+    """Where the polyline `pts` first enters obstacle `o` over `dims`: (j, True) when sample
+    j lies inside it, (j, False) when the segment from sample j - 1 to j passes through it;
+    None when it stays clear. Each sample and the segment after it are first screened
+    against the obstacle's bounding box (written out here: this runs for every sample of
+    every request, and a call per sample cost more than the test)."""
+    lo, hi = obstacle_bounds(o, dims)
+    box = [(j, lo[j], hi[j]) for j in dims]
+    last = len(pts) - 1
+    for j, p in enumerate(pts):
+        q = pts[j + 1] if j < last else p
+        for d, low, high in box:
+            a, b = p[d], q[d]
+            if a > b:
+                a, b = b, a
+            if b <= low or a >= high:
+                break  # beside the box in this dimension: the sample and segment miss it
+        else:
+            if obstacle_contains(o, p, dims):
+                return j, True
+            if j < last and segment_enters(o, p, q, dims):
+                return j + 1, False
+    return None
 
 
 def obstacle_contains(o: BoxObstacle | SphereObstacle, p: list[float], dims: list[int]) -> bool:
