@@ -69,8 +69,9 @@ def test_threads_hand_requests_to_idle_workers_themselves_and_nothing_is_lost(
     pool: SolverPool,
 ) -> None:
     """`submit` from a thread writes to an idle worker at once (the loop writes what the
-    socket did not take): racing threads, and requests far larger than a socket takes in
-    one write, are each answered once, with nothing leaked."""
+    socket did not take), or queues behind what waits for the next worker that answers:
+    racing threads, more of them than workers, and requests far larger than a socket takes
+    in one write, are each answered once, with nothing leaked."""
     big = SMALL + b" " * 3_000_000  # the same problem after trailing blanks: many writes
     expected = json.loads(pool.run("reproduce", SMALL).body)
     with ThreadPoolExecutor(8) as ex:

@@ -8,10 +8,10 @@ overruns its time limit is killed and replaced, so a timed-out solve leaves no w
 behind, and a worker that dies is replaced as well. HTTP
 handlers on that loop await `solve` (no thread in between); other threads (zenoh
 callbacks, skill operations) call `submit`, which returns a `concurrent.futures.Future`
-and, when a worker is idle, writes the request to it at once from the calling thread: the
-loop is not woken (unless the socket did not take the whole request, or the deadline check
-is not running yet), for every wake-up of another thread costs a request ~0.1-0.3 ms on a
-virtual machine.
+and, when a worker is idle, writes the request to it at once from the calling thread, else
+queues it there for the next worker that answers: the loop is not woken (unless the socket
+did not take the whole request, or the deadline check is not running yet), for every
+wake-up of another thread costs a request ~0.1-0.3 ms on a virtual machine.
 
 Which workers are idle, what waits and what runs is guarded by one lock, so that a thread
 can take an idle worker; a worker's socket is written from a thread only under that lock
@@ -359,13 +359,21 @@ class SolverPool:
 
     def _hand_over(self, task: _Task) -> bool:
         """From a thread: write `task` to an idle worker at once when nothing waits before
-        it (False: it must queue). The loop is woken only to write what the socket did not
-        take, or to start the deadline check."""
-        data = _request(task)
+        it, else queue it behind what waits (the next worker to answer or to start takes
+        it: each calls `_dispatch` after joining the idle ones under the lock). The loop is
+        woken only to write what the socket did not take, or to start the deadline check.
+        False: the pool is closed."""
+        # Built outside the lock when a worker looks idle (read unlocked: only a hint).
+        data = _request(task) if self._idle and not self._pending else b""
         sent = 0
         with self._lock:  # an idle worker is alive, and its socket open, while this is held
-            if self._closed or self._pending or not self._idle:
+            if self._closed:
                 return False
+            if self._pending or not self._idle:
+                self._pending.append(task)
+                return True
+            if not data:  # a worker became idle since the hint
+                data = _request(task)
             worker = self._idle.pop()
             self._queued -= 1
             watch = self._assign(worker, task)
