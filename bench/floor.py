@@ -61,8 +61,10 @@ def _problem() -> Problem:
     return Problem.model_validate(sample_problem(100, confidence=True))
 
 
-def _solver(sock: socket.socket) -> None:
-    """Solve once per request on `sock`, answering REPLY; poll SPIN seconds before sleeping."""
+def _solver(sock: socket.socket, other: socket.socket) -> None:
+    """Solve once per request on `sock`, answering REPLY; poll SPIN seconds before sleeping
+    (`other`, the front end's end inherited by the fork, is closed: its closing ends this)."""
+    other.close()
     os.nice(NICE)
     problem = _problem()
     engine.solve(problem)
@@ -95,7 +97,8 @@ def _front(endpoint: str, setup: str, ready: Event) -> None:
         handler: Callable[[zenoh.Query], None] = inline
     else:
         mine, theirs = socket.socketpair()
-        mp.get_context("fork").Process(target=_solver, args=(theirs,), daemon=True).start()
+        mp.get_context("fork").Process(target=_solver, args=(theirs, mine), daemon=True).start()
+        theirs.close()
         waiting: deque[zenoh.Query] = deque()
 
         def handover(query: zenoh.Query) -> None:
