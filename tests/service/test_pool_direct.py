@@ -209,3 +209,10 @@ def test_a_spinning_worker_answers_inside_and_after_its_window_then_sleeps() -> 
         assert result(p.run("reproduce", SMALL).body) == expected
     finally:
         p.close()
+
+
+def test_workers_poll_only_when_each_has_a_core() -> None:
+    """More workers than cores: a polling worker would take CPU from a solving one."""
+    cores = len(os.sched_getaffinity(0))
+    assert SolverPool(cores, _limits(), spin=0.003).spin == 0.003
+    assert SolverPool(cores + 1, _limits(), spin=0.003).spin == 0.0

@@ -112,6 +112,14 @@ def _await_request(poller: select.poll, spin: float) -> None:
         os.sched_yield()
 
 
+def _cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def _frame(data: bytes) -> bytes:
     """`data` with multiprocessing's length header (what Connection.recv_bytes reads)."""
     n = len(data)
@@ -199,7 +207,8 @@ class SolverPool:
         self.grace = grace
         self.tick = tick
         self.nice = nice
-        self.spin = spin
+        # With more workers than cores a polling worker would take CPU from a solving one.
+        self.spin = spin if workers <= _cores() else 0.0
         self.on_solve = on_solve
         self.restarts = 0
         self._pending: deque[_Task] = deque()

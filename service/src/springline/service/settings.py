@@ -53,7 +53,8 @@ class Settings(BaseSettings):
         ge=0,
         le=0.1,
         description="Seconds a solver process polls for its next request after answering, "
-        "before it sleeps (a CPU left idle between solves makes the next one slower; 0: off).",
+        "before it sleeps (a CPU left idle between solves makes the next one slower; 0: off; "
+        "off too with more workers than cores).",
     )
     instance: str = Field(default_factory=lambda: uuid.uuid4().hex[:12], pattern=r"^[\w-]+$")
     store: str = Field(
