@@ -137,17 +137,21 @@ def test_box_opening_through_the_kinova_driver(start_stack, stub_library, tmp_pa
     assert final["tracking_error"] < 1e-3
 
     # What the arm received: ANGULAR_VELOCITY points in degrees/s, within the limits, and no
-    # backlog in its FIFO: the stream feeds one per 10 ms loop, so the queue is typically one
-    # or two deep; a stall of the stub's loop thread (a loaded machine) may briefly let a
-    # few more pile up, but never 100 ms worth, and a backlog would grow without bound.
+    # backlog in its FIFO. The stream feeds one point per 10 ms loop, so the queue is one to
+    # three deep: which, depends on where the sends fall against the arm's own 10 ms ticks,
+    # and that phase moves by a tick when a late send finds the FIFO empty (the arm restarts
+    # its ticks from it). It never holds 100 ms worth, and it does not grow: a stream even 1%
+    # ahead of the arm would add a point every second.
     points = [r for r in read_log(log) if r[0] == "P"]
     assert len(points) >= final["commands"]
     assert all(r[2] == str(sdk.ANGULAR_VELOCITY) for r in points)
     v = np.radians(np.array([[float(x) for x in r[3:10]] for r in points]))
     assert np.all(np.abs(v) <= MODEL.limits.velocity * (1 + 1e-6))
-    depth = sorted(int(r[10]) for r in points)
-    assert depth[len(depth) // 2] <= 2
-    assert depth[-1] <= 10
+    depth = [int(r[10]) for r in points]
+    quarter = max(1, len(depth) // 4)
+    assert np.median(depth) <= 3
+    assert max(depth) <= 10
+    assert np.median(depth[-quarter:]) <= np.median(depth[:quarter]) + 2
 
     # Emergency stop through the SDK: zero velocity and trajectories erased, at once.
     back = path[::-1][:25].tolist()
