@@ -39,7 +39,8 @@ import zenoh
 
 from springline.schemas import Problem
 from springline.service import engine
-from springline.service.testing import free_port, sample_problem
+from springline.service.pool import await_request
+from springline.service.testing import free_port, interleaved_p50s, sample_problem
 
 KEY = "floor/solve"
 REPLY = b"x" * 10992
@@ -62,8 +63,9 @@ def _problem() -> Problem:
 
 
 def _solver(sock: socket.socket, other: socket.socket) -> None:
-    """Solve once per request on `sock`, answering REPLY; poll SPIN seconds before sleeping
-    (`other`, the front end's end inherited by the fork, is closed: its closing ends this)."""
+    """Solve once per request on `sock`, answering REPLY; poll SPIN seconds before sleeping,
+    with the pool's own `await_request` (`other`, the front end's end inherited by the fork,
+    is closed: its closing ends this)."""
     other.close()
     os.nice(NICE)
     problem = _problem()
@@ -71,9 +73,7 @@ def _solver(sock: socket.socket, other: socket.socket) -> None:
     poller = select.poll()
     poller.register(sock.fileno(), select.POLLIN)
     while True:
-        end = time.perf_counter() + SPIN
-        while not poller.poll(0) and time.perf_counter() < end:
-            os.sched_yield()
+        await_request(poller, SPIN)
         if not sock.recv(1 << 16):
             return
         engine.solve(problem)
@@ -146,22 +146,11 @@ def measure(setup: str, rounds: int, per_round: int) -> dict[str, float]:
                     if reply.ok is None:
                         raise RuntimeError("the front end answered an error")
 
-            calls: dict[str, Callable[[], object]] = {
-                "engine": lambda: engine.solve(problem),
-                "zenoh": query,
-            }
             for _ in range(40):  # warm-up
                 query()
                 engine.solve(problem)
-            p50s: dict[str, list[float]] = {name: [] for name in calls}
-            for r in range(rounds):
-                for name in list(calls) if r % 2 == 0 else list(calls)[::-1]:
-                    times = []
-                    for _ in range(per_round):
-                        t = time.perf_counter()
-                        calls[name]()
-                        times.append(time.perf_counter() - t)
-                    p50s[name].append(1e3 * statistics.median(times))
+            blocks = {"engine": lambda: engine.solve(problem), "zenoh": query}
+            p50s = interleaved_p50s(blocks, rounds, per_round)
     finally:
         front.kill()
         front.join()

@@ -40,7 +40,7 @@ import zenoh
 from springline.schemas import Problem
 from springline.service import engine
 from springline.service.app import run_operation
-from springline.service.testing import ServiceProcess, sample_problem
+from springline.service.testing import ServiceProcess, interleaved_p50s, sample_problem
 
 
 def pct(values: list[float], q: float) -> float:
@@ -78,27 +78,19 @@ def interleaved_overhead(
     application layer's); the figures are the medians over the rounds."""
     problem = Problem.model_validate_json(payload)
 
-    def engine_call() -> int:
-        engine.solve(problem)
-        return 200
+    def checked(name: str, call: Callable[[], int]) -> Callable[[], None]:
+        def run() -> None:
+            if call() != 200:
+                raise RuntimeError(f"{name} failed during the overhead measurement")
 
-    def app_call() -> int:
-        run_operation("reproduce", payload)
-        return 200
+        return run
 
-    blocks: dict[str, Callable[[], int]] = {"engine": engine_call, "app": app_call, **callers}
-    p50s: dict[str, list[float]] = {name: [] for name in blocks}
-    for r in range(rounds):
-        order = list(blocks) if r % 2 == 0 else list(blocks)[::-1]
-        for name in order:
-            call = blocks[name]
-            times = []
-            for _ in range(per_round):
-                t = time.perf_counter()
-                if call() != 200:
-                    raise RuntimeError(f"{name} failed during the overhead measurement")
-                times.append(time.perf_counter() - t)
-            p50s[name].append(1e3 * statistics.median(times))
+    blocks: dict[str, Callable[[], object]] = {
+        "engine": lambda: engine.solve(problem),
+        "app": lambda: run_operation("reproduce", payload),
+        **{name: checked(name, call) for name, call in callers.items()},
+    }
+    p50s = interleaved_p50s(blocks, rounds, per_round)
     out: dict[str, Any] = {
         "rounds": rounds,
         "per_round": per_round,

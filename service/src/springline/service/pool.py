@@ -46,6 +46,7 @@ from springline.schemas.errors import INTERNAL
 from springline.schemas.service import Limits, PoolStatus
 
 from .app.problems import OVERLOADED, UNAVAILABLE, OperationError, Outcome, outcome_for
+from .settings import available_cores
 
 log = logging.getLogger("springline.service.pool")
 
@@ -64,7 +65,7 @@ def _worker_main(conn: Connection, limits_json: str, nice: int = 0, spin: float 
 
     `nice` lowers the worker's priority so that the front end (HTTP, zenoh, /healthz) keeps
     the CPU it needs while every worker is busy. For `spin` seconds after each answer the
-    worker polls for its next request before it blocks (`_await_request`).
+    worker polls for its next request before it blocks (`await_request`).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if nice > 0:
@@ -80,7 +81,7 @@ def _worker_main(conn: Connection, limits_json: str, nice: int = 0, spin: float 
     poller.register(conn.fileno(), select.POLLIN)
     while True:
         try:
-            _await_request(poller, spin)
+            await_request(poller, spin)
             message = conn.recv_bytes()
         except (EOFError, OSError):
             return
@@ -97,7 +98,7 @@ def _worker_main(conn: Connection, limits_json: str, nice: int = 0, spin: float 
             return
 
 
-def _await_request(poller: select.poll, spin: float) -> None:
+def await_request(poller: select.poll, spin: float) -> None:
     """Poll for the next request for up to `spin` seconds, yielding the CPU to anything
     else that is runnable on it. A CPU left idle between requests loses its warm state:
     on this kind of virtual machine a solve started after a 1 ms idle gap took 0.5-0.7 ms
@@ -110,14 +111,6 @@ def _await_request(poller: select.poll, spin: float) -> None:
         if time.perf_counter() >= end:
             return
         os.sched_yield()
-
-
-def _cores() -> int:
-    """Cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def _frame(data: bytes) -> bytes:
@@ -208,7 +201,7 @@ class SolverPool:
         self.tick = tick
         self.nice = nice
         # With more workers than cores a polling worker would take CPU from a solving one.
-        self.spin = spin if workers <= _cores() else 0.0
+        self.spin = spin if workers <= available_cores() else 0.0
         self.on_solve = on_solve
         self.restarts = 0
         self._pending: deque[_Task] = deque()

@@ -18,8 +18,8 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from springline.schemas.service import Limits
 
 
-def _default_workers() -> int:
-    """Every core the process may use."""
+def available_cores() -> int:
+    """Every core the process may use (the default number of workers)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
@@ -43,7 +43,7 @@ class Settings(BaseSettings):
 
     host: str = Field(default="127.0.0.1", description="HTTP bind address.")
     port: int = Field(default=8700, ge=0, le=65535, description="HTTP port (0: any free port).")
-    workers: int = Field(default_factory=_default_workers, ge=1, description="Solver processes.")
+    workers: int = Field(default_factory=available_cores, ge=1, description="Solver processes.")
     max_queue: int = Field(default=1000, ge=1, description="Solves waiting before 503.")
     worker_nice: int = Field(
         default=5, ge=0, le=19, description="Niceness of the solver processes over the front end."

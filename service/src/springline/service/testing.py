@@ -11,10 +11,12 @@ import math
 import os
 import signal
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +28,25 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def interleaved_p50s(
+    blocks: dict[str, Callable[[], object]], rounds: int, per_round: int
+) -> dict[str, list[float]]:
+    """Each block's p50 (ms) per round: `per_round` calls of every block in turn, the order
+    turning every round, so that a machine's slow and fast phases (seconds to minutes on a
+    shared VM) fall on every block alike; compare blocks round by round."""
+    p50s: dict[str, list[float]] = {name: [] for name in blocks}
+    for r in range(rounds):
+        for name in list(blocks) if r % 2 == 0 else list(blocks)[::-1]:
+            call = blocks[name]
+            times = []
+            for _ in range(per_round):
+                t = time.perf_counter()
+                call()
+                times.append(time.perf_counter() - t)
+            p50s[name].append(1e3 * statistics.median(times))
+    return p50s
 
 
 class ServiceProcess:
