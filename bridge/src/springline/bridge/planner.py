@@ -71,7 +71,7 @@ def plan_execution(
         node = max(exc.index, 0)
         raise PlanningError("limits", node, f"node {node}: {exc.reason}") from exc
     planning_ms = (time.perf_counter() - t_start) * 1e3
-    ts, qs, v, _ = traj.sample(STATS_DT)
+    _, _, v, _ = traj.sample(STATS_DT)
     peak = float(np.max(np.abs(v) / robot.limits.velocity)) if len(v) else 0.0
     plan = Plan(
         stamp=time.time(),
@@ -85,7 +85,6 @@ def plan_execution(
         max_ik_residual=ik.max_residual,
         ik_residuals=ik.position_residuals.tolist(),
         ik_rotation_residuals=ik.rotation_residuals.tolist(),
-        path_deviation=traj.deviation_of(ts, qs),
         peak_velocity_ratio=peak,
         speed_scale=request.speed_scale,
         rate_hz=request.rate_hz,

@@ -73,6 +73,34 @@ class ExecuteRequest(Model):
         description="Joint configuration to plan from when planning without a robot "
         "(radians); ignored when a robot reports its state.",
     )
+    path_tolerance: FiniteFloat = Field(
+        default=0.001,
+        gt=0,
+        le=0.05,
+        description="Largest distance (m) the tool may be from the reproduction's polyline at "
+        "any instant of the motion (checked at 1 kHz by forward kinematics before it starts).",
+    )
+    orientation_tolerance: FiniteFloat = Field(
+        default=0.5 * math.pi / 180.0,
+        gt=0,
+        le=0.5,
+        description="Largest angle (rad) between the tool's and the requested orientation "
+        "(`hold` or quaternions) at any instant.",
+    )
+    max_approach: FiniteFloat = Field(
+        default=0.25,
+        ge=0,
+        le=2.0,
+        description="Largest distance (m) from the tool to node 0 that is approached along a "
+        "straight line before the path; farther is refused (`not-at-start`).",
+    )
+    sample_hz: FiniteFloat | None = Field(
+        default=None,
+        ge=1,
+        le=1000,
+        description="When set, the Plan carries the trajectory sampled at this rate "
+        "(`samples`): exactly what will be streamed.",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> ExecuteRequest:
@@ -95,11 +123,31 @@ class ExecuteRequest(Model):
         return self
 
 
+class Approach(OpenModel):
+    """The straight Cartesian line from the tool's pose to node 0, run before the path."""
+
+    distance: float = Field(description="Tool distance from its start pose to node 0 (m).")
+    duration: float = Field(description="Time the approach takes, ending at rest (s).")
+    start: list[float] = Field(description="Tool position it starts from (m).")
+
+
+class TrajectorySamples(OpenModel):
+    """The planned trajectory sampled at `rate_hz` (from t = 0 to the end, the end included)."""
+
+    rate_hz: float
+    t: list[float] = Field(description="Sample times (s).")
+    positions: list[list[float]] = Field(description="m x n_joints (rad).")
+    velocities: list[list[float]] = Field(description="m x n_joints (rad/s).")
+    accelerations: list[list[float]] = Field(description="m x n_joints (rad/s^2).")
+    tool_positions: list[list[float]] = Field(description="m x 3, forward kinematics (m).")
+
+
 class Plan(OpenModel):
     """The reply to `execute` and `plan`: the joint trajectory the bridge will stream.
 
     `joint_path` holds one configuration per node (JointTrajectory.points[i].positions) and
-    `times` the time from start at which the trajectory passes through it.
+    `times` the time from start at which the trajectory passes it (closest approach: the
+    motion may round a corner within `path_tolerance` rather than stop on it).
     """
 
     stamp: float = 0.0
@@ -114,16 +162,41 @@ class Plan(OpenModel):
         default_factory=list, description="The configuration the trajectory starts from (rad)."
     )
     max_ik_residual: float = Field(description="Largest tool position residual of the IK (m).")
-    ik_residuals: list[float] = Field(default_factory=list, description="Per node (m).")
-    ik_rotation_residuals: list[float] = Field(default_factory=list, description="Per node (rad).")
-    path_deviation: float = Field(
-        default=0.0, description="Largest joint-space distance from the straight segments (rad)."
+    ik_residuals: list[float] = Field(
+        default_factory=list,
+        description="Per node: the tool's distance from the node where the motion passes it (m).",
+    )
+    ik_rotation_residuals: list[float] = Field(
+        default_factory=list,
+        description="Per node: the tool's angle from the requested orientation there (rad).",
+    )
+    path_tolerance: float = Field(default=0.001, description="The request's bound (m).")
+    max_path_deviation: float = Field(
+        default=0.0,
+        description="Largest distance (m) of the tool from the reproduction's polyline (or the "
+        "approach line) over the trajectory sampled at 1 kHz.",
+    )
+    max_orientation_deviation: float | None = Field(
+        default=None,
+        description="Largest angle (rad) from the requested orientation over the 1 kHz samples "
+        "(None with `free`).",
+    )
+    approach: Approach | None = Field(
+        default=None, description="The approach to node 0, when the tool was not there."
+    )
+    following_error: list[float] = Field(
+        default_factory=list,
+        description="Per-joint bound (rad) on |reference - measured| past which the execution "
+        "stops and faults.",
     )
     peak_velocity_ratio: float = Field(default=0.0, description="max |v| / limit over joints.")
     speed_scale: float = 1.0
     rate_hz: float = 100.0
     dry_run: bool = False
     planning_ms: float = Field(default=0.0, description="IK plus time law wall time (ms).")
+    samples: TrajectorySamples | None = Field(
+        default=None, description="The trajectory sampled at the request's `sample_hz`."
+    )
 
 
 class JointCommand(Stamped):
@@ -219,6 +292,8 @@ EXPORT = [
     "QuaternionPath",
     "StoredReproductionRef",
     "Plan",
+    "Approach",
+    "TrajectorySamples",
     "JointCommand",
     "JointState",
     "Status",
