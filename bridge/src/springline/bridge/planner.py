@@ -22,8 +22,19 @@ STATS_DT = 0.02
 """Sampling step (s) of the plan's reported peak velocity and path deviation (cheap, coarse)."""
 
 
+PLANNING_TITLES: dict[str, str] = {
+    "unreachable": "Unreachable waypoint",
+    "joint-jump": "Joint jump",
+    "limits": "Joint limits",
+    "path-tolerance": "Path tolerance",
+    "not-at-start": "Not at start",
+    "too-large": "Path too large",
+}
+"""Problem-document title of each `PlanningError.kind` (its type is `<base>/<kind>`)."""
+
+
 class PlanningError(ValueError):
-    """A refused plan: `kind` is `unreachable`, `joint-jump` or `limits`; `node` its index."""
+    """A refused plan: `kind` is a key of `PLANNING_TITLES`; `node` the offending node's index."""
 
     def __init__(self, kind: str, node: int | None, detail: str) -> None:
         super().__init__(detail)

@@ -39,7 +39,7 @@ from .drivers.base import Driver
 from .keys import CANCEL, ESTOP, EXECUTE, PLAN, STATUS, alive_key, robot_key
 from .keys import skill_reproduction_key as _skill_key
 from .model import RobotModel
-from .planner import PlannedExecution, PlanningError, plan_execution
+from .planner import PLANNING_TITLES, PlannedExecution, PlanningError, plan_execution
 from .stream import Execution, StreamOptions
 
 Handler = Callable[[bytes], BaseModel | dict[str, Any]]
@@ -276,13 +276,8 @@ class Bridge:
             plan = planned.plan.model_copy(update={"seq": next(self._plan_seq)})
             return PlannedExecution(plan, planned.trajectory, planned.targets)
         except PlanningError as exc:
-            titles = {
-                "unreachable": "Unreachable waypoint",
-                "joint-jump": "Joint jump",
-                "limits": "Joint limits",
-            }
             loc = ["reproduction", exc.node] if exc.node is not None else None
-            raise problem(exc.kind, titles[exc.kind], 422, exc.detail, loc) from exc
+            raise problem(exc.kind, PLANNING_TITLES[exc.kind], 422, exc.detail, loc) from exc
 
     def _points(self, request: ExecuteRequest) -> np.ndarray:
         if isinstance(request.reproduction, list):
