@@ -6,10 +6,31 @@
  *
  * It behaves like the arm's DSP: ANGULAR_VELOCITY points (degrees/s) queue in a 2000-entry
  * FIFO and each is executed for one 10 ms loop; with the FIFO empty the arm stands still.
- * Time is the monotonic clock, integrated lazily on every call. Everything it receives is
- * appended to the file named by SPRINGLINE_KINOVA_STUB_LOG (one line per call):
- *   I <t>                      InitAPI
+ * Time is the monotonic clock, integrated lazily on every call.
+ *
+ * It also models what kinova-ros's start-up copes with (kinova_comm.cpp, KinovaComm):
+ * - a cold boot: every InitAPI is a freshly powered arm, which takes points only after the
+ *   control API kick, StartControlAPI, then StopControlAPI, then StartControlAPI (and only
+ *   while API control is held); before that SendAdvanceTrajectory succeeds but the point is
+ *   dropped, logged as "p";
+ * - the devices: SPRINGLINE_KINOVA_STUB_SERIALS, comma-separated serial numbers (default one
+ *   arm, STUB00000001; empty: none); SetActiveDevice refuses a device not in the list;
+ * - the robot type: GetQuickStatus reports SPRINGLINE_KINOVA_STUB_ROBOT_TYPE (default 8,
+ *   SPHERICAL_7DOF_SERVICE, the j2s7s300);
+ * - InitAPI failing: it returns SPRINGLINE_KINOVA_STUB_INIT_ERROR when that is set;
+ * - velocities read back at half: GetAngularVelocity reports half of the 0..360 value.
+ *
+ * Every call but the polled reads is appended to the file named by SPRINGLINE_KINOVA_STUB_LOG:
+ *   I <t> <code>               InitAPI (its result)
+ *   R <t>                      RefresDevicesList
+ *   D <t> <count>              GetDevices
+ *   A <t> <serial> <code>      SetActiveDevice
+ *   Q <t> <robot type>         GetQuickStatus
+ *   S <t> <kicked>             StartControlAPI (1 once the arm takes points)
+ *   T <t>                      StopControlAPI
+ *   G <t>                      SetAngularControl
  *   P <t> <type> <v1..v7> <n>  SendAdvanceTrajectory (type, actuator values, FIFO length)
+ *   p <t> <type> <v1..v7> <n>  the same, dropped by an arm that does not take points
  *   E <t>                      EraseAllTrajectories
  *   C <t>                      CloseAPI
  * SPRINGLINE_KINOVA_STUB_INIT holds the initial joint angles in degrees, comma-separated.
@@ -29,6 +50,7 @@
 #define FIFO_SIZE 2000
 #define DSP_PERIOD 0.01
 #define ANGULAR_VELOCITY 8
+#define SPHERICAL_7DOF_SERVICE 8
 
 typedef struct { float Actuator1, Actuator2, Actuator3, Actuator4, Actuator5, Actuator6, Actuator7; } AngularInfo;
 typedef struct { float Finger1, Finger2, Finger3; } FingersPosition;
@@ -50,11 +72,19 @@ typedef struct {
     int VersionMajor, VersionMinor, VersionRelease, DeviceType, DeviceID;
 } KinovaDevice;
 
+typedef struct {
+    unsigned char Finger1Status, Finger2Status, Finger3Status, RetractType, RetractComplexity;
+    unsigned char ControlEnableStatus, ControlActiveModule, ControlFrameType, CartesianFaultState;
+    unsigned char ForceControlStatus, CurrentLimitationStatus, RobotType, RobotEdition;
+    unsigned char TorqueSensorsStatus;
+} QuickStatus;
+
 /* The layouts the bridge relies on (ROBOTICS.md 4.4): fail the build if they drift. */
 _Static_assert(sizeof(AngularPosition) == 40, "AngularPosition");
 _Static_assert(sizeof(UserPosition) == 76, "UserPosition");
 _Static_assert(sizeof(TrajectoryPoint) == 120, "TrajectoryPoint");
 _Static_assert(sizeof(KinovaDevice) == 60, "KinovaDevice");
+_Static_assert(sizeof(QuickStatus) == 14, "QuickStatus");
 
 static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
 static int initialized = 0;
@@ -64,6 +94,29 @@ static float fifo[FIFO_SIZE][7];
 static int head = 0, count = 0;
 static double last_tick = 0.0;
 static FILE *logf = NULL;
+/* The control API kick: 0 cold, 1 started, 2 started then stopped, 3 kicked (takes points). */
+static int kick = 0;
+static int control = 0;
+
+static void open_log(void) {
+    const char *path = getenv("SPRINGLINE_KINOVA_STUB_LOG");
+    if (path && !logf) logf = fopen(path, "a");
+}
+
+/* The configured serial numbers, as GetDevices lists them; returns how many. */
+static int serials(char out[MAX_KINOVA_DEVICE][SERIAL_LENGTH]) {
+    const char *env = getenv("SPRINGLINE_KINOVA_STUB_SERIALS");
+    char buf[512];
+    strncpy(buf, env ? env : "STUB00000001", sizeof buf - 1);
+    buf[sizeof buf - 1] = 0;
+    int n = 0;
+    for (char *tok = strtok(buf, ","); tok && n < MAX_KINOVA_DEVICE; tok = strtok(NULL, ",")) {
+        strncpy(out[n], tok, SERIAL_LENGTH - 1);
+        out[n][SERIAL_LENGTH - 1] = 0;
+        n++;
+    }
+    return n;
+}
 
 static double now(void) {
     struct timespec ts;
@@ -99,8 +152,14 @@ static void advance(void) {
 
 int InitAPI(void) {
     pthread_mutex_lock(&lock);
-    const char *path = getenv("SPRINGLINE_KINOVA_STUB_LOG");
-    if (path && !logf) logf = fopen(path, "a");
+    open_log();
+    const char *fail = getenv("SPRINGLINE_KINOVA_STUB_INIT_ERROR");
+    if (fail && *fail) {
+        int code = atoi(fail);
+        if (logf) { fprintf(logf, "I %.6f %d\n", now(), code); fflush(logf); }
+        pthread_mutex_unlock(&lock);
+        return code;
+    }
     const char *init = getenv("SPRINGLINE_KINOVA_STUB_INIT");
     if (init) {
         char buf[512];
@@ -110,34 +169,104 @@ int InitAPI(void) {
         for (int j = 0; j < 7 && tok; j++, tok = strtok(NULL, ",")) angles[j] = atof(tok);
     }
     initialized = 1;
+    kick = 0;
+    control = 0;
     count = 0;
+    memset(velocity, 0, sizeof velocity);
     last_tick = now();
-    if (logf) { fprintf(logf, "I %.6f\n", last_tick); fflush(logf); }
+    if (logf) { fprintf(logf, "I %.6f %d\n", last_tick, NO_ERROR_KINOVA); fflush(logf); }
     pthread_mutex_unlock(&lock);
     return NO_ERROR_KINOVA;
 }
 
 int CloseAPI(void) {
     pthread_mutex_lock(&lock);
+    open_log(); /* also after a failed InitAPI */
     if (logf) { fprintf(logf, "C %.6f\n", now()); fclose(logf); logf = NULL; }
     initialized = 0;
+    control = 0;
     pthread_mutex_unlock(&lock);
     return NO_ERROR_KINOVA;
 }
 
-int GetDevices(KinovaDevice devices[MAX_KINOVA_DEVICE], int *result) {
-    memset(devices, 0, sizeof(KinovaDevice) * MAX_KINOVA_DEVICE);
-    strcpy(devices[0].SerialNumber, "STUB00000001");
-    strcpy(devices[0].Model, "j2s7s300");
-    devices[0].VersionMajor = 6;
-    *result = initialized ? NO_ERROR_KINOVA : ERROR_API_NOT_INITIALIZED;
-    return initialized ? 1 : 0;
+/* Append one line "<tag> <t> <rest>" to the log. */
+static void record(const char *tag, const char *rest) {
+    pthread_mutex_lock(&lock);
+    if (logf) { fprintf(logf, "%s %.6f%s%s\n", tag, now(), *rest ? " " : "", rest); fflush(logf); }
+    pthread_mutex_unlock(&lock);
 }
 
-int SetActiveDevice(KinovaDevice device) { (void)device; return initialized ? NO_ERROR_KINOVA : ERROR_API_NOT_INITIALIZED; }
-int StartControlAPI(void) { return initialized ? NO_ERROR_KINOVA : ERROR_API_NOT_INITIALIZED; }
-int StopControlAPI(void) { return initialized ? NO_ERROR_KINOVA : ERROR_API_NOT_INITIALIZED; }
-int SetAngularControl(void) { return initialized ? NO_ERROR_KINOVA : ERROR_API_NOT_INITIALIZED; }
+static int api_result(void) { return initialized ? NO_ERROR_KINOVA : ERROR_API_NOT_INITIALIZED; }
+
+int RefresDevicesList(void) { record("R", ""); return api_result(); }
+
+int GetDevices(KinovaDevice devices[MAX_KINOVA_DEVICE], int *result) {
+    char list[MAX_KINOVA_DEVICE][SERIAL_LENGTH];
+    int n = initialized ? serials(list) : 0;
+    memset(devices, 0, sizeof(KinovaDevice) * MAX_KINOVA_DEVICE);
+    for (int i = 0; i < n; i++) {
+        strcpy(devices[i].SerialNumber, list[i]);
+        strcpy(devices[i].Model, "j2s7s300");
+        devices[i].VersionMajor = 6;
+        devices[i].DeviceID = i;
+    }
+    *result = api_result();
+    char rest[16];
+    snprintf(rest, sizeof rest, "%d", n);
+    record("D", rest);
+    return n;
+}
+
+int SetActiveDevice(KinovaDevice device) {
+    char list[MAX_KINOVA_DEVICE][SERIAL_LENGTH], serial[SERIAL_LENGTH + 1];
+    int n = serials(list), code = ERROR_API_NOT_INITIALIZED;
+    memcpy(serial, device.SerialNumber, SERIAL_LENGTH);
+    serial[SERIAL_LENGTH] = 0;
+    if (initialized) {
+        code = 2000; /* an unknown device */
+        for (int i = 0; i < n; i++)
+            if (strcmp(list[i], serial) == 0) code = NO_ERROR_KINOVA;
+    }
+    char rest[64];
+    snprintf(rest, sizeof rest, "%s %d", serial[0] ? serial : "-", code);
+    record("A", rest);
+    return code;
+}
+
+int GetQuickStatus(QuickStatus *status) {
+    const char *env = getenv("SPRINGLINE_KINOVA_STUB_ROBOT_TYPE");
+    memset(status, 0, sizeof *status);
+    status->RobotType = env && *env ? (unsigned char)atoi(env) : SPHERICAL_7DOF_SERVICE;
+    char rest[16];
+    snprintf(rest, sizeof rest, "%d", status->RobotType);
+    record("Q", rest);
+    return api_result();
+}
+
+int StartControlAPI(void) {
+    pthread_mutex_lock(&lock);
+    if (initialized) {
+        control = 1;
+        if (kick == 0 || kick == 2) kick++;
+    }
+    int kicked = kick == 3;
+    pthread_mutex_unlock(&lock);
+    record("S", kicked ? "1" : "0");
+    return api_result();
+}
+
+int StopControlAPI(void) {
+    pthread_mutex_lock(&lock);
+    if (initialized) {
+        control = 0;
+        if (kick == 1) kick = 2;
+    }
+    pthread_mutex_unlock(&lock);
+    record("T", "");
+    return api_result();
+}
+
+int SetAngularControl(void) { record("G", ""); return api_result(); }
 
 int SendAdvanceTrajectory(TrajectoryPoint point) {
     pthread_mutex_lock(&lock);
@@ -145,7 +274,8 @@ int SendAdvanceTrajectory(TrajectoryPoint point) {
     advance();
     float v[7];
     values(&point.Position.Actuators, v);
-    if (point.Position.Type == ANGULAR_VELOCITY && count < FIFO_SIZE) {
+    int takes = kick == 3 && control;
+    if (takes && point.Position.Type == ANGULAR_VELOCITY && count < FIFO_SIZE) {
         /* A fresh stream starts on the next DSP loop, not in the past. */
         if (count == 0 && now() - last_tick > DSP_PERIOD) last_tick = now();
         int tail = (head + count) % FIFO_SIZE;
@@ -153,7 +283,7 @@ int SendAdvanceTrajectory(TrajectoryPoint point) {
         count++;
     }
     if (logf) {
-        fprintf(logf, "P %.6f %d", now(), point.Position.Type);
+        fprintf(logf, "%s %.6f %d", takes ? "P" : "p", now(), point.Position.Type);
         for (int j = 0; j < 7; j++) fprintf(logf, " %.6f", v[j]);
         fprintf(logf, " %d\n", count);
         fflush(logf);
@@ -191,12 +321,14 @@ int GetAngularPosition(AngularPosition *out) {
     return initialized ? NO_ERROR_KINOVA : ERROR_API_NOT_INITIALIZED;
 }
 
-/* Velocities in Kinova's convention: 0..180 positive, 181..360 negative. */
+/* Velocities in Kinova's convention, 0..180 positive and 181..360 negative, read back at
+ * half, as kinova-ros finds the firmware does ("velocities reported back by firmware seem to
+ * be half of actual value"): kinova-ros doubles first, then maps v > 180 to v - 360. */
 int GetAngularVelocity(AngularPosition *out) {
     pthread_mutex_lock(&lock);
     advance();
     double v[7];
-    for (int j = 0; j < 7; j++) v[j] = velocity[j] < 0 ? velocity[j] + 360.0 : velocity[j];
+    for (int j = 0; j < 7; j++) v[j] = 0.5 * (velocity[j] < 0 ? velocity[j] + 360.0 : velocity[j]);
     memset(out, 0, sizeof *out);
     put(&out->Actuators, v);
     pthread_mutex_unlock(&lock);

@@ -50,6 +50,29 @@ def read_log(path: Path) -> list[list[str]]:
     return [line.split() for line in path.read_text().splitlines() if line]
 
 
+@pytest.fixture
+def stub_env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A fresh stand-in log, the rest posture, and no stand-in or serial settings inherited."""
+    log = tmp_path / "sdk.log"
+    for name in (
+        "SPRINGLINE_KINOVA_SERIAL",
+        "SPRINGLINE_KINOVA_STUB_SERIALS",
+        "SPRINGLINE_KINOVA_STUB_ROBOT_TYPE",
+        "SPRINGLINE_KINOVA_STUB_INIT_ERROR",
+    ):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("SPRINGLINE_KINOVA_STUB_LOG", str(log))
+    monkeypatch.setenv("SPRINGLINE_KINOVA_STUB_INIT", ",".join(map(str, np.degrees(MODEL.rest))))
+    return log
+
+
+def velocity_command(v: np.ndarray, seq: int) -> JointCommand:
+    """A joint velocity command at the rest posture."""
+    return JointCommand(
+        seq=seq, name=MODEL.joint_names, position=MODEL.rest.tolist(), velocity=v.tolist()
+    )
+
+
 def test_struct_layouts_match_kinova() -> None:
     assert ctypes.sizeof(sdk.AngularPosition) == 40
     assert ctypes.sizeof(sdk.UserPosition) == 76
@@ -64,11 +87,19 @@ def test_struct_layouts_match_kinova() -> None:
     assert sdk.TrajectoryPoint.LimitationsActive.offset == 76
     assert sdk.TrajectoryPoint.SynchroType.offset == 80
     assert sdk.TrajectoryPoint.Limitations.offset == 84
+    assert ctypes.sizeof(sdk.QuickStatus) == 14
+    assert sdk.QuickStatus.RetractType.offset == 3
+    assert sdk.QuickStatus.RobotType.offset == 11
+    assert sdk.QuickStatus.TorqueSensorsStatus.offset == 13
+    assert sdk.KinovaDevice.Model.offset == 20
+    assert sdk.KinovaDevice.VersionMajor.offset == 40
+    assert sdk.KinovaDevice.DeviceID.offset == 56
 
 
 def test_unit_conversions() -> None:
+    # The firmware reports half the 0..360 value: doubled first, then 181..360 are negative.
     np.testing.assert_allclose(
-        sdk_velocity_to_radians([10, 350, 0, 180, 181, 359, 90]),
+        sdk_velocity_to_radians([5, 175, 0, 90, 90.5, 179.5, 45]),
         np.radians([10, -10, 0, 180, -179, -1, 90]),
     )
     q = sdk_to_radians([180 + 360, 180, -90, 90, 720 + 1, 200, 359])
@@ -187,3 +218,118 @@ def test_missing_or_foreign_library_is_a_clear_driver_error(tmp_path) -> None:
     libm = ctypes.util.find_library("m")
     with pytest.raises(DriverError, match="lacks a Kinova SDK function"):
         KinovaDriver("jaco2", MODEL.joint_names, libm)
+
+
+def test_start_up_is_kinova_ros_sequence(stub_library, stub_env) -> None:
+    drv = KinovaDriver("jaco2", MODEL.joint_names, str(stub_library))
+    drv.close()
+    rows = read_log(stub_env)
+    tags = [r[0] for r in rows]
+    # InitAPI, RefresDevicesList, GetDevices, SetActiveDevice, GetQuickStatus, then the kick
+    # (startAPI: Start; stopAPI: Stop, Erase; startAPI after a stop: Stop, 50 ms, Start),
+    # then angular control and an empty FIFO.
+    assert tags[:12] == ["I", "R", "D", "A", "Q", "S", "T", "E", "T", "S", "G", "E"]
+    assert rows[3][2] == "STUB00000001" and rows[5][2] == "0" and rows[9][2] == "1"
+    assert float(rows[9][1]) - float(rows[8][1]) >= 0.05
+    assert tags[-1] == "C" and tags.count("C") == 1
+
+
+def test_cold_arm_ignores_points_until_the_kick(stub_library, stub_env) -> None:
+    lib = sdk.load(str(stub_library))
+    pos = sdk.AngularPosition()
+    point = sdk.TrajectoryPoint()
+    point.Position.Type = sdk.ANGULAR_VELOCITY
+    sdk.set_angles(point.Position.Actuators, [20.0] * 7)
+
+    def move() -> float:
+        """Stream 10 points at 100 Hz; how far joint 1 went (degrees)."""
+        lib.GetAngularPosition(ctypes.byref(pos))
+        before = pos.Actuators.Actuator1
+        for _ in range(10):
+            assert lib.SendAdvanceTrajectory(point) == sdk.NO_ERROR_KINOVA
+            time.sleep(PERIOD)
+        time.sleep(5 * PERIOD)
+        lib.GetAngularPosition(ctypes.byref(pos))
+        return pos.Actuators.Actuator1 - before
+
+    assert lib.InitAPI() == sdk.NO_ERROR_KINOVA
+    try:
+        devices = (sdk.KinovaDevice * sdk.MAX_KINOVA_DEVICE)()
+        result = ctypes.c_int(0)
+        assert lib.GetDevices(ctypes.byref(devices), ctypes.byref(result)) == 1
+        assert lib.SetActiveDevice(devices[0]) == sdk.NO_ERROR_KINOVA
+        assert lib.StartControlAPI() == sdk.NO_ERROR_KINOVA
+        assert lib.SetAngularControl() == sdk.NO_ERROR_KINOVA
+        assert move() == 0.0  # one StartControlAPI is not enough for a cold arm
+        lib.StopControlAPI()
+        assert move() == 0.0  # nor points without API control
+        lib.StartControlAPI()
+        assert move() > 1.0  # start, stop, start: it listens
+    finally:
+        lib.CloseAPI()
+    tags = [r[0] for r in read_log(stub_env)]
+    assert tags.count("p") == 20 and tags.count("P") == 10
+
+
+def test_velocity_read_is_doubled_and_signed(stub_library, stub_env) -> None:
+    drv = KinovaDriver("jaco2", MODEL.joint_names, str(stub_library))
+    v = np.array([0.1, -0.2, 0, 0, 0, 0, 0.3])
+    try:
+        for k in range(50):  # half a second queued: the arm moves at v meanwhile
+            drv.send(velocity_command(v, k + 1))
+        time.sleep(0.1)
+        raw = sdk.AngularPosition()
+        assert drv.lib.GetAngularVelocity(ctypes.byref(raw)) == sdk.NO_ERROR_KINOVA
+        expected_raw = np.where(np.degrees(v) < 0, np.degrees(v) + 360, np.degrees(v)) / 2
+        np.testing.assert_allclose(sdk.angles(raw.Actuators), expected_raw, atol=1e-4)
+        np.testing.assert_allclose(drv.state().velocity, v, atol=1e-5)
+    finally:
+        drv.close()
+
+
+def test_second_device_chosen_by_serial(stub_library, stub_env, monkeypatch) -> None:
+    monkeypatch.setenv("SPRINGLINE_KINOVA_STUB_SERIALS", "STUB00000001,STUB00000002")
+    drv = KinovaDriver("jaco2", MODEL.joint_names, str(stub_library), serial="STUB00000002")
+    try:
+        assert drv.alive() and drv.device == "STUB00000002"
+    finally:
+        drv.close()
+    active = [r for r in read_log(stub_env) if r[0] == "A"]
+    assert [r[2:] for r in active] == [["STUB00000002", "1"]]
+
+
+@pytest.mark.parametrize(
+    ("stub", "serial", "message"),
+    [
+        ({"SPRINGLINE_KINOVA_STUB_SERIALS": ""}, None, r"no Kinova device found"),
+        (
+            {"SPRINGLINE_KINOVA_STUB_SERIALS": "STUB00000001,STUB00000002"},
+            "STUB00000003",
+            r"no Kinova device with serial 'STUB00000003'; found: STUB00000001, STUB00000002",
+        ),
+        (
+            {"SPRINGLINE_KINOVA_STUB_SERIALS": "STUB00000001,STUB00000002"},
+            None,
+            r"2 Kinova devices found \(STUB00000001, STUB00000002\): choose one with "
+            r"--kinova-serial",
+        ),
+        (
+            {"SPRINGLINE_KINOVA_STUB_ROBOT_TYPE": "1"},
+            None,
+            r"Kinova arm STUB00000001 is a MICO_6DOF_SERVICE \(RobotType 1\), but the bridge "
+            r"drives a j2s7s300, SPHERICAL_7DOF_SERVICE \(RobotType 8\)",
+        ),
+        ({"SPRINGLINE_KINOVA_STUB_INIT_ERROR": "2001"}, None, r"InitAPI returned error 2001"),
+    ],
+    ids=["no-device", "unknown-serial", "several-no-serial", "wrong-robot-type", "init-fails"],
+)
+def test_start_up_failures_are_clear_and_close_the_api(
+    stub_library, stub_env, monkeypatch, stub: dict[str, str], serial: str | None, message: str
+) -> None:
+    for name, value in stub.items():
+        monkeypatch.setenv(name, value)
+    with pytest.raises(DriverError, match=message):
+        KinovaDriver("jaco2", MODEL.joint_names, str(stub_library), serial=serial)
+    tags = [r[0] for r in read_log(stub_env)]
+    assert tags[-1] == "C" and tags.count("C") == 1, tags
+    assert "S" not in tags  # API control was never taken

@@ -9,7 +9,7 @@ the ABI level.
 from __future__ import annotations
 
 import ctypes
-from ctypes import POINTER, Structure, c_char, c_float, c_int, c_uint
+from ctypes import POINTER, Structure, c_char, c_float, c_int, c_ubyte, c_uint
 
 NO_ERROR_KINOVA = 1
 ERROR_API_NOT_INITIALIZED = 2101
@@ -18,6 +18,28 @@ SERIAL_LENGTH = 20
 ANGULAR_POSITION = 2
 ANGULAR_VELOCITY = 8
 HAND_NOMOVEMENT = 0
+
+ROBOT_TYPES = {
+    0: "JACOV1_ASSISTIVE",
+    1: "MICO_6DOF_SERVICE",
+    2: "MICO_4DOF_SERVICE",
+    3: "JACOV2_6DOF_SERVICE",
+    4: "JACOV2_4DOF_SERVICE",
+    5: "MICO_6DOF_ASSISTIVE",
+    6: "JACOV2_6DOF_ASSISTIVE",
+    7: "SPHERICAL_6DOF_SERVICE",
+    8: "SPHERICAL_7DOF_SERVICE",
+    254: "GENERIC_ROBOT",
+    255: "ROBOT_ERROR",
+}
+"""KinovaTypes.h's enum ROBOT_TYPE, the value of QuickStatus.RobotType."""
+SPHERICAL_7DOF_SERVICE = 8
+"""The j2s7s300: kinova-ros (kinova_arm.cpp) maps every 7-joint Jaco robotType to it."""
+
+
+def robot_type_name(value: int) -> str:
+    """A RobotType value as KinovaTypes.h names it (or "unknown")."""
+    return ROBOT_TYPES.get(value, "unknown")
 
 
 class AngularInfo(Structure):
@@ -94,7 +116,10 @@ class TrajectoryFIFO(Structure):
 
 
 class KinovaDevice(Structure):
-    """One device found by GetDevices: 60 bytes."""
+    """One device found by GetDevices: 60 bytes (Kinova.API.USBCommLayerUbuntu.h).
+
+    SerialNumber identifies the arm when several are plugged in (`--kinova-serial`).
+    """
 
     _fields_ = [
         ("SerialNumber", c_char * SERIAL_LENGTH),
@@ -107,9 +132,37 @@ class KinovaDevice(Structure):
     ]
 
 
+class QuickStatus(Structure):
+    """Status flags from GetQuickStatus: 14 unsigned chars, RobotType at offset 11.
+
+    Layout as in kinova-ros's KinovaTypes.h (checked there with g++ on x86-64).
+    """
+
+    _fields_ = [
+        (n, c_ubyte)
+        for n in (
+            "Finger1Status",
+            "Finger2Status",
+            "Finger3Status",
+            "RetractType",
+            "RetractComplexity",
+            "ControlEnableStatus",
+            "ControlActiveModule",
+            "ControlFrameType",
+            "CartesianFaultState",
+            "ForceControlStatus",
+            "CurrentLimitationStatus",
+            "RobotType",
+            "RobotEdition",
+            "TorqueSensorsStatus",
+        )
+    ]
+
+
 SIGNATURES: dict[str, list] = {
     "InitAPI": [],
     "CloseAPI": [],
+    "RefresDevicesList": [],
     "GetDevices": [POINTER(KinovaDevice * MAX_KINOVA_DEVICE), POINTER(c_int)],
     "SetActiveDevice": [KinovaDevice],
     "StartControlAPI": [],
@@ -120,6 +173,7 @@ SIGNATURES: dict[str, list] = {
     "GetGlobalTrajectoryInfo": [POINTER(TrajectoryFIFO)],
     "GetAngularPosition": [POINTER(AngularPosition)],
     "GetAngularVelocity": [POINTER(AngularPosition)],
+    "GetQuickStatus": [POINTER(QuickStatus)],
 }
 """The functions the driver uses, with their argument types (all return int)."""
 
