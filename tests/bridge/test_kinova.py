@@ -16,7 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bridge_support import assert_states_within_limits, wait_for
+from bridge_support import (
+    assert_states_within_limits,
+    endpoint,
+    free_port,
+    springline,
+    wait_for,
+)
 
 from springline.bridge.drivers import kinova_sdk as sdk
 from springline.bridge.drivers.base import DriverError
@@ -333,3 +339,25 @@ def test_start_up_failures_are_clear_and_close_the_api(
     tags = [r[0] for r in read_log(stub_env)]
     assert tags[-1] == "C" and tags.count("C") == 1, tags
     assert "S" not in tags  # API control was never taken
+
+
+def test_bridge_command_passes_the_kinova_serial(stub_library, stub_env, monkeypatch) -> None:
+    monkeypatch.setenv("SPRINGLINE_KINOVA_STUB_SERIALS", "STUB00000001,STUB00000002")
+    out = subprocess.run(
+        springline(
+            "bridge",
+            "--driver",
+            "kinova",
+            "--kinova-lib",
+            str(stub_library),
+            "--kinova-serial",
+            "NOPE",
+            "--listen",
+            endpoint(free_port()),
+        ),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 1
+    assert "no Kinova device with serial 'NOPE'; found: STUB00000001, STUB00000002" in out.stderr

@@ -138,10 +138,22 @@ def bridge(
         ),
     ] = None,
     state_rate: Annotated[float, typer.Option(help="Kinova joint_state rate (Hz).")] = 100.0,
+    kinova_serial: Annotated[
+        str | None,
+        typer.Option(
+            "--kinova-serial",
+            envvar="SPRINGLINE_KINOVA_SERIAL",
+            help="Serial number of the Kinova arm to drive (needed when several are plugged in).",
+        ),
+    ] = None,
 ) -> None:
     """Serve springline/v1/robots/<robot>/{execute,plan,cancel} and stream to the arm."""
+    import os
     import signal
     import threading
+
+    if kinova_serial:  # the Kinova driver reads it from there
+        os.environ["SPRINGLINE_KINOVA_SERIAL"] = kinova_serial
 
     from springline.bridge.server import Bridge, BridgeOptions
     from springline.bridge.stream import StreamOptions, favour_process
