@@ -1,7 +1,7 @@
-"""CLI commands of the robot side: fk, ik, bridge, mock-robot (registered by main.py).
+"""CLI commands of the robot side: fk, ik, robot, plan, execute, bridge, mock-robot.
 
-Heavy imports (Pinocchio, Ruckig, zenoh) stay inside the command functions so that
-`springline --help` stays fast.
+Heavy imports (Pinocchio, Ruckig, zenoh, rich) stay inside the command functions so that
+`springline --help` stays fast. Registered by main.py.
 """
 
 from __future__ import annotations
@@ -21,6 +21,24 @@ ConnectOpt = Annotated[
     list[str] | None, typer.Option("--connect", help="Zenoh endpoint to connect to (repeatable).")
 ]
 ModeOpt = Annotated[str, typer.Option("--mode", help="Zenoh mode: peer, client or router.")]
+RequestArg = Annotated[
+    str, typer.Argument(help="JSON ExecuteRequest file, or - for standard input.")
+]
+
+EXIT_INVALID = 2
+"""Invalid input: the request does not validate (or the bridge says so)."""
+EXIT_REFUSED_PLAN = 3
+"""The plan is refused: unreachable node, joint jump, limits, path tolerance, ..."""
+EXIT_FAULT = 5
+"""The execution ended in `fault` (watchdog, robot gone, following error, ...)."""
+EXIT_STOPPED = 6
+"""The execution ended in `stopped`: cancelled (Ctrl-C, or anyone's cancel) or emergency stop."""
+EXIT_NO_BRIDGE = 7
+"""No bridge answered within --timeout, or it went away (or fell silent) during the execution."""
+EXIT_NOT_NOW = 8
+"""The bridge refused to move now: busy, emergency stop latched, no robot, not found."""
+EXIT_ABANDONED = 130
+"""Ctrl-C before the request was sent, or a second one: stopped waiting (the cancel is sent)."""
 
 
 def _read_rows(source: str) -> list[list[float]]:
@@ -122,6 +140,398 @@ def ik(
     typer.echo(json.dumps(result.joint_path.tolist()))
 
 
+def _problem(doc, code: int) -> None:
+    """Print a ProblemDocument on standard error and exit with `code`."""
+    typer.echo(doc.model_dump_json(exclude_none=True), err=True)
+    raise typer.Exit(code)
+
+
+def _read_request(source: str):
+    """The ExecuteRequest in FILE or `-`; an unreadable or invalid one exits 2 (problem)."""
+    from pydantic import ValidationError
+
+    from springline.schemas.errors import validation_problem
+    from springline.schemas.robot import ExecuteRequest
+
+    try:
+        payload = sys.stdin.buffer.read() if source == "-" else Path(source).read_bytes()
+    except OSError as exc:
+        _refuse("invalid-input", f"cannot read {source}: {exc.strerror}", ["file"])
+    try:
+        return ExecuteRequest.model_validate_json(payload)
+    except ValidationError as exc:
+        _problem(validation_problem(exc), EXIT_INVALID)
+
+
+def _model(robot: str):
+    """The RobotModel of `robot`; an unknown name exits 2 with a problem naming `robot`."""
+    from springline.bridge.model import RobotModel
+
+    try:
+        return RobotModel(robot)
+    except ValueError as exc:
+        _refuse("invalid-input", str(exc), ["robot"])
+
+
+def robot_info(robot: RobotOpt = "jaco2") -> None:
+    """The robot model as JSON: joint names, tool frame, joint limits (SI), rest posture."""
+    model = _model(robot)
+    lim = model.limits
+    info = {
+        "name": model.name,
+        "joint_names": model.joint_names,
+        "tool_frame": model.tool_frame,
+        "limits": {
+            "lower": lim.lower.tolist(),
+            "upper": lim.upper.tolist(),
+            "velocity": lim.velocity.tolist(),
+            "acceleration": lim.acceleration.tolist(),
+            "jerk": lim.jerk.tolist(),
+        },
+        "rest": model.rest.tolist(),
+    }
+    typer.echo(json.dumps(info))
+
+
+def plan(source: RequestArg, robot: RobotOpt = "jaco2") -> None:
+    """Plan an ExecuteRequest offline (no robot, no bridge) and print the Plan as JSON.
+
+    Plans from the request's `initial_position`, else the rest posture, exactly as the bridge
+    would. Exit 2: invalid input (or a stored-reproduction reference, which needs a bridge and
+    a service: use `springline execute --dry-run`); 3: the plan is refused (unreachable node,
+    joint jump, limits, ...), the problem document naming the node.
+    """
+    import os
+
+    import numpy as np
+
+    from springline.bridge.planner import PLANNING_TITLES, PlanningError, plan_execution
+    from springline.schemas.errors import TYPE_BASE, ErrorItem, ProblemDocument
+
+    request = _read_request(source)
+    model = _model(robot)
+    if not isinstance(request.reproduction, list):
+        _refuse(
+            "invalid-input",
+            "a stored reproduction cannot be planned offline: use `springline execute "
+            "--dry-run` against a running bridge (it asks the service for the path)",
+            ["reproduction"],
+        )
+    q0 = model.rest
+    if request.initial_position is not None:
+        q0 = np.array(request.initial_position, dtype=float)
+        if len(q0) != model.nq:
+            _refuse("invalid-input", f"needs {model.nq} joint values", ["initial_position"])
+    points = np.array(request.reproduction, dtype=float)
+    try:
+        planned = plan_execution(model, request, points, q0, f"offline-{os.getpid():x}")
+    except PlanningError as exc:
+        loc = ["reproduction", exc.node] if exc.node is not None else None
+        doc = ProblemDocument(
+            type=TYPE_BASE + exc.kind,
+            title=PLANNING_TITLES.get(exc.kind, exc.kind.replace("-", " ").capitalize()),
+            status=422,
+            detail=exc.detail,
+            errors=[ErrorItem(loc=loc, msg=exc.detail)] if loc is not None else [],
+        )
+        _problem(doc, EXIT_REFUSED_PLAN)
+    typer.echo(planned.plan.model_dump_json())
+
+
+def _refusal_code(doc: dict) -> int:
+    """Exit code of a bridge refusal: 2 invalid input, 3 refused plan (any other 422),
+    8 not now (busy, estop, no-robot, not-found), 1 anything else (internal)."""
+    kind = str(doc.get("type", "")).rsplit("/", 1)[-1]
+    status = doc.get("status")
+    if kind == "invalid-input" or status in (400, 413):
+        return EXIT_INVALID
+    if status == 422:
+        return EXIT_REFUSED_PLAN
+    if status in (404, 409, 503):
+        return EXIT_NOT_NOW
+    return 1
+
+
+def _summary(plan) -> str:
+    """One human line about a Plan: execution, nodes, duration, residual, speed, planning."""
+    return (
+        f"{plan.execution}: {len(plan.joint_path)} nodes, {plan.duration:.2f} s, max IK residual "
+        f"{plan.max_ik_residual * 1e3:.3f} mm, max path deviation "
+        f"{plan.max_path_deviation * 1e3:.3f} mm, peak velocity "
+        f"{plan.peak_velocity_ratio:.0%} of the limit, planned in {plan.planning_ms:.0f} ms"
+        + (" (dry run)" if plan.dry_run else "")
+    )
+
+
+def execute(
+    source: RequestArg,
+    connect: Annotated[
+        list[str] | None,
+        typer.Option("--connect", help="Zenoh endpoint of the bridge (repeatable)."),
+    ] = None,
+    robot: RobotOpt = "jaco2",
+    mode: Annotated[str, typer.Option("--mode", help="Zenoh mode: peer or client.")] = "peer",
+    timeout: Annotated[
+        float,
+        typer.Option(
+            "--timeout",
+            help="Seconds to wait for the bridge to answer, and the longest status silence "
+            "allowed during the execution.",
+        ),
+    ] = 10.0,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="Plan on the bridge, move nothing; print the Plan.")
+    ] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No plan summary, no progress bar.")
+    ] = False,
+) -> None:
+    """Execute a tool path through a running bridge; print the final status.
+
+    Sends the ExecuteRequest to springline/v1/robots/<robot>/execute, prints
+    the Plan summary on standard error, follows .../status with a progress bar
+    (only when standard output is a terminal, and not with --quiet) and prints
+    the final Status as JSON on standard output. Ctrl-C cancels the execution
+    (a controlled stop) and waits for its final status; a second Ctrl-C stops
+    waiting. With --dry-run the bridge only plans: the Plan is printed.
+
+    Exit codes:
+    0 done (or a dry run planned);
+    2 invalid input;
+    3 plan refused (the bridge's problem document on standard error);
+    5 fault;
+    6 stopped (cancelled, or emergency stop);
+    7 no bridge answered within --timeout, or it went away;
+    8 the bridge refused to move now (busy, estop, no robot, not found);
+    130 Ctrl-C before the request was sent, or a second Ctrl-C.
+    """
+    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
+
+    request = _read_request(source)
+    if dry_run:
+        request = request.model_copy(update={"dry_run": True})
+    if mode not in ("peer", "client"):
+        _refuse("invalid-input", f"--mode must be peer or client, got {mode!r}", ["mode"])
+    if not timeout > 0:
+        _refuse("invalid-input", "--timeout must be positive", ["timeout"])
+    endpoints = connect or [DEFAULT_BRIDGE_LISTEN]
+    try:
+        session = open_session([], endpoints, mode)
+    except Exception as exc:  # a malformed endpoint, mostly
+        _refuse("invalid-input", f"cannot open a zenoh session to {endpoints}: {exc}", ["connect"])
+    try:
+        code = _Follower(session, robot, request, timeout, quiet, endpoints).run()
+    finally:
+        session.close()
+    raise typer.Exit(code)
+
+
+class _Follower:
+    """One `execute`: query the bridge, follow the execution's status, cancel on Ctrl-C.
+
+    Zenoh callbacks only put events on a queue; the main thread does everything else, so a
+    SIGINT (which Python delivers to the main thread) is handled between two queue polls.
+    """
+
+    POLL = 0.1  # s between checks for Ctrl-C and status silence
+
+    def __init__(self, session, robot: str, request, timeout: float, quiet: bool, endpoints):
+        import queue
+
+        self.session = session
+        self.robot = robot
+        self.request = request
+        self.timeout = timeout
+        self.quiet = quiet
+        self.endpoints = endpoints
+        self.events: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        self.interrupts = 0
+
+    def _no_bridge(self, detail: str) -> int:
+        """Report on standard error that no bridge answered; the exit code to use."""
+        from springline.schemas.errors import TYPE_BASE, ProblemDocument
+
+        doc = ProblemDocument(
+            type=TYPE_BASE + "no-bridge", title="No bridge", status=503, detail=detail
+        )
+        typer.echo(doc.model_dump_json(exclude_none=True), err=True)
+        return EXIT_NO_BRIDGE
+
+    def _say(self, text: str) -> None:
+        if not self.quiet:
+            typer.echo(text, err=True)
+
+    def run(self) -> int:
+        """Everything, with Ctrl-C caught as a counter; returns the exit code."""
+        import signal
+
+        previous = signal.signal(signal.SIGINT, self._on_sigint)
+        try:
+            return self._run()
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    def _on_sigint(self, *_: object) -> None:
+        self.interrupts += 1
+        if self.interrupts > 1:
+            raise typer.Exit(EXIT_ABANDONED)
+
+    def _run(self) -> int:
+        from springline.bridge.keys import EXECUTE, STATUS, alive_key, robot_key
+        from springline.schemas.robot import Plan
+
+        subs = [
+            self.session.declare_subscriber(
+                robot_key(self.robot, STATUS),
+                lambda s: self.events.put(("status", s.payload.to_bytes())),
+            ),
+            self.session.liveliness().declare_subscriber(
+                alive_key("bridge", self.robot), self._on_alive
+            ),
+        ]
+        try:
+            if not self._wait_for_bridge(alive_key("bridge", self.robot)):
+                if self.interrupts:
+                    return EXIT_ABANDONED
+                return self._no_bridge(
+                    f"no {self.robot} bridge on {', '.join(self.endpoints)} within {self.timeout} s"
+                )
+            reply = self._query(EXECUTE, self.request.model_dump_json())
+            if reply is None:
+                return self._no_bridge(f"the {self.robot} bridge did not answer execute")
+            ok, body = reply
+            if not ok:
+                typer.echo(body.decode(errors="replace"), err=True)
+                try:
+                    doc = json.loads(body)
+                except ValueError:
+                    doc = {}
+                return _refusal_code(doc if isinstance(doc, dict) else {})
+            plan = Plan.model_validate_json(body)
+            self._say(_summary(plan))
+            if plan.dry_run:
+                typer.echo(plan.model_dump_json())
+                return 0
+            return self._follow(plan.execution)
+        finally:
+            for sub in subs:
+                sub.undeclare()
+
+    def _on_alive(self, sample) -> None:
+        """Liveliness of the bridge: its token going away ends the wait (exit 7)."""
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self.events.put(("gone", b""))
+
+    def _wait_for_bridge(self, token: str) -> bool:
+        """Poll the bridge's liveliness token until it shows, --timeout passes or Ctrl-C."""
+        import time
+
+        deadline = time.monotonic() + self.timeout
+        while not self.interrupts:
+            left = deadline - time.monotonic()
+            replies = self.session.liveliness().get(token, timeout=max(min(0.5, left), 0.05))
+            if any(r.ok is not None for r in replies):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.05)
+        return False
+
+    def _query(self, name: str, payload: str) -> tuple[bool, bytes] | None:
+        """Query .../<name> of the robot: (True, reply) or (False, problem); None: no reply."""
+        from springline.bridge.keys import robot_key
+
+        for reply in self.session.get(
+            robot_key(self.robot, name), payload=payload, timeout=self.timeout
+        ):
+            if reply.ok is not None:
+                return True, reply.ok.payload.to_bytes()
+            return False, reply.err.payload.to_bytes()
+        return None
+
+    def _progress(self):
+        """A rich progress bar on standard output, or None (not a terminal, or --quiet)."""
+        if self.quiet or not sys.stdout.isatty():
+            return None
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            Progress,
+            TaskProgressColumn,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        return Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TaskProgressColumn(),
+            TextColumn("tracking error {task.fields[error]}"),
+            TimeElapsedColumn(),
+            console=Console(file=sys.stdout),
+        )
+
+    def _follow(self, execution: str) -> int:
+        """Follow the status of `execution` to its end; print it; the exit code of its state."""
+        import contextlib
+        import queue
+        import time
+
+        from pydantic import ValidationError
+
+        from springline.bridge.keys import CANCEL
+        from springline.schemas.robot import Status
+
+        bar = self._progress()
+        final: Status | None = None
+        cancel_sent = False
+        last = time.monotonic()
+        with bar if bar is not None else contextlib.nullcontext():
+            task = bar.add_task(execution, total=1.0, error="-") if bar is not None else None
+            while final is None:
+                if self.interrupts and not cancel_sent:
+                    cancel_sent = True
+                    self._say(f"cancelling {execution} (Ctrl-C again to stop waiting)")
+                    if self._query(CANCEL, json.dumps({"execution": execution})) is None:
+                        self._say("the bridge did not answer the cancel query")
+                    last = time.monotonic()
+                try:
+                    kind, body = self.events.get(timeout=self.POLL)
+                except queue.Empty:
+                    if time.monotonic() - last > self.timeout:
+                        return self._no_bridge(
+                            f"no status of {execution} for {self.timeout} s; the bridge is silent"
+                        )
+                    continue
+                if kind == "gone":
+                    return self._no_bridge(f"the {self.robot} bridge went away during {execution}")
+                try:
+                    status = Status.model_validate_json(body)
+                except ValidationError:
+                    continue
+                if status.execution != execution:
+                    continue
+                last = time.monotonic()
+                if bar is not None and task is not None:
+                    err = status.tracking_error
+                    bar.update(
+                        task,
+                        completed=status.progress,
+                        description=f"{execution} {status.state}",
+                        error="-" if err is None else f"{err * 1e3:.2f} mm",
+                    )
+                if status.state in ("done", "stopped", "fault"):
+                    final = status
+        typer.echo(final.model_dump_json())
+        if final.state != "done" or final.message:
+            self._say(
+                f"{execution} {final.state}" + (f": {final.message}" if final.message else "")
+            )
+        return {"done": 0, "stopped": EXIT_STOPPED}.get(final.state, EXIT_FAULT)
+
+
 def bridge(
     robot: RobotOpt = "jaco2",
     driver: Annotated[str, typer.Option("--driver", help="mock or kinova.")] = "mock",
@@ -221,5 +631,8 @@ def register(app: typer.Typer) -> None:
     """Add this module's commands to `app`."""
     app.command("fk")(fk)
     app.command("ik")(ik)
+    app.command("robot")(robot_info)
+    app.command("plan")(plan)
+    app.command("execute")(execute)
     app.command("bridge")(bridge)
     app.command("mock-robot")(mock_robot)
