@@ -208,7 +208,11 @@ def test_execute_passes_on_the_bridges_refusals(stack) -> None:
     doc = json.loads(out.stderr)
     assert doc["status"] == 422 and doc["errors"][0]["loc"][0] == "reproduction"
     out = subprocess.run(
-        execute(stack, "-"), input='{"reproduction": []}', capture_output=True, text=True
+        execute(stack, "-"),
+        input='{"reproduction": []}',
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert out.returncode == 2 and json.loads(out.stderr)["type"].endswith("invalid-input")
 

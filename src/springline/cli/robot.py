@@ -297,6 +297,7 @@ def execute(
 
     Exit codes:
     0 done (or a dry run planned);
+    1 any other refusal (the bridge's internal error);
     2 invalid input;
     3 plan refused (the bridge's problem document on standard error);
     5 fault;
