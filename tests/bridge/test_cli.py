@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from bridge_support import endpoint, free_port, springline, wait_moving
+from bridge_support import endpoint, free_port, springline, wait_for, wait_moving
 
 from springline.bridge.model import RobotModel
 
@@ -252,3 +252,20 @@ def test_execute_without_a_bridge_exits_7() -> None:
     )
     assert out.returncode == 7
     assert json.loads(out.stderr)["type"].endswith("no-bridge")
+
+
+def test_execute_refused_under_an_emergency_stop_exits_8(stack) -> None:
+    stack.put("estop", {"source": "test"})
+    try:
+        wait_for(lambda: any(s.get("estop") for s in stack.recorder.get("status")), 30, "estop")
+        out = subprocess.run(
+            execute(stack, "-"),
+            input=json.dumps({"reproduction": short_path(arm_q(stack))}),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert out.returncode == 8, out.stderr
+        assert json.loads(out.stderr)["type"].endswith("estop")
+    finally:
+        stack.put("estop", {"reset": True})
