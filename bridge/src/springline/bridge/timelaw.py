@@ -1,285 +1,367 @@
-"""Time law: a joint path becomes a jerk-limited trajectory through every waypoint (Ruckig).
+"""Time law: a jerk-limited, near time-optimal motion along a fixed joint path q(u).
 
-Ruckig's community edition plans state to state only (its waypoint feature calls a cloud
-service that must not be used, ROBOTICS.md 2.2) and ignores position limits. So the path is
-cut into segments, each an independent state-to-state Ruckig trajectory from waypoint i at
-(q_i, v_i, 0) to waypoint i+1 at (q_{i+1}, v_{i+1}, 0): velocity, acceleration and jerk limits
-hold by construction and the trajectory passes exactly through every waypoint, starting and
-ending at rest. The waypoint velocities come from a speed profile along the polyline (forward
-and backward passes under a fraction of the velocity and acceleration limits, tangent from the
-neighbours, zero on a joint that reverses, reduced at sharp corners): realistic velocities keep
-Ruckig from overshooting (ROBOTICS.md 2.3). A segment Ruckig cannot plan is retried with the
-robot at rest at its end. Position limits are checked on the whole trajectory afterwards.
+The path is a cubic B-spline (C2, from `springline.bridge.path`); the motion is q(s(t)) with
+s(t) a one-dimensional jerk-limited profile, so the joints never leave the path, whatever the
+speed. The joint limits become bounds on s through the chain rule (velocity q' s_dot,
+acceleration q' s_ddot + q'' s_dot^2, jerk q' s_dddot + 3 q'' s_dot s_ddot + q''' s_dot^3),
+with the exact maxima of |q'|, |q''|, |q'''| over each knot interval (q is piecewise cubic).
+Intervals of similar speed bound are merged into sections; each section gets a speed, an
+acceleration and a jerk bound on s that make every joint's velocity, acceleration and jerk
+limit hold (by the triangle inequality, at every instant, not only at samples). Forward and
+backward passes choose the speed at each section boundary (with the exact distance a
+jerk-limited change of speed needs), and Ruckig plans each section state to state in one
+dimension (community edition; its waypoints need a cloud service). Rest at both ends; the
+duration depends on the path's geometry, not on how densely it was sampled. Position limits
+are checked on the path's exact extrema.
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import ruckig
+from scipy.interpolate import BSpline
 
 from .model import Limits
 
 
 class TimeLawError(ValueError):
-    """A trajectory the time law refuses, naming the segment (or waypoint) and the reason."""
+    """A motion the time law refuses, with an index (joint or section) and the reason."""
 
     def __init__(self, index: int, reason: str) -> None:
-        super().__init__(f"segment {index}: {reason}")
+        super().__init__(reason)
         self.index = index
         self.reason = reason
 
 
 @dataclass(frozen=True)
 class TimeLawOptions:
-    """Shaping of the speed profile (not the limits, which Ruckig enforces exactly).
+    """How the joint limits are shared between the terms of the chain rule.
 
-    `velocity_fraction`, `acceleration_fraction` and `jerk_fraction` of the (scaled) limits are
-    used to choose the waypoint velocities; the rest is room for Ruckig's transitions.
+    Along a curved path part of each joint's acceleration goes to the centripetal term
+    q'' s_dot^2 and part of its jerk to q''' s_dot^3 and 3 q'' s_dot s_ddot: `centripetal`,
+    `jerk_curvature` and `jerk_cross` are those shares (the rest speeds up and slows down).
+    Knot intervals whose speed bounds differ by less than `merge` share a section.
     """
 
-    velocity_fraction: float = 0.9
-    acceleration_fraction: float = 0.5
-    jerk_fraction: float = 0.8
-    duplicate_tol: float = 1e-9
+    centripetal: float = 0.6
+    jerk_curvature: float = 0.3
+    jerk_cross: float = 0.3
+    merge: float = 0.1
 
 
 @dataclass(frozen=True)
+class Profile1D:
+    """s(t) on one section: Ruckig's constant-jerk phases (start times, state at each start)."""
+
+    breaks: np.ndarray  # phase start times, absolute (k + 1,), the last = the section's end
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    j: np.ndarray
+
+
+class PathMotion:
+    """One motion along a B-spline joint path: q(s(t)), at rest at both ends."""
+
+    def __init__(self, spline: BSpline, profiles: list[Profile1D]) -> None:
+        self.spline = spline
+        self.d1, self.d2, self.d3 = (spline.derivative(k) for k in (1, 2, 3))
+        self.breaks = np.concatenate([profiles[0].breaks[:1]] + [pr.breaks[1:] for pr in profiles])
+        self.p = np.concatenate([pr.p for pr in profiles])
+        self.v = np.concatenate([pr.v for pr in profiles])
+        self.a = np.concatenate([pr.a for pr in profiles])
+        self.j = np.concatenate([pr.j for pr in profiles])
+        self.duration = float(self.breaks[-1])
+        self.u_end = float(spline.t[-1])
+
+    def s(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Path parameter and its first three time derivatives at times `t` (clamped)."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, len(self.p) - 1)
+        tau = t - self.breaks[i]
+        j, a, v, p = self.j[i], self.a[i], self.v[i], self.p[i]
+        s = p + tau * (v + tau * (a / 2 + tau * j / 6))
+        sd = v + tau * (a + tau * j / 2)
+        return np.clip(s, 0.0, self.u_end), np.maximum(sd, 0.0), a + tau * j, j
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Joint position, velocity, acceleration and jerk at times `t` (each (m, n_joints))."""
+        s, sd, sdd, sddd = self.s(np.atleast_1d(t))
+        d1, d2, d3 = self.d1(s), self.d2(s), self.d3(s)
+        q = self.spline(s)
+        v = d1 * sd[:, None]
+        a = d2 * (sd**2)[:, None] + d1 * sdd[:, None]
+        jerk = d3 * (sd**3)[:, None] + 3 * d2 * (sd * sdd)[:, None] + d1 * sddd[:, None]
+        return q, v, a, jerk
+
+
 class JointTrajectory:
-    """A piecewise Ruckig trajectory through `waypoints` (shape (n, n_joints)).
+    """A sequence of path motions played one after the other (the approach, then the path)."""
 
-    `times[i]` is when it passes through `waypoints[i]` (duplicates removed);
-    `node_times[k]` is when it passes through the k-th input waypoint; `duration == times[-1]`.
-    """
-
-    segments: tuple[ruckig.Trajectory, ...]
-    times: np.ndarray
-    waypoints: np.ndarray
-    waypoint_velocities: np.ndarray
-    node_times: np.ndarray
+    def __init__(self, motions: list[PathMotion]) -> None:
+        if not motions:
+            raise ValueError("a trajectory needs at least one motion")
+        self.motions = motions
+        self.offsets = np.concatenate([[0.0], np.cumsum([m.duration for m in motions])])
+        self.start = np.asarray(motions[0].spline(0.0), dtype=float)
+        self.end = np.asarray(motions[-1].spline(motions[-1].u_end), dtype=float)
 
     @property
     def duration(self) -> float:
         """Total duration (s)."""
-        return float(self.times[-1])
+        return float(self.offsets[-1])
 
     @property
     def dofs(self) -> int:
         """Number of joints."""
-        return int(self.waypoints.shape[1])
+        return len(self.start)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Position, velocity, acceleration, jerk at times `t` (m,), each (m, n_joints)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = [np.empty((len(t), self.dofs)) for _ in range(4)]
+        which = np.clip(
+            np.searchsorted(self.offsets, t, side="right") - 1, 0, len(self.motions) - 1
+        )
+        for k, motion in enumerate(self.motions):
+            mask = which == k
+            if np.any(mask):
+                for o, val in zip(out, motion.evaluate(t[mask] - self.offsets[k]), strict=True):
+                    o[mask] = val
+        return tuple(out)
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position, velocity, acceleration) at time `t`, clamped into [0, duration]."""
-        if not self.segments or t >= self.duration:
-            z = np.zeros(self.dofs)
-            return self.waypoints[-1].copy(), z, z.copy()
-        t = max(t, 0.0)
-        i = min(bisect.bisect_right(self.times, t) - 1, len(self.segments) - 1)
-        p, v, a = self.segments[i].at_time(t - float(self.times[i]))
-        return np.array(p), np.array(v), np.array(a)
+        k = min(bisect.bisect_right(self.offsets, t) - 1, len(self.motions) - 1)
+        q, v, a, _ = self.motions[max(k, 0)].evaluate(np.array([t - self.offsets[max(k, 0)]]))
+        return q[0], v[0], a[0]
 
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Sampled every `dt` from 0, plus the end: t (m,), q, v, a (m, n_joints)."""
-        ts = np.arange(0.0, self.duration, dt)
-        ts = np.append(ts, self.duration)  # the end itself, exactly
-        out = [self.at(float(t)) for t in ts]
-        return ts, *(np.array([o[k] for o in out]) for k in range(3))
+        ts = np.append(np.arange(0.0, self.duration, dt), self.duration)
+        q, v, a, _ = self.evaluate(ts)
+        return ts, q, v, a
 
     def extrema(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per-joint minimum and maximum position over the whole trajectory (exact, Ruckig)."""
-        lo = self.waypoints.min(axis=0).copy()
-        hi = self.waypoints.max(axis=0).copy()
-        for seg in self.segments:
-            for j, b in enumerate(seg.position_extrema):
-                lo[j] = min(lo[j], b.min)
-                hi[j] = max(hi[j], b.max)
-        return lo, hi
-
-    def path_deviation(self, dt: float = 0.01) -> float:
-        """Largest joint-space distance (rad) of the trajectory from its straight segments."""
-        ts, q, _, _ = self.sample(dt)
-        return self.deviation_of(ts, q)
-
-    def deviation_of(self, ts: np.ndarray, q: np.ndarray) -> float:
-        """Largest distance of samples `q` (shape (m, n_joints)) at times `ts` from the polyline
-        segment each falls in (vectorised)."""
-        if not self.segments:
-            return 0.0
-        i = np.clip(np.searchsorted(self.times, ts, side="right") - 1, 0, len(self.segments) - 1)
-        a, b = self.waypoints[i], self.waypoints[i + 1]
-        d = b - a
-        dd = np.einsum("ij,ij->i", d, d)
-        s = np.where(dd > 0, np.einsum("ij,ij->i", q - a, d) / np.where(dd > 0, dd, 1.0), 0.0)
-        s = np.clip(s, 0.0, 1.0)
-        return float(np.max(np.linalg.norm(q - (a + s[:, None] * d), axis=1)))
+        """Per-joint minimum and maximum position over the whole trajectory (exact)."""
+        bounds = [spline_extrema(m.spline) for m in self.motions]
+        return np.min([b[0] for b in bounds], axis=0), np.max([b[1] for b in bounds], axis=0)
 
 
-def plan_trajectory(
-    waypoints: np.ndarray, limits: Limits, options: TimeLawOptions | None = None
-) -> JointTrajectory:
-    """Time-parameterise `waypoints` (shape (n, n_joints), n >= 1) under `limits`.
+def spline_extrema(spline: BSpline) -> tuple[np.ndarray, np.ndarray]:
+    """Exact per-joint min and max of a cubic B-spline over its domain (knots, roots of q')."""
+    knots = np.unique(spline.t)
+    x0, x1 = knots[:-1], knots[1:]
+    at_knots = spline(knots)
+    lo, hi = at_knots.min(axis=0), at_knots.max(axis=0)
+    d1 = spline.derivative(1)
+    # q' is quadratic on each interval: q'(x0 + h w) = a2 w^2 + a1 w + f0 for w in [0, 1].
+    f0, fm, f1 = d1(x0), d1(0.5 * (x0 + x1)), d1(x1)
+    h = (x1 - x0)[:, None]
+    a2 = 2 * (f0 - 2 * fm + f1)
+    a1 = -3 * f0 + 4 * fm - f1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        disc = np.sqrt(np.maximum(a1**2 - 4 * a2 * f0, 0.0))
+        roots = ((-a1 + disc) / (2 * a2), (-a1 - disc) / (2 * a2), -f0 / a1)
+    for w in roots:
+        ok = np.isfinite(w) & (w > 0) & (w < 1)
+        for j in np.flatnonzero(ok.any(axis=0)):
+            x = x0[ok[:, j]] + h[ok[:, j], 0] * w[ok[:, j], j]
+            col = spline(x)[:, j]
+            lo[j], hi[j] = min(lo[j], col.min()), max(hi[j], col.max())
+    return lo, hi
 
-    Returns a trajectory at rest at both ends through every waypoint. Raises `TimeLawError`
-    when Ruckig cannot plan a segment or the trajectory leaves the position limits.
+
+def interval_maxima(spline: BSpline) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Knots (k+1,) and, per knot interval, exact max |q'|, |q''|, |q'''| per joint (k, n)."""
+    knots = np.unique(spline.t)
+    x0, x1 = knots[:-1], knots[1:]
+    mid = 0.5 * (x0 + x1)
+    d1, d2, d3 = (spline.derivative(k) for k in (1, 2, 3))
+    g0, g1 = d2(x0), d2(x1)  # q'' is linear on each interval
+    q2 = np.maximum(np.abs(g0), np.abs(g1))
+    q3 = np.abs(d3(mid))
+    f0, f1 = d1(x0), d1(x1)
+    q1 = np.maximum(np.abs(f0), np.abs(f1))
+    # The vertex of the quadratic q' where q'' changes sign inside the interval.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = np.where(g0 * g1 < 0, g0 / (g0 - g1), 0.0)
+    h = (x1 - x0)[:, None]
+    fv = f0 + g0 * h * w + 0.5 * (g1 - g0) * h * w**2
+    q1 = np.maximum(q1, np.abs(fv))
+    return knots, q1, q2, q3
+
+
+def plan_motion(
+    spline: BSpline, limits: Limits, options: TimeLawOptions | None = None
+) -> PathMotion:
+    """Time-parameterise the joint path `spline` under `limits`, at rest at both ends.
+
+    Raises `TimeLawError` when the path leaves the position limits or a section cannot be
+    planned.
     """
     opts = options or TimeLawOptions()
-    w = np.atleast_2d(np.asarray(waypoints, dtype=float))
-    if not np.all(np.isfinite(w)):
-        raise TimeLawError(0, "waypoints must be finite")
-    for i, q in enumerate(w):
-        bad = np.flatnonzero((q < limits.lower) | (q > limits.upper))
-        if bad.size:
-            j = int(bad[0])
+    lo, hi = spline_extrema(spline)
+    for j in range(len(lo)):
+        if lo[j] < limits.lower[j] or hi[j] > limits.upper[j]:
             raise TimeLawError(
-                i, f"waypoint {i} puts joint {j + 1} at {q[j]:.4f} rad, outside its limits"
+                j,
+                f"joint {j + 1} would reach [{lo[j]:.4f}, {hi[j]:.4f}] rad, outside its limits "
+                f"[{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]",
             )
-    keep = [0] + [
-        i for i in range(1, len(w)) if np.max(np.abs(w[i] - w[i - 1])) > opts.duplicate_tol
-    ]
-    pts = w[keep]
-    vel = waypoint_velocities(pts, limits, opts)
-    segments: list[ruckig.Trajectory] = []
-    seg_times = [0.0]
-    expected = segment_times(pts, vel)
-    for i in range(len(pts) - 1):
-        traj, vel[i + 1] = _segment(i, pts[i], vel[i], pts[i + 1], vel[i + 1], limits, expected[i])
-        segments.append(traj)
-        seg_times.append(seg_times[-1] + traj.duration)
-    # Times of every input waypoint (duplicates share the time of the one kept).
-    times = np.empty(len(w))
-    k = 0
-    for i in range(len(w)):
-        if k + 1 < len(keep) and keep[k + 1] == i:
-            k += 1
-        times[i] = seg_times[k]
-    result = JointTrajectory(tuple(segments), np.array(seg_times), pts, vel, times)
-    _check_positions(result, limits)
-    return result
-
-
-def segment_times(pts: np.ndarray, vel: np.ndarray) -> np.ndarray:
-    """Duration of each segment implied by the waypoint speeds (inf for rest-to-rest ones)."""
-    length = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    speed = np.linalg.norm(vel, axis=1)
-    mean = 0.5 * (speed[:-1] + speed[1:])
-    with np.errstate(divide="ignore"):
-        return np.where(mean > 0.0, length / mean, np.inf)
-
-
-def waypoint_velocities(pts: np.ndarray, limits: Limits, opts: TimeLawOptions) -> np.ndarray:
-    """Joint velocities (shape (n, n_joints)) at the waypoints: zero at both ends.
-
-    The velocity at waypoint i is `sd_i * h_i`: `h_i` is, joint by joint, the harmonic mean of
-    the unit-speed slopes of the two neighbouring segments (as in monotone cubic
-    interpolation: zero where the joint reverses, never more than either neighbour absorbs);
-    `sd_i` is a path speed (joint-space arc length per second) capped by the velocity fraction,
-    by what the jerk limit allows for the change of velocity across each segment
-    (|dv| <= j T^2 / 4 with T = L / sd), and by the acceleration fraction through forward and
-    backward passes. Velocities consistent with the segment times keep Ruckig from overshooting.
-    """
-    n, dof = pts.shape
-    vel = np.zeros((n, dof))
-    if n < 3:
-        return vel
-    seg = np.diff(pts, axis=0)
-    length = np.linalg.norm(seg, axis=1)
-    unit = seg / length[:, None]
-    vmax = opts.velocity_fraction * limits.velocity
-    amax = opts.acceleration_fraction * limits.acceleration
-    jmax = opts.jerk_fraction * 0.25 * limits.jerk
-    m0, m1 = unit[:-1], unit[1:]
-    same = (m0 * m1) > 0.0
-    h = np.zeros((n, dof))
-    h[1:-1] = np.where(same, 2.0 * m0 * m1 / np.where(same, m0 + m1, 1.0), 0.0)
-    dh = np.abs(np.diff(h, axis=0))
-    with np.errstate(divide="ignore"):
-        cap = np.min(np.where(h != 0.0, vmax / np.abs(h), np.inf), axis=1)
-        seg_acc = np.min(np.where(unit != 0.0, amax / np.abs(unit), np.inf), axis=1)
-        seg_jerk = np.min(
-            np.where(dh > 0.0, np.cbrt(jmax * length[:, None] ** 2 / dh), np.inf), axis=1
+    knots, q1, q2, q3 = interval_maxima(spline)
+    speed = _speed_bounds(q1, q2, q3, limits, opts)
+    sections = _sections(speed, opts.merge)
+    bounds = [
+        _section_limits(
+            float(speed[a:b].min()), q1[a:b].max(0), q2[a:b].max(0), q3[a:b].max(0), limits, opts
         )
-    cap[:-1] = np.minimum(cap[:-1], seg_jerk)
-    cap[1:] = np.minimum(cap[1:], seg_jerk)
-    cap = np.where(np.isfinite(cap), cap, 0.0)
-    cap[0] = cap[-1] = 0.0
-    sd = cap
-    for i in range(n - 1):
-        sd[i + 1] = min(sd[i + 1], np.sqrt(sd[i] ** 2 + 2.0 * seg_acc[i] * length[i]))
-    for i in range(n - 2, -1, -1):
-        sd[i] = min(sd[i], np.sqrt(sd[i + 1] ** 2 + 2.0 * seg_acc[i] * length[i]))
-    return np.clip(sd[:, None] * h, -vmax, vmax)
+        for a, b in sections
+    ]
+    edges = np.array([knots[a] for a, _ in sections] + [knots[-1]])
+    w = _boundary_speeds(np.diff(edges), bounds)
+    profiles: list[Profile1D] = []
+    t = 0.0
+    for k, (vmax, amax, jmax) in enumerate(bounds):
+        prof = _section_profile(k, edges[k], edges[k + 1], w[k], w[k + 1], vmax, amax, jmax, t)
+        profiles.append(prof)
+        t = float(prof.breaks[-1])
+    return PathMotion(spline, profiles)
 
 
-def _segment(
-    i: int,
-    q0: np.ndarray,
-    v0: np.ndarray,
+def _speed_bounds(
+    q1: np.ndarray, q2: np.ndarray, q3: np.ndarray, limits: Limits, opts: TimeLawOptions
+) -> np.ndarray:
+    """Per knot interval, the largest path speed leaving every joint its share of each limit."""
+    with np.errstate(divide="ignore"):
+        by_v = limits.velocity / q1
+        by_a = np.sqrt(opts.centripetal * limits.acceleration / q2)
+        by_j = np.cbrt(opts.jerk_curvature * limits.jerk / q3)
+    bound = np.minimum(np.minimum(by_v, by_a), by_j).min(axis=1)
+    return np.where(np.isfinite(bound), bound, 1e3)
+
+
+def _sections(speed: np.ndarray, merge: float) -> list[tuple[int, int]]:
+    """Runs of consecutive intervals whose speed bounds stay within a factor 1 + merge."""
+    out: list[tuple[int, int]] = []
+    start, lo, hi = 0, speed[0], speed[0]
+    for i in range(1, len(speed)):
+        lo2, hi2 = min(lo, speed[i]), max(hi, speed[i])
+        if hi2 > (1.0 + merge) * lo2:
+            out.append((start, i))
+            start, lo2, hi2 = i, speed[i], speed[i]
+        lo, hi = lo2, hi2
+    out.append((start, len(speed)))
+    return out
+
+
+def _section_limits(
+    v: float,
     q1: np.ndarray,
-    v1: np.ndarray,
+    q2: np.ndarray,
+    q3: np.ndarray,
     limits: Limits,
-    expected: float,
-) -> tuple[ruckig.Trajectory, np.ndarray]:
-    """One state-to-state Ruckig segment from (q0, v0, 0) to (q1, v, 0).
+    opts: TimeLawOptions,
+) -> tuple[float, float, float]:
+    """Speed, acceleration and jerk bounds on s that keep every joint within its limits.
 
-    Tries the planned end velocity `v1` first. When the segment comes out much longer than the
-    speed profile's `expected` duration (a velocity change the jerk limit cannot make in that
-    time forces Ruckig to overshoot and come back), it tries an end velocity whose change from
-    `v0` the jerk limit allows within `expected`, then rest. The first acceptable candidate, or
-    else the shortest, is used; every candidate honours every limit.
+    |q' s_ddot + q'' s_dot^2| <= a holds when s_ddot <= (a - |q''| v^2) / |q'|; the jerk bound
+    is what the curvature terms leave (s_ddot capped so that the cross term 3 q'' s_dot s_ddot
+    takes at most `jerk_cross` of the jerk limit).
     """
-    reach = 0.25 * limits.jerk * expected**2
-    candidates = (v1, v0 + np.clip(v1 - v0, -reach, reach) * (v1 * v0 > 0), np.zeros_like(v1))
-    best: tuple[ruckig.Trajectory, np.ndarray] | None = None
-    for target_v in candidates:
-        target_v = np.clip(target_v, -limits.velocity, limits.velocity)
-        traj = _calculate(q0, v0, q1, target_v, limits)
-        if traj is None:
-            continue
-        if best is None or traj.duration < best[0].duration:
-            best = (traj, target_v)
-        if traj.duration <= 1.5 * expected + 0.02:
-            return traj, target_v
-    if best is None:
-        raise TimeLawError(i, "Ruckig could not plan this segment even to rest")
-    return best
+    with np.errstate(divide="ignore", invalid="ignore"):
+        acc = np.where(q1 > 0, (limits.acceleration - q2 * v * v) / q1, np.inf)
+        cross = np.where(q2 > 0, opts.jerk_cross * limits.jerk / (3 * q2 * max(v, 1e-12)), np.inf)
+        amax = float(np.min(np.minimum(acc, cross)))
+        left = limits.jerk - q3 * v**3 - 3 * q2 * v * amax
+        jmax = float(np.min(np.where(q1 > 0, left / q1, np.inf)))
+    if not (math.isfinite(amax) and math.isfinite(jmax)):  # a point in joint space: no motion
+        amax = jmax = 1.0
+    return v, max(amax, 1e-9), max(jmax, 1e-9)
 
 
-def _calculate(
-    q0: np.ndarray, v0: np.ndarray, q1: np.ndarray, v1: np.ndarray, limits: Limits
-) -> ruckig.Trajectory | None:
-    """Ruckig state to state (accelerations zero at both ends); None when it cannot."""
-    n = len(q0)
-    inp = ruckig.InputParameter(n)
-    inp.current_position = q0.tolist()
-    inp.current_velocity = v0.tolist()
-    inp.current_acceleration = [0.0] * n
-    inp.target_position = q1.tolist()
-    inp.target_velocity = v1.tolist()
-    inp.target_acceleration = [0.0] * n
-    inp.max_velocity = limits.velocity.tolist()
-    inp.max_acceleration = limits.acceleration.tolist()
-    inp.max_jerk = limits.jerk.tolist()
-    traj = ruckig.Trajectory(n)
+def ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
+    """Distance a jerk-limited change of speed from v0 to v1 needs (zero acceleration at both
+    ends): the profile is symmetric, so it covers the mean speed times its duration."""
+    dv = abs(v1 - v0)
+    duration = 2 * math.sqrt(dv / jmax) if dv <= amax * amax / jmax else dv / amax + amax / jmax
+    return 0.5 * (v0 + v1) * duration
+
+
+def _reach(v0: float, length: float, vmax: float, amax: float, jmax: float) -> float:
+    """Largest speed <= vmax that a section of `length` can change v0 into (either way)."""
+    if ramp_distance(v0, vmax, amax, jmax) <= length:
+        return vmax
+    lo, hi = min(v0, vmax), vmax
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if ramp_distance(v0, mid, amax, jmax) <= length:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _boundary_speeds(lengths: np.ndarray, bounds: list[tuple[float, float, float]]) -> np.ndarray:
+    """Path speed at each section boundary: at rest at both ends, within both neighbours'
+    speed bounds, and changeable within each section (a forward, then a backward pass)."""
+    n = len(bounds)
+    w = np.zeros(n + 1)
+    for k in range(1, n):
+        w[k] = min(bounds[k - 1][0], bounds[k][0])
+    margin = 1.0 - 1e-9
+    for k in range(n):
+        v, a, j = bounds[k]
+        w[k + 1] = min(w[k + 1], _reach(w[k], lengths[k] * margin, v, a, j))
+    for k in range(n - 1, -1, -1):
+        v, a, j = bounds[k]
+        w[k] = min(w[k], _reach(w[k + 1], lengths[k] * margin, v, a, j))
+    return w
+
+
+def _section_profile(
+    k: int,
+    u0: float,
+    u1: float,
+    w0: float,
+    w1: float,
+    vmax: float,
+    amax: float,
+    jmax: float,
+    t0: float,
+) -> Profile1D:
+    """Ruckig in one dimension: from (u0, w0, 0) to (u1, w1, 0), never backwards."""
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [u0], [w0], [0.0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [u1], [w1], [0.0]
+    inp.max_velocity, inp.min_velocity = [vmax], [0.0]
+    inp.max_acceleration, inp.max_jerk = [amax], [jmax]
+    traj = ruckig.Trajectory(1)
     try:
-        result = _OTG.get(n) or _OTG.setdefault(n, ruckig.Ruckig(n))
-        ok = result.calculate(inp, traj) == ruckig.Result.Working
-    except ruckig.RuckigError:
-        return None
-    return traj if ok else None
+        ok = _OTG.calculate(inp, traj) == ruckig.Result.Working
+    except ruckig.RuckigError as exc:
+        raise TimeLawError(k, f"section {k}: {exc}") from exc
+    if not ok:
+        raise TimeLawError(k, f"section {k}: Ruckig could not plan it")
+    prof = traj.profiles[0][0]
+    if prof.brake.duration > 0 or prof.accel.duration > 0:
+        raise TimeLawError(k, f"section {k}: its start lies outside the section's limits")
+    dur = np.array(prof.t, dtype=float)
+    idx = np.flatnonzero(dur > 0)
+    if len(idx) == 0:  # a section of zero length
+        idx = np.array([0])
+    starts = t0 + np.concatenate([[0.0], np.cumsum(dur)])
+    return Profile1D(
+        np.append(starts[idx], t0 + float(traj.duration)),
+        np.array(prof.p[:7])[idx],
+        np.array(prof.v[:7])[idx],
+        np.array(prof.a[:7])[idx],
+        np.array(prof.j)[idx],
+    )
 
 
-_OTG: dict[int, ruckig.Ruckig] = {}
-
-
-def _check_positions(traj: JointTrajectory, limits: Limits) -> None:
-    """Refuse a trajectory whose exact position extrema leave the joint limits (Ruckig won't)."""
-    for i, seg in enumerate(traj.segments):
-        for j, b in enumerate(seg.position_extrema):
-            if b.min < limits.lower[j] or b.max > limits.upper[j]:
-                raise TimeLawError(
-                    i,
-                    f"joint {j + 1} would reach [{b.min:.4f}, {b.max:.4f}] rad, outside its "
-                    f"limits [{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]",
-                )
+_OTG = ruckig.Ruckig(1)
