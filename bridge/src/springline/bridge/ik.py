@@ -4,15 +4,19 @@ Each waypoint is solved starting from the previous solution (the first from the 
 configuration), so consecutive solutions stay on one branch and usually converge in 1-3
 iterations. The redundant degrees of freedom are steered toward the rest posture through the
 exact null-space projector `I - pinv(J) J` (a projector built from the damped inverse leaks
-into the task and stalls convergence: ROBOTICS.md 3.3). Joint limits are respected by clipping
-every iterate into the URDF range. Orientation is optional: position only (`targets` only), or
-one rotation per waypoint.
+into the task and stalls convergence: ROBOTICS.md 3.3). Joint limits are kept by freezing a
+joint that sits at its limit and is pushed outward and re-solving for the others, so iterates
+at a limit do not stall. A waypoint the warm start does not solve is retried from seeded
+restarts (perturbations of the previous solution, the rest posture, random configurations
+inside the limits) and the solution closest to the previous one is kept. Consecutive solutions
+may differ by a joint step that grows with the Cartesian distance between the waypoints.
+Orientation is optional: position only (`targets` only), or one rotation per waypoint.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -32,13 +36,23 @@ class IKError(ValueError):
 
 @dataclass(frozen=True)
 class IKOptions:
-    """Tolerances and bounds of the path IK.
+    """Tolerances, bounds and restart budget of the path IK.
 
-    `position_tol` (m) and `rotation_tol` (rad) end the iteration; a waypoint whose residual
-    after `max_iterations` exceeds `reach_position`/`reach_rotation` is refused as unreachable;
-    consecutive solutions further apart than `max_joint_step` (rad, any joint) are refused as a
-    joint jump. The first waypoint, reached from wherever the robot is, may take
-    `first_iterations` and is exempt from the jump bound (the time law moves there first).
+    `position_tol` (m) and `rotation_tol` (rad) end the iteration; a waypoint not solved to
+    them within `max_iterations` is retried from restarts, and one whose best residual still
+    exceeds `reach_position`/`reach_rotation` is refused as unreachable. Consecutive solutions
+    may differ by at most `max_joint_step + joint_step_per_metre * distance +
+    joint_step_per_radian * rotation change` (rad, any joint; see `joint_step_bound`), else
+    the waypoint is refused as a joint jump. The first waypoint, reached from wherever the
+    robot is, may take `first_iterations` and is exempt from the jump bound (the time law moves
+    there first).
+
+    Restarts (only when the warm start fails): `restart_perturbations` gives the scales (rad)
+    of normal perturbations of the previous solution, `restart_per_scale` seeds each; then the
+    rest posture; then `restart_random` uniform configurations inside the limits (joints with
+    a range over 2 pi drawn within pi of the previous solution). Each gets `restart_iterations`;
+    a solution is pulled along its self-motion toward the previous one, and the closest is
+    kept. `seed` makes the random seeds reproducible (per waypoint: `(seed, index)`).
     """
 
     position_tol: float = 1e-5
@@ -50,8 +64,15 @@ class IKOptions:
     damping: float = 1.0
     posture_gain: float = 0.05
     max_step: float = 0.2
-    max_joint_step: float = 0.35
+    max_joint_step: float = 0.25
+    joint_step_per_metre: float = 4.0
+    joint_step_per_radian: float = 1.0
     limit_margin: float = 1e-3
+    restart_perturbations: tuple[float, ...] = (0.03, 0.1, 0.3)
+    restart_per_scale: int = 2
+    restart_random: int = 8
+    restart_iterations: int = 150
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -69,6 +90,20 @@ class IKResult:
         return float(self.position_residuals.max(initial=0.0))
 
 
+def joint_step_bound(opts: IKOptions, distance: float, angle: float = 0.0) -> float:
+    """Largest joint step (rad, any joint) allowed between waypoints `distance` m apart.
+
+    Grows linearly with the Cartesian distance and the rotation change (`angle`, rad): widely
+    spaced nodes legitimately need larger steps, while a branch flip between close nodes
+    (a step of a radian or more over millimetres) stays refused.
+    """
+    return (
+        opts.max_joint_step
+        + opts.joint_step_per_metre * distance
+        + (opts.joint_step_per_radian * angle)
+    )
+
+
 def solve_path(
     robot: RobotModel,
     targets: np.ndarray,
@@ -80,36 +115,76 @@ def solve_path(
 
     `rotations` (shape (n, 3, 3)) adds orientation; `q_start` (shape (n_joints,)) is the robot's
     current configuration. Raises `IKError` naming the first waypoint that is unreachable or
-    would need a joint jump larger than `options.max_joint_step`.
+    would need a joint step larger than `joint_step_bound` for its spacing.
+
+    The posture steering is a preference, never a cause of refusal: a path refused with it is
+    solved again without it (pure minimal-motion tracking), since drifting along the self-motion
+    can lead the arm toward a limit or the wrist singularity that the path itself avoids (an
+    unreachable waypoint, already retried from restarts, is not solved again).
     """
     opts = options or IKOptions()
     targets = np.atleast_2d(np.asarray(targets, dtype=float))
     if targets.shape[1] != 3:
         raise ValueError(f"targets must have 3 columns (x, y, z), got {targets.shape[1]}")
     n = len(targets)
-    if rotations is not None and len(rotations) != n:
-        raise ValueError(f"expected {n} rotations, got {len(rotations)}")
-    q = np.clip(np.asarray(q_start, dtype=float), *_bounds(robot, opts))
+    if rotations is not None:
+        rotations = np.asarray(rotations, dtype=float)
+        if len(rotations) != n:
+            raise ValueError(f"expected {n} rotations, got {len(rotations)}")
+    try:
+        return _track(robot, targets, np.asarray(q_start, dtype=float), rotations, opts)
+    except IKError as exc:
+        if opts.posture_gain <= 0.0 or not exc.reason.startswith("joint jump"):
+            raise
+        try:
+            return _track(robot, targets, q_start, rotations, replace(opts, posture_gain=0.0))
+        except IKError:
+            pass
+        raise
+
+
+def _track(
+    robot: RobotModel,
+    targets: np.ndarray,
+    q_start: np.ndarray,
+    rotations: np.ndarray | None,
+    opts: IKOptions,
+) -> IKResult:
+    """The path IK proper (see `solve_path`): warm start, restarts, reach and jump checks."""
+    n = len(targets)
+    bounds = _bounds(robot, opts)
+    q = np.clip(q_start, *bounds)
+    spacing = np.linalg.norm(np.diff(targets, axis=0), axis=1)
     path = np.empty((n, robot.nq))
     pos_res = np.empty(n)
     rot_res = np.zeros(n)
     iters = np.empty(n, dtype=int)
     for i in range(n):
         rot = None if rotations is None else rotations[i]
-        budget = opts.first_iterations if i == 0 else opts.max_iterations
+        if i == 0:
+            bound, budget = math.inf, opts.first_iterations
+        else:
+            angle = 0.0 if rotations is None else _angle(rotations[i - 1], rot)
+            bound = joint_step_bound(opts, float(spacing[i - 1]), angle)
+            budget = opts.max_iterations
         q_new, ep, er, k = solve_one(robot, targets[i], q, rot, opts, budget)
+        jump = float(np.max(np.abs(q_new - q)))
+        if not (_solved(ep, er, opts) and jump <= bound):
+            q_new, ep, er, k2 = _restart(robot, targets[i], rot, q, opts, bound, i, (q_new, ep, er))
+            k += k2
+            jump = float(np.max(np.abs(q_new - q)))
         if ep > opts.reach_position or er > opts.reach_rotation:
             raise IKError(
                 i,
                 f"unreachable: residual {ep * 1000:.3f} mm, {er:.4f} rad after {k} iterations",
                 ep,
             )
-        if i > 0:
-            jump = float(np.max(np.abs(q_new - q)))
-            if jump > opts.max_joint_step:
-                raise IKError(
-                    i, f"joint jump of {jump:.3f} rad exceeds the bound {opts.max_joint_step} rad"
-                )
+        if jump > bound:
+            raise IKError(
+                i,
+                f"joint jump of {jump:.3f} rad exceeds the bound {bound:.3f} rad "
+                f"for a node {spacing[i - 1] * 1000:.1f} mm from the previous one",
+            )
         path[i], pos_res[i], rot_res[i], iters[i] = q_new, ep, er, k
         q = q_new
     return IKResult(path, pos_res, rot_res, iters)
@@ -122,14 +197,50 @@ def solve_one(
     rotation: np.ndarray | None,
     opts: IKOptions,
     max_iterations: int,
+    posture: np.ndarray | None = None,
+    posture_gain: float | None = None,
 ) -> tuple[np.ndarray, float, float, int]:
-    """One waypoint: returns (q, position residual, rotation residual, iterations)."""
-    model, data, fid = robot.model, robot.data, robot.tool_id
+    """One waypoint from `q0`: returns (q, position residual, rotation residual, iterations).
+
+    The first iteration adds one null-space step toward `posture` (default the rest posture)
+    with `posture_gain` (default `opts.posture_gain`); joints at a limit that a step pushes
+    outward are frozen and the step re-solved for the others, so a limit never stalls it.
+    """
     lo, hi = _bounds(robot, opts)
     goal = None if rotation is None else pin.SE3(np.asarray(rotation), np.asarray(target))
-    q = q0.copy()
+    return _solve(
+        robot,
+        np.asarray(target, dtype=float),
+        goal,
+        np.asarray(q0, dtype=float),
+        opts,
+        max_iterations,
+        lo,
+        hi,
+        robot.rest if posture is None else posture,
+        opts.posture_gain if posture_gain is None else posture_gain,
+    )
+
+
+def _solve(
+    robot: RobotModel,
+    target: np.ndarray,
+    goal: pin.SE3 | None,
+    q0: np.ndarray,
+    opts: IKOptions,
+    max_iterations: int,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    ref: np.ndarray,
+    gain: float,
+) -> tuple[np.ndarray, float, float, int]:
+    """The iteration of `solve_one`, with its inputs prepared (kept lean: it is the hot path)."""
+    model, data, fid = robot.model, robot.data, robot.tool_id
+    q = np.minimum(np.maximum(q0, lo), hi)
     m = 3 if goal is None else 6
-    eye = np.eye(m)
+    diag = slice(None, None, m + 1)  # the diagonal of an m x m matrix, flattened
+    ptol, rtol, max_step = opts.position_tol, opts.rotation_tol, opts.max_step
+    at_limit = bool(np.any((q <= lo) | (q >= hi)))
     for k in range(max_iterations + 1):
         pin.framesForwardKinematics(model, data, q)
         oMf = data.oMf[fid]
@@ -141,26 +252,52 @@ def solve_one(
             err = pin.log6(iMd).vector
             dp = target - oMf.translation
             ep, er = math.sqrt(dp @ dp), math.sqrt(err[3:] @ err[3:])
-        converged = ep <= opts.position_tol and er <= opts.rotation_tol
+        converged = ep <= ptol and er <= rtol
         if (converged and k > 0) or k == max_iterations:
             return q, ep, er, k
         if goal is None:
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
-            dq = J.T @ np.linalg.solve(J @ J.T + _damping(err, opts) * eye, err)
         else:
-            J = -pin.Jlog6(iMd.inverse()) @ pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
-            dq = -J.T @ np.linalg.solve(J @ J.T + _damping(err, opts) * eye, err)
+            # d log6(oMf^-1 goal) = -Jlog6(iMd^-1) J_local dq, so the step solves J dq = err.
+            J = pin.Jlog6(iMd.inverse()) @ pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
+        lam = opts.damping * float(err @ err) + 1e-10  # see _damping
+        A = J @ J.T
+        A.flat[diag] += lam
+        dq = J.T @ np.linalg.solve(A, err)
+        free = None
+        if at_limit:
+            at_lo, at_hi = q <= lo, q >= hi
+            blocked = (at_lo & (dq < 0.0)) | (at_hi & (dq > 0.0))
+            if blocked.any():
+                # Freeze the joints pushed outward at their limit; re-solve for the others.
+                free = np.ones(len(q), dtype=bool)
+                while blocked.any() and free.sum() > blocked.sum():
+                    free &= ~blocked
+                    Jf = J[:, free]
+                    A = Jf @ Jf.T
+                    A.flat[diag] += lam
+                    dq = np.zeros_like(q)
+                    dq[free] = Jf.T @ np.linalg.solve(A, err)
+                    blocked = (at_lo & (dq < 0.0)) | (at_hi & (dq > 0.0))
         if k == 0:
-            if opts.posture_gain > 0.0:
-                # One posture step per waypoint, in the exact null space of the task Jacobian.
-                posture = opts.posture_gain * (robot.rest - q)
-                dq = dq + posture - null_space_part(J, posture)
+            if gain > 0.0:
+                # One posture step per waypoint, in the exact null space of the task Jacobian
+                # (of the free joints when some are frozen at a limit).
+                step = gain * (ref - q)
+                if free is None:
+                    dq = dq + step - null_space_part(J, step)
+                else:
+                    dq[free] += step[free] - null_space_part(J[:, free], step[free])
             elif converged:
                 return q, ep, er, 0
-        norm = float(np.max(np.abs(dq)))
-        if norm > opts.max_step:
-            dq *= opts.max_step / norm
-        q = np.clip(q + dq, lo, hi)
+        norm = float(np.abs(dq).max())
+        if norm > max_step:
+            dq *= max_step / norm
+        q = q + dq
+        below, above = q <= lo, q >= hi
+        at_limit = bool(below.any() or above.any())
+        if at_limit:
+            q = np.minimum(np.maximum(q, lo), hi)
     return q, ep, er, max_iterations  # pragma: no cover (the loop always returns)
 
 
@@ -180,6 +317,135 @@ def null_space_part(J: np.ndarray, x: np.ndarray) -> np.ndarray:
     if z is None or not np.all(np.isfinite(z)) or np.abs(z).max() > 1e6 * (np.abs(y).max() + 1):
         return np.linalg.pinv(J) @ y
     return J.T @ z
+
+
+def _restart(
+    robot: RobotModel,
+    target: np.ndarray,
+    rotation: np.ndarray | None,
+    q_prev: np.ndarray,
+    opts: IKOptions,
+    bound: float,
+    index: int,
+    warm: tuple[np.ndarray, float, float],
+) -> tuple[np.ndarray, float, float, int]:
+    """Retry one waypoint from seeded restarts; keep the solution closest to `q_prev`.
+
+    Seeds come in groups (perturbations of `q_prev`, the rest posture, random configurations);
+    after each group the search ends if a solution within `bound` of `q_prev` was found. A
+    solved seed is first pulled along its self-motion toward `q_prev` (continuous joints also
+    shifted by 2 pi toward it), so a far seed still yields the nearest point of its branch.
+    Returns the warm-start result `warm` (and its best residual) when nothing better is found.
+    """
+    lo, hi = _bounds(robot, opts)
+    rng = np.random.default_rng([opts.seed, index])
+    nq = len(q_prev)
+    groups: list[list[np.ndarray]] = [
+        [
+            q_prev + s * rng.normal(size=nq)
+            for s in opts.restart_perturbations
+            for _ in range(opts.restart_per_scale)
+        ],
+        [robot.rest.copy()],
+    ]
+    wide = (hi - lo) > 2 * np.pi
+    randoms = []
+    for _ in range(opts.restart_random):
+        r = rng.uniform(lo, hi)
+        r[wide] = q_prev[wide] + rng.uniform(-np.pi, np.pi, size=int(wide.sum()))
+        randoms.append(r)
+    groups.append(randoms)
+    best_solved: tuple[float, np.ndarray, float, float] | None = None
+    q_w, ep_w, er_w = warm
+    if _solved(ep_w, er_w, opts):
+        best_solved = (_dist(q_w, q_prev), q_w, ep_w, er_w)
+    best_unsolved = (_badness(ep_w, er_w, opts), q_w, ep_w, er_w)
+    total = 0
+    for group in groups:
+        for seed in group:
+            seed = _unwrap_toward(np.clip(seed, lo, hi), q_prev, lo, hi)
+            q, ep, er, k = solve_one(
+                robot, target, seed, rotation, opts, opts.restart_iterations, posture=q_prev
+            )
+            total += k
+            if not _solved(ep, er, opts):
+                bad = _badness(ep, er, opts)
+                if bad < best_unsolved[0]:
+                    best_unsolved = (bad, q, ep, er)
+                continue
+            q = _unwrap_toward(q, q_prev, lo, hi)
+            if _dist(q, q_prev) > 0.5 * bound:
+                q, ep, er, k = _pull_toward(robot, target, rotation, q, q_prev, opts)
+                total += k
+                if not _solved(ep, er, opts):
+                    continue
+            d = _dist(q, q_prev)
+            if best_solved is None or d < best_solved[0]:
+                best_solved = (d, q, ep, er)
+        if best_solved is not None and best_solved[0] <= bound:
+            break
+    if best_solved is not None:
+        _, q, ep, er = best_solved
+    else:
+        _, q, ep, er = best_unsolved
+    return q, ep, er, total
+
+
+def _pull_toward(
+    robot: RobotModel,
+    target: np.ndarray,
+    rotation: np.ndarray | None,
+    q: np.ndarray,
+    q_ref: np.ndarray,
+    opts: IKOptions,
+    rounds: int = 40,
+) -> tuple[np.ndarray, float, float, int]:
+    """Move a solved `q` along its self-motion (null space) toward `q_ref`, re-solving the task.
+
+    Why: a restart from a far seed lands anywhere on the redundant arm's solution manifold;
+    the point nearest the previous solution keeps the joint path continuous.
+    """
+    total = 0
+    ep = er = 0.0
+    for _ in range(rounds):
+        q_next, ep, er, k = solve_one(
+            robot, target, q, rotation, opts, opts.max_iterations, posture=q_ref, posture_gain=0.5
+        )
+        total += k
+        moved = float(np.max(np.abs(q_next - q)))
+        q = q_next
+        if moved < 1e-4 or not _solved(ep, er, opts):
+            break
+    return q, ep, er, total
+
+
+def _solved(ep: float, er: float, opts: IKOptions) -> bool:
+    """True when both residuals are within the tolerances."""
+    return ep <= opts.position_tol and er <= opts.rotation_tol
+
+
+def _badness(ep: float, er: float, opts: IKOptions) -> float:
+    """Residual relative to the reach thresholds (below 1: acceptable), to rank failures."""
+    return max(ep / opts.reach_position, er / opts.reach_rotation)
+
+
+def _dist(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest joint difference (rad): the measure the jump bound applies to."""
+    return float(np.max(np.abs(a - b)))
+
+
+def _unwrap_toward(q: np.ndarray, ref: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Shift joints by multiples of 2 pi toward `ref` where the limits allow (same pose)."""
+    shift = np.round((ref - q) / (2 * np.pi)) * (2 * np.pi)
+    moved = q + shift
+    ok = (moved >= lo) & (moved <= hi)
+    return np.where(ok, moved, q)
+
+
+def _angle(r0: np.ndarray, r1: np.ndarray) -> float:
+    """Rotation angle (rad) between two rotation matrices."""
+    c = (float(np.trace(r0.T @ r1)) - 1.0) / 2.0
+    return math.acos(min(1.0, max(-1.0, c)))
 
 
 def _damping(err: np.ndarray, opts: IKOptions) -> float:
