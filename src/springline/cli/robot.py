@@ -138,17 +138,32 @@ def bridge(
         ),
     ] = None,
     state_rate: Annotated[float, typer.Option(help="Kinova joint_state rate (Hz).")] = 100.0,
+    following_error: Annotated[
+        str | None,
+        typer.Option(
+            help="Following-error bound (rad): one value, or a comma list of one per joint; "
+            "past it the motion stops and faults. Default 0.05."
+        ),
+    ] = None,
 ) -> None:
     """Serve springline/v1/robots/<robot>/{execute,plan,cancel} and stream to the arm."""
     import signal
     import threading
 
+    from springline.bridge.model import RobotModel
     from springline.bridge.server import Bridge, BridgeOptions
-    from springline.bridge.stream import StreamOptions, favour_process
+    from springline.bridge.stream import StreamOptions, favour_process, parse_following_error
     from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
 
     if driver not in ("mock", "kinova"):
         _refuse("invalid-input", f"--driver must be mock or kinova, got {driver!r}", ["driver"])
+    stream = StreamOptions(watchdog=watchdog)
+    if following_error is not None:
+        try:
+            bounds = parse_following_error(following_error, RobotModel(robot).nq)
+        except ValueError as exc:
+            _refuse("invalid-input", f"--following-error: {exc}", ["following_error"])
+        stream = StreamOptions(watchdog=watchdog, following_error=bounds)
     listen = listen if listen is not None else [DEFAULT_BRIDGE_LISTEN]
     favour_process()  # before zenoh starts its threads, so they inherit it
     session = open_session(listen, connect or [], mode)
@@ -157,7 +172,7 @@ def bridge(
     except Exception as exc:
         session.close()
         _refuse("driver", f"cannot start the {driver} driver: {exc}", code=1)
-    server = Bridge(session, robot, drv, BridgeOptions(stream=StreamOptions(watchdog=watchdog)))
+    server = Bridge(session, robot, drv, BridgeOptions(stream=stream))
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
@@ -201,18 +216,47 @@ def mock_robot(
     initial: Annotated[
         str | None, typer.Option(help="Comma-separated start configuration (rad); default rest.")
     ] = None,
+    freeze_after: Annotated[
+        float | None,
+        typer.Option(help="Fault: stop moving this long (s) after an execution's first command."),
+    ] = None,
+    freeze_for: Annotated[
+        float | None,
+        typer.Option(help="Fault: how long the freeze lasts (s); default the whole execution."),
+    ] = None,
+    lag: Annotated[float, typer.Option(help="Fault: motion follows commands this late (s).")] = 0.0,
+    drop_rate: Annotated[
+        float, typer.Option(help="Fault: fraction of commands ignored, at random (0..1).")
+    ] = 0.0,
+    seed: Annotated[int | None, typer.Option(help="Seed of --drop-rate's choices.")] = None,
 ) -> None:
-    """Run a mock robot: integrate joint commands under the limits, publish joint_state."""
+    """Run a mock robot: integrate joint commands under the limits, publish joint_state.
+
+    The fault options (freeze, lag, dropped commands) exercise the bridge's supervision.
+    """
     from springline.bridge.mock_robot import MockOptions, serve
     from springline.bridge.stream import favour_process
     from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
 
-    q0 = None if initial is None else tuple(float(v) for v in initial.split(","))
+    try:
+        q0 = None if initial is None else tuple(float(v) for v in initial.split(","))
+        options = MockOptions(
+            rate,
+            command_timeout,
+            q0,
+            freeze_after=freeze_after,
+            freeze_for=freeze_for,
+            lag=lag,
+            drop_rate=drop_rate,
+            seed=seed,
+        )
+    except ValueError as exc:
+        _refuse("invalid-input", str(exc))
     connect = connect if connect is not None else [DEFAULT_BRIDGE_LISTEN]
     favour_process()  # before zenoh starts its threads, so they inherit it
     session = open_session(listen or [], connect, mode)
     try:
-        serve(session, robot, MockOptions(rate, command_timeout, q0))
+        serve(session, robot, options)
     finally:
         session.close()
 

@@ -6,6 +6,12 @@ non-finite, wrong joints) is refused, reported on `.../refusals` and not execute
 stops instead). It stops when commands stop for longer than `command_timeout`, halts at once
 on `.../estop` (latched until `{"reset": true}`), publishes `joint_state` at its own fixed
 rate, and declares the liveliness token `springline/v1/alive/robot/<robot>`.
+
+Fault injection, for testing the bridge's supervision: `freeze_after` (the arm stops moving
+that long after the first command of an execution, for `freeze_for` or the rest of the
+execution, and keeps publishing its state: position held, velocity zero), `lag` (motion follows
+the commands that much later) and `drop_rate` (a random fraction of commands is ignored;
+`seed` makes it reproducible).
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,13 +38,29 @@ from .stream import raise_priority, wait_until
 
 @dataclass(frozen=True)
 class MockOptions:
-    """Rate (Hz) of integration and publication, command staleness bound (s), start pose, and
-    whether the loop asks for real-time scheduling."""
+    """Rate (Hz) of integration and publication, command staleness bound (s), start pose,
+    whether the loop asks for real-time scheduling, and the injected faults (see the module)."""
 
     rate_hz: float = 100.0
     command_timeout: float = 0.05
     initial_position: tuple[float, ...] | None = None
     realtime: bool = True
+    freeze_after: float | None = None
+    freeze_for: float | None = None
+    lag: float = 0.0
+    drop_rate: float = 0.0
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        """Refuse fault parameters that mean nothing (negative times, a rate outside [0, 1])."""
+        for name in ("freeze_after", "freeze_for"):
+            value = getattr(self, name)
+            if value is not None and not value >= 0.0:
+                raise ValueError(f"{name} must be >= 0 s, got {value}")
+        if not self.lag >= 0.0:
+            raise ValueError(f"lag must be >= 0 s, got {self.lag}")
+        if not 0.0 <= self.drop_rate <= 1.0:
+            raise ValueError(f"drop_rate must be in [0, 1], got {self.drop_rate}")
 
 
 class MockRobot:
@@ -56,7 +79,12 @@ class MockRobot:
         self.v = np.zeros(self.model.nq)
         self._lock = threading.Lock()
         self._command: tuple[JointCommand, float] | None = None
+        self._pending: deque[tuple[JointCommand, float]] = deque()  # received, not yet due
         self._last: JointCommand | None = None
+        self._rng = np.random.default_rng(options.seed)
+        self._execution = ""  # the execution whose first command started the freeze clock
+        self._first_command = 0.0
+        self.dropped = 0
         self._estop = False
         self._stop = threading.Event()
         self.session = session
@@ -84,12 +112,18 @@ class MockRobot:
         except Exception as exc:  # refuse, never crash the callback thread
             self._refuse(-1, "", f"invalid joint command: {exc}")
             return
+        now = time.monotonic()
         with self._lock:
+            if self.opts.drop_rate > 0.0 and self._rng.random() < self.opts.drop_rate:
+                self.dropped += 1
+                return  # injected fault: this command never arrived
             last = self._last
             if last is not None and cmd.execution == last.execution and cmd.seq <= last.seq:
                 return  # stale or reordered within one stream
+            if cmd.execution != self._execution:
+                self._execution, self._first_command = cmd.execution, now
             self._last = cmd
-            self._command = (cmd, time.monotonic())
+            self._pending.append((cmd, now))
 
     def _on_estop(self, sample: zenoh.Sample) -> None:
         reset = False
@@ -103,6 +137,7 @@ class MockRobot:
             if not reset:
                 self.v = np.zeros(self.model.nq)
                 self._command = None
+                self._pending.clear()
 
     def _refuse(self, seq: int, execution: str, reason: str) -> None:
         self.refusals += 1
@@ -117,13 +152,28 @@ class MockRobot:
         )
         self._refusal_pub.put(msg.model_dump_json())
 
+    def _due_command(self, now: float) -> tuple[JointCommand, float] | None:
+        """The command in force at monotonic `now` (received `lag` earlier); call under lock."""
+        due = now - self.opts.lag
+        while self._pending and self._pending[0][1] <= due:
+            self._command = self._pending.popleft()
+        if self._command is not None and due - self._command[1] > self.opts.command_timeout:
+            self._command = None
+        return self._command
+
+    def frozen(self, now: float) -> bool:
+        """True while the injected freeze holds the arm (monotonic `now`)."""
+        if self.opts.freeze_after is None or not self._execution:
+            return False
+        since = now - self._first_command - self.opts.freeze_after
+        return since >= 0.0 and (self.opts.freeze_for is None or since < self.opts.freeze_for)
+
     def step(self, dt: float, now: float) -> None:
         """Integrate one period of length `dt` with the command valid at monotonic `now`."""
         with self._lock:
-            command, estop = self._command, self._estop
-            if command is not None and now - command[1] > self.opts.command_timeout:
-                self._command = command = None
-        if estop or command is None:
+            command, estop = self._due_command(now), self._estop
+            frozen = self.frozen(now)
+        if estop or command is None or frozen:
             self.v = np.zeros(self.model.nq)
         else:
             cmd = command[0]

@@ -77,3 +77,21 @@ def check_command(
         j = int(out[0])
         return f"joint {j + 1} would leave its position limits ({predicted[j]:.4f} rad)"
     return None
+
+
+def following_violation(
+    reference: np.ndarray, measured: np.ndarray, bound: np.ndarray
+) -> str | None:
+    """The fault message when |reference - measured| passes `bound` (rad, per joint), or None.
+
+    Names the joint (1-based) with the largest error relative to its bound: the arm is not
+    doing what it is told (blocked, stalled, a driver that lost it) and must be stopped.
+    """
+    err = np.abs(np.asarray(reference, dtype=float) - np.asarray(measured, dtype=float))
+    if not np.all(np.isfinite(err)):
+        return "following error: non-finite measured position"
+    ratio = err / bound
+    j = int(np.argmax(ratio))
+    if ratio[j] <= 1.0:
+        return None
+    return f"following error: joint {j + 1} at {err[j]:.3f} rad (bound {bound[j]:g} rad)"

@@ -66,7 +66,8 @@ def problem(kind: str, title: str, status: int, detail: str, loc: list | None = 
 
 @dataclass(frozen=True)
 class BridgeOptions:
-    """Stream options and how long to wait for the service to resolve a stored reproduction."""
+    """Stream options (with the supervision bounds every Plan reports) and how long to wait for
+    the service to resolve a stored reproduction."""
 
     stream: StreamOptions = field(default_factory=StreamOptions)
     store_timeout: float = 5.0
@@ -273,7 +274,10 @@ class Bridge:
         try:
             with self._plan_lock:
                 planned = plan_execution(self.model, request, points, q0, execution)
-            plan = planned.plan.model_copy(update={"seq": next(self._plan_seq)})
+            bound = self.opts.stream.following_bounds(self.model.nq).tolist()
+            plan = planned.plan.model_copy(
+                update={"seq": next(self._plan_seq), "following_error": bound}
+            )
             return PlannedExecution(plan, planned.trajectory, planned.targets)
         except PlanningError as exc:
             loc = ["reproduction", exc.node] if exc.node is not None else None
