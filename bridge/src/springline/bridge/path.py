@@ -212,7 +212,10 @@ def build_joint_path(
     """
     opts = options or PathOptions()
     poly = Polyline(points)
-    name = node_of or (lambda s: int(np.searchsorted(poly.arc, s, side="right") - 1))
+    # a refusal names the node nearest (by arc length) where the path fails; an unreachable
+    # sample names the node its segment leads to (the one that cannot be reached)
+    name = node_of or (lambda s: _nearest_node(poly.arc, s))
+    ahead = node_of or (lambda s: min(int(np.searchsorted(poly.arc, s - 1e-12)), len(poly.arc) - 1))
     arc = sample_arc(poly, tolerance, opts)
     if poly.length == 0.0:
         q = np.asarray(q_start, dtype=float)
@@ -225,7 +228,7 @@ def build_joint_path(
         ik = solve_path(robot, targets[1:], q_start, None if rots is None else rots[1:], ik_opts)
     except IKError as exc:
         s = float(arc[exc.index + 1])
-        node = name(s)
+        node = ahead(s)
         raise PathError(
             "unreachable", node, f"node {node}: {exc.reason} (at {s:.4f} m along the path)"
         ) from exc
@@ -249,7 +252,7 @@ def build_joint_path(
                 arc,
             )
         arc, control, residual = _refine(
-            robot, poly, rotation_at, arc, control, grid[bad], ik_opts, residual, opts, name
+            robot, poly, rotation_at, arc, control, grid[bad], ik_opts, residual, opts, ahead
         )
     worst = int(
         np.argmax(
@@ -268,6 +271,11 @@ def build_joint_path(
         f"node {node}: the motion cannot keep the tool within {tolerance * 1e3:g} mm of the path "
         f"there ({what} after refinement; a joint flip or a singular pose)",
     )
+
+
+def _nearest_node(arc: np.ndarray, s: float) -> int:
+    """Index of the node whose arc length is nearest to `s`."""
+    return int(np.argmin(np.abs(arc - s)))
 
 
 def _deviation(
