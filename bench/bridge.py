@@ -1,4 +1,7 @@
-"""Benchmark of the robot bridge: FK accuracy, IK per waypoint, time law and plan per path,
+"""Benchmark of the robot bridge: FK accuracy, IK per waypoint and its success on feasible
+pose paths, the duration of planned motions against TOPP-RA (velocity + acceleration limits,
+on a cubic spline through the plan's start and joint nodes, computed in the same run) at 10,
+50, 150 and 300 nodes of the same paths, the largest tool deviation at 1 kHz, planning time,
 streaming period jitter at 100 Hz, latency from execute to first command, resident memory.
 
 Usage: `uv run python bench/bridge.py [--seconds 10] [--load auto|engine|numpy|none]`.
@@ -29,7 +32,9 @@ TARGETS = {
     "fk_mean_mm": 1.0,
     "fk_max_mm": 2.0,
     "ik_ms_per_waypoint": 0.5,
-    "plan_100_ms": 50.0,
+    "ik_success": 100.0,
+    "dev_mm": 1.0,
+    "rot_deg": 0.5,
     "period_p99_dev_ms": 1.0,
     "rss_mb": 200.0,
 }
@@ -67,11 +72,49 @@ def arc(model, n: int, radius: float = 0.1) -> np.ndarray:
     return p + radius * np.stack([np.zeros(n), np.sin(a), 1 - np.cos(a)], axis=1)
 
 
+def wavy(model, seed: int, n: int) -> np.ndarray:
+    """A random smooth tool path (three harmonics per axis) of n nodes from the rest posture."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0, 1, n)[:, None]
+    k = np.arange(1, 4)[None, :]
+    amp = rng.uniform(-0.08, 0.08, (3, 3)) / k.T
+    ph = rng.uniform(0, 2 * np.pi, (3, 3))
+    out = np.zeros((n, 3))
+    for d in range(3):
+        out[:, d] = (amp[:, d] * (np.sin(np.pi * k * s + ph[:, d]) - np.sin(ph[:, d]))).sum(1)
+    return model.fk_position(model.rest) + out
+
+
+def toppra_duration(model, start: np.ndarray, nodes: np.ndarray, limits) -> float:
+    """TOPP-RA (velocity + acceleration limits) on a cubic spline through start and nodes."""
+    import logging
+
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    logging.getLogger("toppra").setLevel(logging.WARNING)
+    way = np.vstack([start, nodes])
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(way, axis=0), axis=1) > 1e-9])
+    way = way[keep]
+    path = toppra.SplineInterpolator(np.linspace(0, 1, len(way)), way)
+    vel = toppra.constraint.JointVelocityConstraint(
+        np.stack([-limits.velocity, limits.velocity], 1)
+    )
+    acc = toppra.constraint.JointAccelerationConstraint(
+        np.stack([-limits.acceleration, limits.acceleration], 1)
+    )
+    grid = np.linspace(0, 1, max(400, 4 * len(way)))
+    algo = toppra.algorithm.TOPPRA(
+        [vel, acc], path, parametrizer="ParametrizeConstAccel", gridpoints=grid
+    )
+    return float(algo.compute_trajectory(0, 0).duration)
+
+
 def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
-    from springline.bridge.ik import solve_path
-    from springline.bridge.model import RobotModel
-    from springline.bridge.planner import plan_execution
-    from springline.bridge.timelaw import plan_trajectory
+    from springline.bridge.ik import IKError, solve_path
+    from springline.bridge.model import RobotModel, quaternion_xyzw
+    from springline.bridge.planner import PlanningError, plan_execution
     from springline.schemas.robot import ExecuteRequest
 
     model = RobotModel("jaco2")
@@ -80,37 +123,89 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
         err = np.concatenate([np.linalg.norm(model.fk_path(q) - p, axis=1) for q, p in recs])
         rows.append(("FK error vs recordings, mean (mm)", f"{err.mean() * 1e3:.3f}", "fk_mean_mm"))
         rows.append(("FK error vs recordings, max (mm)", f"{err.max() * 1e3:.3f}", "fk_max_mm"))
-        n = 0
-        t = time.perf_counter()
-        for q, p in recs:
-            solve_path(model, p, q[0])
-            n += len(p)
-        ik_ms = (time.perf_counter() - t) * 1e3 / n
-        rows.append((f"IK per waypoint, recorded paths ({n} wp) (ms)", f"{ik_ms:.3f}", None))
     path = arc(model, 100)
     times = []
-    for _ in range(20):
+    for _ in range(10):
         t = time.perf_counter()
         solve_path(model, path, model.rest)
         times.append((time.perf_counter() - t) * 1e3 / len(path))
     rows.append(("IK per waypoint, warm-started arc (ms)", f"{np.median(times):.3f}", "ik_ms"))
-    ik = solve_path(model, path, model.rest)
-    waypoints = np.vstack([model.rest, ik.joint_path])
-    tl = []
-    for _ in range(20):
-        t = time.perf_counter()
-        traj = plan_trajectory(waypoints, model.limits.scaled(0.5))
-        tl.append((time.perf_counter() - t) * 1e3)
-    rows.append(("time law, 100 waypoints (ms)", f"{np.median(tl):.2f}", None))
-    rows.append(("  trajectory duration (s)", f"{traj.duration:.2f}", None))
-    req = ExecuteRequest(reproduction=path.tolist(), orientation="hold", speed_scale=0.5)
-    plans = []
-    for _ in range(20):
-        planned = plan_execution(model, req, path, model.rest, "bench")
-        plans.append(planned.plan.planning_ms)
+
+    # IK on feasible pose paths: FK of smooth random joint paths (6-D and position only)
+    solved = total = 0
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n = int(rng.integers(10, 51))
+        amp = rng.uniform(-0.6, 0.6, 7)
+        phase = rng.uniform(0, 2 * np.pi, 7)
+        s = np.linspace(0, 1, n)[:, None]
+        q = np.clip(
+            model.rest + amp * (np.sin(np.pi * s + phase) - np.sin(phase)),
+            model.limits.lower + 0.01,
+            model.limits.upper - 0.01,
+        )
+        poses = [model.fk(qi) for qi in q]
+        pts = np.array([p.translation for p in poses])
+        rots = np.array([p.rotation for p in poses])
+        for r in (rots, None):
+            total += 1
+            try:
+                solve_path(model, pts, q[0], r)
+                solved += 1
+            except IKError:
+                pass
     rows.append(
-        ("plan (IK hold + time law), 100 waypoints (ms)", f"{np.median(plans):.2f}", "plan")
+        (
+            f"IK success, {total} feasible pose paths (%)",
+            f"{100 * solved / total:.1f}",
+            "ik_success",
+        )
     )
+
+    # duration against TOPP-RA, deviation, planning time, over node counts of the same paths
+    scale = 0.5
+    limits = model.limits.scaled(scale)
+    shapes = {"arc": lambda n: arc(model, n)} | {
+        f"wavy{i}": (lambda n, i=i: wavy(model, i, n)) for i in range(5)
+    }
+    ratios: dict[int, list[float]] = {}
+    durations: dict[tuple[str, int], float] = {}
+    worst_dev = worst_rot = 0.0
+    plan_ms: dict[int, list[float]] = {}
+    for name, shape in shapes.items():
+        for n in (10, 50, 150, 300):
+            pts = shape(n)
+            req = ExecuteRequest(reproduction=pts.tolist(), orientation="hold", speed_scale=scale)
+            try:
+                planned = plan_execution(model, req, pts, model.rest, "bench")
+            except PlanningError as exc:
+                rows.append((f"  {name} {n} nodes refused", exc.detail[:60], None))
+                continue
+            plan = planned.plan
+            plan_ms.setdefault(n, []).append(plan.planning_ms)
+            ref = toppra_duration(model, model.rest, np.array(plan.joint_path), limits)
+            ratios.setdefault(n, []).append(plan.duration / ref)
+            durations[name, n] = plan.duration
+            worst_dev = max(worst_dev, plan.max_path_deviation)
+            worst_rot = max(worst_rot, plan.max_orientation_deviation or 0.0)
+    for n, r in ratios.items():
+        rows.append(
+            (
+                f"duration / TOPP-RA, {n} nodes: median (max)",
+                f"{np.median(r):.3f} ({np.max(r):.3f})",
+                None,
+            )
+        )
+        rows.append((f"  planning, {n} nodes, median (ms)", f"{np.median(plan_ms[n]):.1f}", None))
+    dens = [
+        durations[k, 300] / durations[k, 10]
+        for k in shapes
+        if (k, 300) in durations and (k, 10) in durations
+    ]
+    rows.append(("duration 300 nodes / 10 nodes, max", f"{max(dens):.3f}", None))
+    rows.append(("largest tool deviation, 1 kHz (mm)", f"{worst_dev * 1e3:.3f}", "dev_mm"))
+    rows.append(("largest orientation deviation (deg)", f"{np.degrees(worst_rot):.3f}", "rot_deg"))
+    del quaternion_xyzw
 
 
 def load_process(kind: str) -> tuple[subprocess.Popen | None, str]:
@@ -270,7 +365,11 @@ def bench_streaming(rows: list, seconds: float, load: str) -> None:
             time.sleep(0.25)
         f = final[0]
         rows.append(
-            ("streamed execution (s), state", f"{plan['duration']:.1f}, {f['state']}", None)
+            (
+                "streamed execution (s), state",
+                f"{plan['duration']:.1f}, {f['state']} {f.get('message', '')}"[:70],
+                None,
+            )
         )
         rows.append(("execute -> reply (ms)", f"{(t_reply - t_query) * 1e3:.2f}", None))
         with lock:
@@ -307,10 +406,11 @@ def verdict(label: str, value: str, target: str | None) -> str:
         )
     key = {
         "ik_ms": "ik_ms_per_waypoint",
-        "plan": "plan_100_ms",
         "rss": "rss_mb",
     }.get(target, target)
     limit = TARGETS[key]
+    if key == "ik_success":
+        return f"{'ok' if v >= limit else 'MISSED'} (target {limit} %)"
     return f"{'ok' if v <= limit else 'MISSED'} ({v / limit:.2f} x target {limit})"
 
 
