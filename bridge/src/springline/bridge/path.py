@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from .ik import IKError, IKOptions, solve_path
 from .kinematics import BatchFK, rotation_angles
 from .model import RobotModel
+from .paths import simplify
 
 RotationAt = Callable[[np.ndarray], np.ndarray]
 """Requested tool rotations (m, 3, 3) at polyline arc lengths (m,)."""
@@ -54,6 +55,7 @@ class PathOptions:
     max_rounds: int = 12
     ik_position_tol: float = 1e-8
     ik_rotation_tol: float = 1e-7
+    posture_gain: float = 0.0
 
 
 class Polyline:
@@ -133,42 +135,55 @@ class JointPath:
 
 
 def sample_arc(poly: Polyline, tolerance: float, opts: PathOptions) -> np.ndarray:
-    """Arc lengths of the first control samples.
+    """Arc lengths of the first control samples: evenly spaced, at most `max_spacing` apart.
 
-    Nodes are taken about `max_spacing` apart (every node of a sparse path, a subset of a
-    dense one: the samples, not the nodes, set the spline's smoothness), every node that
-    turns sharply is kept, long segments are divided evenly, and the samples next to a sharp
-    corner come close enough for the spline to cut it by about half the tolerance.
+    The polyline is first simplified (Douglas-Peucker within a fifth of the tolerance); a
+    vertex of the simplified line that turns more than the spline could cut at full spacing
+    is kept as a sample, and the samples next to it come close enough (growing back to full
+    spacing by a factor 1.5 a step) for the spline to cut it by about half the tolerance.
+    Elsewhere the samples are evenly spaced whatever the nodes' density: even spacing keeps
+    the spline's third derivative (and so the jerk) low.
     """
-    pts, arc = poly.points, poly.arc
     if poly.length == 0.0:
         return np.array([0.0, 0.0])
     h = opts.max_spacing
-    nodes = [0] + [i for i in range(1, len(pts)) if arc[i] > arc[i - 1]]
-    turn = {i: _turn(pts, nodes, k) for k, i in enumerate(nodes)}
-    sharp = 3.0 * tolerance / h  # a turn the spline at spacing h would cut by > tolerance / 2
-    kept = [nodes[0]]
-    for k, i in enumerate(nodes[1:-1], start=1):
-        nxt = nodes[k + 1]
-        if turn[i] > sharp or arc[nxt] - arc[kept[-1]] > h * (1 + 1e-9):
-            kept.append(i)
-    if kept[-1] != nodes[-1]:
-        kept.append(nodes[-1])
+    keep = simplify(poly.points, 0.2 * tolerance)
+    keep = np.array(
+        [k for i, k in enumerate(keep) if i == 0 or poly.arc[k] > poly.arc[keep[i - 1]]]
+    )
+    if len(keep) == 1:
+        keep = np.array([0, len(poly.points) - 1])
+    turn = np.array([_turn(poly.points, list(keep), k) for k in range(len(keep))])
+    near = np.where(turn > 0, 3.0 * tolerance / np.maximum(turn, 1e-300), np.inf)
+    sharp = near < h
+    breaks = [k for k in range(len(keep)) if k in (0, len(keep) - 1) or sharp[k]]
     samples: list[float] = []
-    for a_node, b_node in itertools.pairwise(kept):
-        a, b = float(arc[a_node]), float(arc[b_node])
-        ha = min(h, 3.0 * tolerance / turn[a_node]) if turn[a_node] > sharp else 0.0
-        hb = min(h, 3.0 * tolerance / turn[b_node]) if turn[b_node] > sharp else 0.0
-        ha, hb = min(ha, 0.3 * (b - a)), min(hb, 0.3 * (b - a))
-        inner = [a + ha] if ha > 0 else []
-        lo, hi = a + ha, b - hb
-        count = max(int(np.ceil((hi - lo) / h - 1e-9)), 1)
-        inner += np.linspace(lo, hi, count + 1)[1:-1].tolist()
-        if hb > 0:
-            inner.append(hi)
-        samples += [a, *inner]
-    samples.append(float(arc[kept[-1]]))
+    for k0, k1 in itertools.pairwise(breaks):
+        a, b = float(poly.arc[keep[k0]]), float(poly.arc[keep[k1]])
+        ha = float(near[k0]) if sharp[k0] else h
+        hb = float(near[k1]) if sharp[k1] else h
+        samples += _graded(a, b, ha, hb, h)
+    samples.append(float(poly.arc[keep[breaks[-1]]]))
     return np.unique(np.array(samples))
+
+
+def _graded(a: float, b: float, ha: float, hb: float, h: float) -> list[float]:
+    """Samples from a (included) to b (excluded): first step ha, last step hb, growing by 1.5
+    a step toward h and even in the middle."""
+    left, right = [], []
+    x, step = a, ha
+    y, back = b, hb
+    while step < h and y - x > 2.5 * max(step, back):
+        left.append(x)
+        x += step
+        step *= 1.5
+        if back < h and y - x > 2.5 * back:
+            y -= back
+            right.append(y)
+            back *= 1.5
+    count = max(int(np.ceil((y - x) / h - 1e-9)), 1)
+    middle = np.linspace(x, y, count + 1)[:-1].tolist()
+    return left + middle + right[::-1]
 
 
 def _turn(pts: np.ndarray, nodes: list[int], k: int) -> float:
@@ -181,17 +196,15 @@ def _turn(pts: np.ndarray, nodes: list[int], k: int) -> float:
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
-def clamped_spline(arc: np.ndarray, control: np.ndarray) -> BSpline:
-    """Clamped cubic B-spline with control points `control` (m, n) over arc lengths `arc`."""
-    m = len(control)
-    if m < 4:  # a straight joint segment, raised to degree 3 (4 points on the chord)
-        w = np.linspace(0.0, 1.0, 4)[:, None]
-        control = control[0] + w * (control[-1] - control[0])
-        arc = arc[0] + w[:, 0] * (arc[-1] - arc[0])
-        m = 4
-    inner = arc[2 : m - 2]
-    knots = np.concatenate([[arc[0]] * 4, inner, [arc[-1]] * 4])
-    return BSpline(knots, control, 3, extrapolate=False)
+def greville(breaks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Knot vector of a clamped cubic B-spline with interior knots at `breaks[1:-1]`, and the
+    arc lengths of its control points: the Greville abscissae (the mean of three knots).
+
+    Control points placed there make the spline reproduce a straight line exactly, at unit
+    speed in arc length, up to both ends (no curvature spike at the clamped ends)."""
+    knots = np.concatenate([[breaks[0]] * 3, breaks, [breaks[-1]] * 3])
+    arc = (knots[1:-3] + knots[2:-2] + knots[3:-1]) / 3.0
+    return knots, arc
 
 
 def build_joint_path(
@@ -216,12 +229,19 @@ def build_joint_path(
     # sample names the node its segment leads to (the one that cannot be reached)
     name = node_of or (lambda s: _nearest_node(poly.arc, s))
     ahead = node_of or (lambda s: min(int(np.searchsorted(poly.arc, s - 1e-12)), len(poly.arc) - 1))
-    arc = sample_arc(poly, tolerance, opts)
+    q_start = np.asarray(q_start, dtype=float)
     if poly.length == 0.0:
-        q = np.asarray(q_start, dtype=float)
-        spline = clamped_spline(np.array([0.0, 1e-9]), np.vstack([q, q]))
+        breaks = np.array([0.0, 1e-9])
+        knots, arc = greville(breaks)
+        spline = BSpline(knots, np.repeat(q_start[None], len(arc), axis=0), 3, extrapolate=False)
         return JointPath(spline, poly, rotation_at, 0.0, 0.0 if rotation_at else None, 0.0, arc)
-    ik_opts = IKOptions(position_tol=opts.ik_position_tol, rotation_tol=opts.ik_rotation_tol)
+    ik_opts = IKOptions(
+        position_tol=opts.ik_position_tol,
+        rotation_tol=opts.ik_rotation_tol,
+        posture_gain=opts.posture_gain,
+    )
+    breaks = sample_arc(poly, tolerance, opts)
+    knots, arc = greville(breaks)
     targets = poly.at(arc)
     rots = None if rotation_at is None else rotation_at(arc)
     try:
@@ -235,8 +255,8 @@ def build_joint_path(
     control = np.vstack([q_start, ik.joint_path])
     residual = ik.max_residual
     window = 3 * opts.max_spacing + 10 * tolerance
-    for _ in range(opts.max_rounds):
-        spline = clamped_spline(arc, control)
+    for _ in range(opts.max_rounds + 1):
+        spline = BSpline(knots, control, 3, extrapolate=False)
         dev, rot, grid = _deviation(spline, fk, poly, rotation_at, window, opts.grid)
         bad = (dev > opts.budget * tolerance) | (
             rot > opts.budget * rotation_tolerance if rot is not None else False
@@ -251,9 +271,11 @@ def build_joint_path(
                 residual,
                 arc,
             )
-        arc, control, residual = _refine(
-            robot, poly, rotation_at, arc, control, grid[bad], ik_opts, residual, opts, ahead
-        )
+        refined = _refine(robot, poly, rotation_at, spline, breaks, grid[bad], ik_opts, opts, ahead)
+        if refined is None:
+            break
+        breaks, knots, arc, control, res = refined
+        residual = max(residual, res)
     worst = int(
         np.argmax(
             dev / tolerance
@@ -301,31 +323,36 @@ def _refine(
     robot: RobotModel,
     poly: Polyline,
     rotation_at: RotationAt | None,
-    arc: np.ndarray,
-    control: np.ndarray,
+    spline: BSpline,
+    breaks: np.ndarray,
     bad: np.ndarray,
     ik_opts: IKOptions,
-    residual: float,
     opts: PathOptions,
     name: Callable[[float], int],
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """Halve the control spacing around the grid points `bad` (arc lengths), with IK from the
-    interpolated neighbours (no posture pull: the new points lie between the old ones)."""
-    idx = np.clip(np.searchsorted(arc, bad, side="right") - 1, 0, len(arc) - 2)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """Halve the knot intervals around the grid points `bad` (arc lengths); the control
+    points move to the new Greville abscissae, each solved by IK from the old spline there
+    (no posture pull: the new solution stays on the old branch). None when nothing is left
+    to halve."""
+    idx = np.clip(np.searchsorted(breaks, bad, side="right") - 1, 0, len(breaks) - 2)
     intervals = np.unique(np.concatenate([idx + k for k in (-2, -1, 0, 1, 2)]))
-    intervals = intervals[(intervals >= 0) & (intervals < len(arc) - 1)]
-    intervals = intervals[np.diff(arc)[intervals] > 2 * opts.min_spacing]
+    intervals = intervals[(intervals >= 0) & (intervals < len(breaks) - 1)]
+    intervals = intervals[np.diff(breaks)[intervals] > 2 * opts.min_spacing]
     if len(intervals) == 0:
-        return arc, control, residual
-    mid = 0.5 * (arc[intervals] + arc[intervals + 1])
-    seeds = 0.5 * (control[intervals] + control[intervals + 1])
-    targets = poly.at(mid)
-    rots = None if rotation_at is None else rotation_at(mid)
+        return None
+    breaks = np.union1d(breaks, 0.5 * (breaks[intervals] + breaks[intervals + 1]))
+    knots, arc = greville(breaks)
+    seeds = spline(arc)
+    seeds[0] = spline(arc[0])
+    targets = poly.at(arc)
+    rots = None if rotation_at is None else rotation_at(arc)
     no_posture = IKOptions(
         position_tol=ik_opts.position_tol, rotation_tol=ik_opts.rotation_tol, posture_gain=0.0
     )
-    new = np.empty_like(seeds)
-    for k in range(len(mid)):
+    control = np.empty_like(seeds)
+    control[0] = seeds[0]
+    residual = 0.0
+    for k in range(1, len(arc)):
         try:
             one = solve_path(
                 robot,
@@ -335,9 +362,8 @@ def _refine(
                 no_posture,
             )
         except IKError as exc:
-            node = name(float(mid[k]))
+            node = name(float(arc[k]))
             raise PathError("unreachable", node, f"node {node}: {exc.reason}") from exc
-        new[k] = one.joint_path[0]
+        control[k] = one.joint_path[0]
         residual = max(residual, one.max_residual)
-    order = np.argsort(np.concatenate([arc, mid]), kind="stable")
-    return np.concatenate([arc, mid])[order], np.vstack([control, new])[order], residual
+    return breaks, knots, arc, control, residual
