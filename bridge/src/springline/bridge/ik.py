@@ -2,9 +2,10 @@
 
 Each waypoint is solved starting from the previous solution (the first from the robot's current
 configuration), so consecutive solutions stay on one branch and usually converge in 1-3
-iterations. The redundant degrees of freedom are steered toward the rest posture through the
-exact null-space projector `I - pinv(J) J` (a projector built from the damped inverse leaks
-into the task and stalls convergence: ROBOTICS.md 3.3). Joint limits are kept by freezing a
+iterations. The redundant degrees of freedom are
+steered toward the rest posture through the exact null-space projector `I - pinv(J) J` (a
+projector built from the damped inverse leaks into the task and stalls convergence:
+ROBOTICS.md 3.3). Joint limits are kept by freezing a
 joint that sits at its limit and is pushed outward and re-solving for the others, so iterates
 at a limit do not stall. A waypoint the warm start does not solve is retried from seeded
 restarts (perturbations of the previous solution, the rest posture, random configurations
@@ -20,6 +21,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
+
+try:  # Eigen's Cholesky through eigenpy (Pinocchio's own binding layer): 3x cheaper than numpy
+    from eigenpy import LLT as _LLT
+    from eigenpy import ComputationInfo as _Info
+except ImportError:  # pragma: no cover (eigenpy ships with Pinocchio)
+    _LLT = None
 
 from .model import RobotModel
 
@@ -52,7 +59,9 @@ class IKOptions:
     rest posture; then `restart_random` uniform configurations inside the limits (joints with
     a range over 2 pi drawn within pi of the previous solution). Each gets `restart_iterations`;
     a solution is pulled along its self-motion toward the previous one, and the closest is
-    kept. `seed` makes the random seeds reproducible (per waypoint: `(seed, index)`).
+    kept. `seed` makes the random seeds reproducible (per waypoint: `(seed, index)`). When
+    every solution found is too far, the nearest `repair_candidates` are tried by re-solving the
+    nodes before backward from them, shifting the self-motion gradually (see `_repair`).
     """
 
     position_tol: float = 1e-5
@@ -73,6 +82,7 @@ class IKOptions:
     restart_random: int = 8
     restart_iterations: int = 150
     seed: int = 0
+    repair_candidates: int = 3
 
 
 @dataclass(frozen=True)
@@ -131,8 +141,9 @@ def solve_path(
         rotations = np.asarray(rotations, dtype=float)
         if len(rotations) != n:
             raise ValueError(f"expected {n} rotations, got {len(rotations)}")
+    q_start = np.asarray(q_start, dtype=float)
     try:
-        return _track(robot, targets, np.asarray(q_start, dtype=float), rotations, opts)
+        return _track(robot, targets, q_start, rotations, opts)
     except IKError as exc:
         if opts.posture_gain <= 0.0 or not exc.reason.startswith("joint jump"):
             raise
@@ -140,7 +151,7 @@ def solve_path(
             return _track(robot, targets, q_start, rotations, replace(opts, posture_gain=0.0))
         except IKError:
             pass
-        raise
+        raise exc
 
 
 def _track(
@@ -150,29 +161,53 @@ def _track(
     rotations: np.ndarray | None,
     opts: IKOptions,
 ) -> IKResult:
-    """The path IK proper (see `solve_path`): warm start, restarts, reach and jump checks."""
+    """The path IK proper (see `solve_path`): warm start, restarts, repair, the two checks."""
     n = len(targets)
-    bounds = _bounds(robot, opts)
-    q = np.clip(q_start, *bounds)
+    lo, hi = _bounds(robot, opts)
+    q = np.minimum(np.maximum(q_start, lo), hi)
     spacing = np.linalg.norm(np.diff(targets, axis=0), axis=1)
+    turns = np.zeros(max(n - 1, 0))
+    if rotations is not None and n > 1:  # rotation angle between consecutive nodes
+        cos = (np.einsum("nij,nij->n", rotations[:-1], rotations[1:]) - 1.0) / 2.0
+        turns = np.arccos(np.clip(cos, -1.0, 1.0))
+    # step_bounds[i]: the largest joint step from node i - 1 to node i (none into node 0).
+    step_bounds = [math.inf] + [
+        joint_step_bound(opts, float(d), float(a)) for d, a in zip(spacing, turns, strict=True)
+    ]
     path = np.empty((n, robot.nq))
     pos_res = np.empty(n)
     rot_res = np.zeros(n)
     iters = np.empty(n, dtype=int)
     for i in range(n):
         rot = None if rotations is None else rotations[i]
-        if i == 0:
-            bound, budget = math.inf, opts.first_iterations
-        else:
-            angle = 0.0 if rotations is None else _angle(rotations[i - 1], rot)
-            bound = joint_step_bound(opts, float(spacing[i - 1]), angle)
-            budget = opts.max_iterations
-        q_new, ep, er, k = solve_one(robot, targets[i], q, rot, opts, budget)
-        jump = float(np.max(np.abs(q_new - q)))
+        bound = step_bounds[i]
+        budget = opts.first_iterations if i == 0 else opts.max_iterations
+        goal = None if rot is None else pin.SE3(rot, targets[i])
+        q_new, ep, er, k = _solve(
+            robot, targets[i], goal, q, opts, budget, lo, hi, robot.rest, opts.posture_gain
+        )
+        jump = float(np.abs(q_new - q).max())
         if not (_solved(ep, er, opts) and jump <= bound):
-            q_new, ep, er, k2 = _restart(robot, targets[i], rot, q, opts, bound, i, (q_new, ep, er))
+            q_new, ep, er, k2, found = _restart(
+                robot, targets[i], rot, q, opts, bound, i, (q_new, ep, er)
+            )
             k += k2
-            jump = float(np.max(np.abs(q_new - q)))
+            jump = float(np.abs(q_new - q).max())
+            if jump > bound and i > 1:
+                # Only far solutions: reach one by changing the self-motion of the nodes before
+                # (spread over several nodes) instead of jumping at this one.
+                for q_far, ep_far, er_far in found[: opts.repair_candidates]:
+                    fixed, k2 = _repair(
+                        robot, targets, rotations, opts, i, q_far, path, step_bounds
+                    )
+                    k += k2
+                    if fixed:
+                        for j, (qj, epj, erj, kj) in fixed.items():
+                            path[j], pos_res[j], rot_res[j] = qj, epj, erj
+                            iters[j] += kj
+                        q_new, ep, er = q_far, ep_far, er_far
+                        jump = _dist(q_new, path[i - 1])
+                        break
         if ep > opts.reach_position or er > opts.reach_rotation:
             raise IKError(
                 i,
@@ -188,6 +223,46 @@ def _track(
         path[i], pos_res[i], rot_res[i], iters[i] = q_new, ep, er, k
         q = q_new
     return IKResult(path, pos_res, rot_res, iters)
+
+
+def _repair(
+    robot: RobotModel,
+    targets: np.ndarray,
+    rotations: np.ndarray | None,
+    opts: IKOptions,
+    i: int,
+    q_far: np.ndarray,
+    path: np.ndarray,
+    step_bounds: list[float],
+) -> tuple[dict[int, tuple[np.ndarray, float, float, int]], int]:
+    """Re-solve nodes i-1, i-2, ... backward from `q_far` (a solution of node i) until they
+    rejoin the forward solutions `path`; returns the re-solved nodes (empty: no repair).
+
+    Why: the redundant arm's self-motion drifts along a path; it can lead into a dead end (a
+    joint limit ahead) while another point of the same solution set continues. Walking back
+    from that point, each node is pulled in the null space toward the forward solution (at
+    most half its step bound per node) and must keep every step within the bound; it succeeds
+    where the two meet. A solution on another branch never meets it, so a flip stays refused.
+    Node 0 is never changed (it is reached from the robot's configuration).
+    """
+    fixed: dict[int, tuple[np.ndarray, float, float, int]] = {}
+    total = 0
+    q_next = q_far
+    for j in range(i - 1, 0, -1):
+        gap = float(np.abs(path[j] - q_next).max())
+        gain = min(1.0, 0.5 * step_bounds[j + 1] / max(gap, 1e-12))
+        rot = None if rotations is None else rotations[j]
+        qj, ep, er, k = solve_one(
+            robot, targets[j], q_next, rot, opts, opts.max_iterations, path[j], gain
+        )
+        total += k
+        if not _solved(ep, er, opts) or _dist(qj, q_next) > step_bounds[j + 1]:
+            return {}, total
+        fixed[j] = (qj, ep, er, k)
+        if _dist(qj, path[j - 1]) <= step_bounds[j]:
+            return fixed, total
+        q_next = qj
+    return {}, total
 
 
 def solve_one(
@@ -241,6 +316,7 @@ def _solve(
     diag = slice(None, None, m + 1)  # the diagonal of an m x m matrix, flattened
     ptol, rtol, max_step = opts.position_tol, opts.rotation_tol, opts.max_step
     at_limit = bool(np.any((q <= lo) | (q >= hi)))
+    checkpoint = math.inf  # the error 10 iterations ago: too little progress since means a stall
     for k in range(max_iterations + 1):
         pin.framesForwardKinematics(model, data, q)
         oMf = data.oMf[fid]
@@ -255,15 +331,19 @@ def _solve(
         converged = ep <= ptol and er <= rtol
         if (converged and k > 0) or k == max_iterations:
             return q, ep, er, k
+        if k % 10 == 0 and k > 0:
+            if ep + 0.1 * er > 0.7 * checkpoint:
+                return q, ep, er, k  # stalled (a limit, a local minimum)
+            checkpoint = ep + 0.1 * er
         if goal is None:
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
         else:
             # d log6(oMf^-1 goal) = -Jlog6(iMd^-1) J_local dq, so the step solves J dq = err.
             J = pin.Jlog6(iMd.inverse()) @ pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
-        lam = opts.damping * float(err @ err) + 1e-10  # see _damping
+        lam = _damping(err, opts)
         A = J @ J.T
         A.flat[diag] += lam
-        dq = J.T @ np.linalg.solve(A, err)
+        dq = J.T @ _spd_solve(A, err)
         free = None
         if at_limit:
             at_lo, at_hi = q <= lo, q >= hi
@@ -277,7 +357,7 @@ def _solve(
                     A = Jf @ Jf.T
                     A.flat[diag] += lam
                     dq = np.zeros_like(q)
-                    dq[free] = Jf.T @ np.linalg.solve(A, err)
+                    dq[free] = Jf.T @ _spd_solve(A, err)
                     blocked = (at_lo & (dq < 0.0)) | (at_hi & (dq > 0.0))
         if k == 0:
             if gain > 0.0:
@@ -301,6 +381,18 @@ def _solve(
     return q, ep, er, max_iterations  # pragma: no cover (the loop always returns)
 
 
+def _spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve `A x = b` for a small symmetric positive definite `A` (Cholesky, else LU).
+
+    Why: numpy's general solver costs more than the rest of an IK iteration for a 6x6 system.
+    """
+    if _LLT is not None:
+        llt = _LLT(A)
+        if llt.info() == _Info.Success:
+            return llt.solve(b)
+    return np.linalg.solve(A, b)
+
+
 def null_space_part(J: np.ndarray, x: np.ndarray) -> np.ndarray:
     """`pinv(J) @ J @ x`: the part of `x` (shape (n,)) that moves the task (J: (m, n)).
 
@@ -308,13 +400,12 @@ def null_space_part(J: np.ndarray, x: np.ndarray) -> np.ndarray:
     well-conditioned J this is `J^T (J J^T)^-1 J x` (one small solve); near a singularity it
     falls back to the SVD pseudo-inverse, which drops the singular directions.
     """
-    JJt = J @ J.T
     y = J @ x
     try:
-        z = np.linalg.solve(JJt, y)
+        z = _spd_solve(J @ J.T, y)
     except np.linalg.LinAlgError:
-        z = None
-    if z is None or not np.all(np.isfinite(z)) or np.abs(z).max() > 1e6 * (np.abs(y).max() + 1):
+        return np.linalg.pinv(J) @ y
+    if not float(np.abs(z).max()) <= 1e6 * (float(np.abs(y).max()) + 1.0):  # also NaN
         return np.linalg.pinv(J) @ y
     return J.T @ z
 
@@ -328,14 +419,15 @@ def _restart(
     bound: float,
     index: int,
     warm: tuple[np.ndarray, float, float],
-) -> tuple[np.ndarray, float, float, int]:
+) -> tuple[np.ndarray, float, float, int, list[tuple[np.ndarray, float, float]]]:
     """Retry one waypoint from seeded restarts; keep the solution closest to `q_prev`.
 
     Seeds come in groups (perturbations of `q_prev`, the rest posture, random configurations);
     after each group the search ends if a solution within `bound` of `q_prev` was found. A
     solved seed is first pulled along its self-motion toward `q_prev` (continuous joints also
     shifted by 2 pi toward it), so a far seed still yields the nearest point of its branch.
-    Returns the warm-start result `warm` (and its best residual) when nothing better is found.
+    Returns the warm-start result `warm` (and its best residual) when nothing better is found,
+    and every solution found (nearest first) for `_repair`.
     """
     lo, hi = _bounds(robot, opts)
     rng = np.random.default_rng([opts.seed, index])
@@ -356,9 +448,11 @@ def _restart(
         randoms.append(r)
     groups.append(randoms)
     best_solved: tuple[float, np.ndarray, float, float] | None = None
+    solved: list[tuple[float, np.ndarray, float, float]] = []
     q_w, ep_w, er_w = warm
     if _solved(ep_w, er_w, opts):
         best_solved = (_dist(q_w, q_prev), q_w, ep_w, er_w)
+        solved.append(best_solved)
     best_unsolved = (_badness(ep_w, er_w, opts), q_w, ep_w, er_w)
     total = 0
     for group in groups:
@@ -380,6 +474,7 @@ def _restart(
                 if not _solved(ep, er, opts):
                     continue
             d = _dist(q, q_prev)
+            solved.append((d, q, ep, er))
             if best_solved is None or d < best_solved[0]:
                 best_solved = (d, q, ep, er)
         if best_solved is not None and best_solved[0] <= bound:
@@ -388,7 +483,8 @@ def _restart(
         _, q, ep, er = best_solved
     else:
         _, q, ep, er = best_unsolved
-    return q, ep, er, total
+    solved.sort(key=lambda c: c[0])
+    return q, ep, er, total, [c[1:] for c in solved]
 
 
 def _pull_toward(
@@ -398,7 +494,7 @@ def _pull_toward(
     q: np.ndarray,
     q_ref: np.ndarray,
     opts: IKOptions,
-    rounds: int = 40,
+    rounds: int = 30,
 ) -> tuple[np.ndarray, float, float, int]:
     """Move a solved `q` along its self-motion (null space) toward `q_ref`, re-solving the task.
 
@@ -409,7 +505,7 @@ def _pull_toward(
     ep = er = 0.0
     for _ in range(rounds):
         q_next, ep, er, k = solve_one(
-            robot, target, q, rotation, opts, opts.max_iterations, posture=q_ref, posture_gain=0.5
+            robot, target, q, rotation, opts, opts.max_iterations, posture=q_ref, posture_gain=1.0
         )
         total += k
         moved = float(np.max(np.abs(q_next - q)))
@@ -440,12 +536,6 @@ def _unwrap_toward(q: np.ndarray, ref: np.ndarray, lo: np.ndarray, hi: np.ndarra
     moved = q + shift
     ok = (moved >= lo) & (moved <= hi)
     return np.where(ok, moved, q)
-
-
-def _angle(r0: np.ndarray, r1: np.ndarray) -> float:
-    """Rotation angle (rad) between two rotation matrices."""
-    c = (float(np.trace(r0.T @ r1)) - 1.0) / 2.0
-    return math.acos(min(1.0, max(-1.0, c)))
 
 
 def _damping(err: np.ndarray, opts: IKOptions) -> float:
