@@ -9,6 +9,7 @@ from __future__ import annotations
 from itertools import pairwise
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from springline.bridge.ik import IKError, IKOptions, joint_step_bound, solve_path
@@ -27,7 +28,7 @@ def model() -> RobotModel:
 
 
 def smooth_joint_paths(model: RobotModel, count: int, seed: int) -> list[np.ndarray]:
-    """`count` smooth random joint paths of 10-50 nodes inside the limits (5 cm margin).
+    """`count` smooth random joint paths of 10-50 nodes inside the limits (0.05 rad margin).
 
     Two sine harmonics per joint from a uniform start, scaled so the largest joint step per node
     is 0.01-0.1 rad (tool nodes a few mm to a few cm apart); continuous joints start in
@@ -71,22 +72,15 @@ def check_path(model: RobotModel, targets, rotations, q_start, opts: IKOptions):
     spacing = np.linalg.norm(np.diff(targets, axis=0), axis=1)
     turns = np.zeros_like(spacing)
     if rotations is not None:
-        turns = np.array([np.linalg.norm(pin_log3(a.T @ b)) for a, b in pairwise(rotations)])
+        turns = np.array([np.linalg.norm(pin.log3(a.T @ b)) for a, b in pairwise(rotations)])
     bounds = [joint_step_bound(opts, d, a) for d, a in zip(spacing, turns, strict=True)]
     assert np.all(steps <= bounds)
     if rotations is not None:
         for q, p, r in zip(result.joint_path, targets, rotations, strict=True):
             got = model.fk(q)
             assert np.linalg.norm(got.translation - p) <= 1.01 * opts.position_tol
-            assert np.linalg.norm(pin_log3(got.rotation.T @ r)) <= 1.01 * opts.rotation_tol
+            assert np.linalg.norm(pin.log3(got.rotation.T @ r)) <= 1.01 * opts.rotation_tol
     return result
-
-
-def pin_log3(rotation: np.ndarray) -> np.ndarray:
-    """Rotation vector of a rotation matrix."""
-    import pinocchio as pin
-
-    return pin.log3(rotation)
 
 
 @pytest.mark.parametrize("six_d", [True, False], ids=["pose", "position"])
