@@ -142,7 +142,7 @@ def bridge(
         str | None,
         typer.Option(
             help="Following-error bound (rad): one value, or a comma list of one per joint; "
-            "past it the motion stops and faults. Default 0.05."
+            "past it the motion stops and faults. Default 0.1."
         ),
     ] = None,
 ) -> None:

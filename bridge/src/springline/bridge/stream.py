@@ -29,7 +29,7 @@ from .model import RobotModel
 from .planner import PlannedExecution
 from .safety import clamp_velocity, following_violation
 
-DEFAULT_FOLLOWING_ERROR = 0.05
+DEFAULT_FOLLOWING_ERROR = 0.1
 """Default following-error bound (rad, every joint); docs/bridge.md gives the measurements."""
 
 
