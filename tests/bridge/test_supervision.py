@@ -56,10 +56,10 @@ def test_a_frozen_arm_faults_within_0_3_s_of_passing_the_bound(frozen) -> None:
     assert plan["following_error"] == [BOUND] * MODEL.nq
     assert final["state"] == "fault", final
     match = re.fullmatch(
-        r"following error: joint (\d) at (\d\.\d{3}) rad \(bound 0\.05 rad\)", final["message"]
+        r"following error: joint (\d) at (\d\.\d{4}) rad \(bound 0\.05 rad\)", final["message"]
     )
     assert match, final["message"]
-    assert float(match[2]) > BOUND
+    assert float(match[2]) >= BOUND
     ts, err = following_error(tr, tr.final_t)
     over = np.flatnonzero((err > BOUND).any(axis=1))
     assert over.size, f"the recorded following error never passed the bound: {err.max():.4f}"

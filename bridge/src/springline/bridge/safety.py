@@ -94,4 +94,4 @@ def following_violation(
     j = int(np.argmax(ratio))
     if ratio[j] <= 1.0:
         return None
-    return f"following error: joint {j + 1} at {err[j]:.3f} rad (bound {bound[j]:g} rad)"
+    return f"following error: joint {j + 1} at {err[j]:.4f} rad (bound {bound[j]:g} rad)"
