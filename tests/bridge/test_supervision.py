@@ -146,3 +146,21 @@ def test_fault_options_are_checked(command, args, says) -> None:
         springline(command, *args), capture_output=True, text=True, timeout=120, check=False
     )
     assert run.returncode == 2 and says in run.stderr, run.stderr
+
+
+def test_following_violation_names_the_worst_joint_against_its_own_bound() -> None:
+    from springline.bridge.safety import following_violation
+    from springline.bridge.stream import following_bounds, parse_following_error
+
+    bound = following_bounds(parse_following_error("0.05,0.05,0.05,0.05,0.1,0.1,0.1", 7), 7)
+    ref = np.zeros(7)
+    assert following_violation(ref, ref + 0.049, following_bounds((0.05,), 7)) is None
+    measured = np.array([0.0, 0.081, 0.0, 0.0, 0.09, 0.0, 0.0])
+    assert following_violation(ref, measured, bound) == (
+        "following error: joint 2 at 0.0810 rad (bound 0.05 rad)"
+    )
+    assert following_violation(ref, -measured, bound).startswith("following error: joint 2")
+    with pytest.raises(ValueError, match="1 or 7 values"):
+        parse_following_error("0.1,0.1", 7)
+    with pytest.raises(ValueError, match="numbers"):
+        parse_following_error("fast", 7)
