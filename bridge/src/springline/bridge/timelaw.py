@@ -44,13 +44,18 @@ class TimeLawOptions:
     Along a curved path part of each joint's acceleration goes to the centripetal term
     q'' s_dot^2 and part of its jerk to q''' s_dot^3 and 3 q'' s_dot s_ddot: `centripetal`,
     `jerk_curvature` and `jerk_cross` are those shares (the rest speeds up and slows down).
-    Knot intervals whose speed bounds differ by less than `merge` share a section.
+    Knot intervals whose speed bounds differ by less than `merge` share a section. A section
+    that keeps its speed may give the curvature terms up to `cruise_centripetal` and
+    `cruise_jerk` instead (`cruise_rounds` passes over the sections).
     """
 
     centripetal: float = 0.6
     jerk_curvature: float = 0.3
     jerk_cross: float = 0.3
     merge: float = 0.1
+    cruise_centripetal: float = 0.95
+    cruise_jerk: float = 0.9
+    cruise_rounds: int = 3
 
 
 @dataclass(frozen=True)
@@ -214,16 +219,35 @@ def plan_motion(
                 f"[{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]",
             )
     knots, q1, q2, q3 = interval_maxima(spline)
-    speed = _speed_bounds(q1, q2, q3, limits, opts)
+    speed = _speed_bounds(q1, q2, q3, limits, opts.centripetal, opts.jerk_curvature)
+    cruise = _speed_bounds(q1, q2, q3, limits, opts.cruise_centripetal, opts.cruise_jerk)
     sections = _sections(speed, opts.merge)
+    maxima = [(q1[a:b].max(0), q2[a:b].max(0), q3[a:b].max(0)) for a, b in sections]
     bounds = [
-        _section_limits(
-            float(speed[a:b].min()), q1[a:b].max(0), q2[a:b].max(0), q3[a:b].max(0), limits, opts
-        )
-        for a, b in sections
+        _section_limits(float(speed[a:b].min()), *m, limits, opts)
+        for (a, b), m in zip(sections, maxima, strict=True)
     ]
     edges = np.array([knots[a] for a, _ in sections] + [knots[-1]])
-    w = _boundary_speeds(np.diff(edges), bounds)
+    lengths = np.diff(edges)
+    w = _boundary_speeds(lengths, bounds)
+    # A section entered and left at full speed needs little acceleration: give its curvature
+    # terms more of the limits (a higher speed bound), as far as it can still reach that speed
+    # from its boundary speeds and come back within its length.
+    for _ in range(opts.cruise_rounds):
+        changed = False
+        for k, ((a, b), m) in enumerate(zip(sections, maxima, strict=True)):
+            v_hi = float(cruise[a:b].min())
+            for v in np.geomspace(v_hi, bounds[k][0], 6)[:-1]:
+                cand = _section_limits(float(v), *m, limits, opts)
+                need = ramp_distance(w[k], cand[0], cand[1], cand[2]) + ramp_distance(
+                    cand[0], w[k + 1], cand[1], cand[2]
+                )
+                if v > bounds[k][0] * (1 + 1e-6) and need <= lengths[k]:
+                    bounds[k], changed = cand, True
+                    break
+        if not changed:
+            break
+        w = _boundary_speeds(lengths, bounds)
     profiles: list[Profile1D] = []
     t = 0.0
     for k, (vmax, amax, jmax) in enumerate(bounds):
@@ -234,13 +258,18 @@ def plan_motion(
 
 
 def _speed_bounds(
-    q1: np.ndarray, q2: np.ndarray, q3: np.ndarray, limits: Limits, opts: TimeLawOptions
+    q1: np.ndarray,
+    q2: np.ndarray,
+    q3: np.ndarray,
+    limits: Limits,
+    centripetal: float,
+    jerk_curvature: float,
 ) -> np.ndarray:
     """Per knot interval, the largest path speed leaving every joint its share of each limit."""
     with np.errstate(divide="ignore"):
         by_v = limits.velocity / q1
-        by_a = np.sqrt(opts.centripetal * limits.acceleration / q2)
-        by_j = np.cbrt(opts.jerk_curvature * limits.jerk / q3)
+        by_a = np.sqrt(centripetal * limits.acceleration / q2)
+        by_j = np.cbrt(jerk_curvature * limits.jerk / q3)
     bound = np.minimum(np.minimum(by_v, by_a), by_j).min(axis=1)
     return np.where(np.isfinite(bound), bound, 1e3)
 
