@@ -5,14 +5,19 @@ s(t) a one-dimensional jerk-limited profile, so the joints never leave the path,
 speed. The joint limits become bounds on s through the chain rule (velocity q' s_dot,
 acceleration q' s_ddot + q'' s_dot^2, jerk q' s_dddot + 3 q'' s_dot s_ddot + q''' s_dot^3),
 with the exact maxima of |q'|, |q''|, |q'''| over each knot interval (q is piecewise cubic).
-Intervals of similar speed bound are merged into sections; each section gets a speed, an
-acceleration and a jerk bound on s that make every joint's velocity, acceleration and jerk
-limit hold (by the triangle inequality, at every instant, not only at samples). Forward and
-backward passes choose the speed at each section boundary (with the exact distance a
-jerk-limited change of speed needs), and Ruckig plans each section state to state in one
-dimension (community edition; its waypoints need a cloud service). Rest at both ends; the
-duration depends on the path's geometry, not on how densely it was sampled. Position limits
-are checked on the path's exact extrema.
+Intervals of similar speed bound are merged into sections; forward and backward passes
+choose the speed at each section boundary (with the exact distance a jerk-limited change of
+speed needs), and Ruckig plans each section state to state in one dimension (community
+edition; its waypoints need a cloud service). Rest at both ends; the duration depends on the
+path's geometry, not on how densely it was sampled. Position limits are checked on the
+path's exact extrema.
+
+Two laws share that machinery. The checked law (tried first) gives each section loose
+bounds, computes every joint's velocity, acceleration and jerk exactly at every millisecond
+and at every phase start, and lowers the speed bound where a limit would be passed, until
+none is. The bounded law (its fallback) derives each section's bounds from the triangle
+inequality with fixed shares of each limit per term, so every limit holds at every instant
+by construction; it is slower.
 """
 
 from __future__ import annotations
@@ -46,7 +51,11 @@ class TimeLawOptions:
     `jerk_curvature` and `jerk_cross` are those shares (the rest speeds up and slows down).
     Knot intervals whose speed bounds differ by less than `merge` share a section. A section
     that keeps its speed may give the curvature terms up to `cruise_centripetal` and
-    `cruise_jerk` instead (`cruise_rounds` passes over the sections).
+    `cruise_jerk` instead (`cruise_rounds` passes over the sections). Those are the shares of
+    the bounded law; the checked law (tried first) takes `loose_*` shares for the speed bound
+    and `tangential` of each acceleration and jerk limit for speeding up and slowing down,
+    merges at `loose_merge`, and checks the result every `check_dt` against `check_margin` of
+    each limit, for at most `check_rounds` rounds.
     """
 
     centripetal: float = 0.6
@@ -56,6 +65,13 @@ class TimeLawOptions:
     cruise_centripetal: float = 0.95
     cruise_jerk: float = 0.9
     cruise_rounds: int = 3
+    loose_centripetal: float = 0.9
+    loose_jerk: float = 0.8
+    tangential: float = 0.7
+    loose_merge: float = 0.5
+    check_dt: float = 1e-3
+    check_margin: float = 0.995
+    check_rounds: int = 25
 
 
 @dataclass(frozen=True)
@@ -219,6 +235,87 @@ def plan_motion(
                 f"[{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]",
             )
     knots, q1, q2, q3 = interval_maxima(spline)
+    try:
+        return _checked_motion(spline, knots, q1, q2, q3, limits, opts)
+    except _NotConverged:
+        return _bounded_motion(spline, knots, q1, q2, q3, limits, opts)
+
+
+class _NotConverged(Exception):
+    """The checked law found no profile within its rounds (the bounded law takes over)."""
+
+
+def _checked_motion(
+    spline: BSpline,
+    knots: np.ndarray,
+    q1: np.ndarray,
+    q2: np.ndarray,
+    q3: np.ndarray,
+    limits: Limits,
+    opts: TimeLawOptions,
+) -> PathMotion:
+    """Near the limits, checked: loose shares per term, every joint's velocity, acceleration
+    and jerk computed exactly at every millisecond and at every phase start of the profile;
+    where one passes `check_margin` of its limit, the speed bound of that knot interval and
+    its neighbours is lowered by what the excess asks (square or cube root), and again."""
+    with np.errstate(divide="ignore"):
+        base = _speed_bounds(q1, q2, q3, limits, opts.loose_centripetal, opts.loose_jerk)
+        acc = np.min(opts.tangential * limits.acceleration / q1, axis=1)
+        jerk = np.min(opts.tangential * limits.jerk / q1, axis=1)
+    acc = np.where(np.isfinite(acc), acc, 1e3)
+    jerk = np.where(np.isfinite(jerk), jerk, 1e3)
+    scale = np.ones(len(base))
+    for _ in range(opts.check_rounds):
+        speed = base * scale
+        sections = _sections(speed, opts.loose_merge)
+        bounds = [
+            (float(speed[a:b].min()), float(acc[a:b].min()), float(jerk[a:b].min()))
+            for a, b in sections
+        ]
+        motion = _motion(spline, knots, sections, bounds)
+        t = np.union1d(
+            np.append(np.arange(0.0, motion.duration, opts.check_dt), motion.duration),
+            motion.breaks,
+        )
+        _, v, a, j = motion.evaluate(t)
+        ratio = np.stack(
+            [
+                (np.abs(v) / limits.velocity).max(axis=1),
+                (np.abs(a) / limits.acceleration).max(axis=1),
+                (np.abs(j) / limits.jerk).max(axis=1),
+            ]
+        )
+        worst = ratio.max(axis=0)
+        if worst.max() <= opts.check_margin:
+            return motion
+        bad = worst > opts.check_margin
+        cell = np.clip(
+            np.searchsorted(knots, motion.s(t[bad])[0], side="right") - 1, 0, len(base) - 1
+        )
+        by_jerk = ratio[2, bad] >= ratio[:2, bad].max(axis=0)
+        need = np.where(
+            by_jerk,
+            np.cbrt(opts.check_margin / worst[bad]),
+            np.sqrt(opts.check_margin / worst[bad]),
+        )
+        factor = np.ones(len(base))
+        np.minimum.at(factor, cell, np.minimum(need, 0.97))
+        factor = np.minimum(factor, np.minimum(np.r_[factor[1:], 1.0], np.r_[1.0, factor[:-1]]))
+        scale *= factor
+    raise _NotConverged
+
+
+def _bounded_motion(
+    spline: BSpline,
+    knots: np.ndarray,
+    q1: np.ndarray,
+    q2: np.ndarray,
+    q3: np.ndarray,
+    limits: Limits,
+    opts: TimeLawOptions,
+) -> PathMotion:
+    """Within the limits by construction: fixed shares per term, each section's bounds from
+    the triangle inequality (at every instant). Slower; the fallback of the checked law."""
     speed = _speed_bounds(q1, q2, q3, limits, opts.centripetal, opts.jerk_curvature)
     cruise = _speed_bounds(q1, q2, q3, limits, opts.cruise_centripetal, opts.cruise_jerk)
     sections = _sections(speed, opts.merge)
@@ -248,6 +345,20 @@ def plan_motion(
         if not changed:
             break
         w = _boundary_speeds(lengths, bounds)
+    return _motion(spline, knots, sections, bounds, w)
+
+
+def _motion(
+    spline: BSpline,
+    knots: np.ndarray,
+    sections: list[tuple[int, int]],
+    bounds: list[tuple[float, float, float]],
+    w: np.ndarray | None = None,
+) -> PathMotion:
+    """The profile through the sections: boundary speeds (unless given), then Ruckig."""
+    edges = np.array([knots[a] for a, _ in sections] + [knots[-1]])
+    if w is None:
+        w = _boundary_speeds(np.diff(edges), bounds)
     profiles: list[Profile1D] = []
     t = 0.0
     for k, (vmax, amax, jmax) in enumerate(bounds):
