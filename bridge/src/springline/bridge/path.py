@@ -26,6 +26,10 @@ from .kinematics import BatchFK, rotation_angles
 from .model import RobotModel
 from .paths import simplify
 
+NARROW = 0.004
+"""Arc length (m) first searched around a point's path parameter for its nearest path point:
+the spline's parameter is the arc length to within its corner cuts."""
+
 RotationAt = Callable[[np.ndarray], np.ndarray]
 """Requested tool rotations (m, 3, 3) at polyline arc lengths (m,)."""
 
@@ -79,10 +83,25 @@ class Polyline:
         return self.points[i] + f[:, None] * (self.points[i + 1] - self.points[i])
 
     def nearest(
-        self, x: np.ndarray, s_hint: np.ndarray, window: float
+        self, x: np.ndarray, s_hint: np.ndarray, window: float, wide: float | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Distance of each point of `x` (m, 3) to the polyline within `window` of arc length
-        around `s_hint` (m,), and the arc length of the nearest point."""
+        around `s_hint` (m,), and the arc length of the nearest point.
+
+        With `wide`, points farther than `window` / 4 from what the narrow window found are
+        searched again within `wide` (a narrow window is cheap on a dense polyline; the few
+        points it could misjudge get the wide one)."""
+        dist, s = self._nearest(x, s_hint, window)
+        if wide is not None:
+            again = np.flatnonzero(dist > 0.25 * window)
+            if len(again):
+                dist[again], s[again] = self._nearest(x[again], s_hint[again], wide)
+        return dist, s
+
+    def _nearest(
+        self, x: np.ndarray, s_hint: np.ndarray, window: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """`nearest` within one window."""
         a, b = self.points[:-1], self.points[1:]
         if len(a) == 0:
             return np.linalg.norm(x - self.points[0], axis=1), np.zeros(len(x))
@@ -313,7 +332,7 @@ def _deviation(
     w = np.linspace(0.0, 1.0, per_interval + 1)[:-1]
     grid = np.append((knots[:-1, None] + np.diff(knots)[:, None] * w).ravel(), knots[-1])
     pos, rot = fk(spline(grid))
-    dist, s = poly.nearest(pos, grid, window)
+    dist, s = poly.nearest(pos, grid, NARROW, window)
     if rotation_at is None:
         return dist, None, grid
     return dist, rotation_angles(rot, rotation_at(s)), grid

@@ -31,6 +31,7 @@ from springline.schemas.robot import (
 from .kinematics import BatchFK, rotation_angles
 from .model import Limits, RobotModel
 from .path import (
+    NARROW,
     JointPath,
     PathError,
     PathOptions,
@@ -284,7 +285,7 @@ def _certify(
     for k, (path, motion) in enumerate(parts):
         mask = which == k
         s = motion.s(ts[mask] - traj.offsets[k])[0]
-        dist, arc = path.polyline.nearest(pos[mask], s, WINDOW + 10 * tol)
+        dist, arc = path.polyline.nearest(pos[mask], s, NARROW, WINDOW + 10 * tol)
         last = k == len(parts) - 1
 
         def name(i: int, path: JointPath = path, arc: np.ndarray = arc, last: bool = last) -> int:

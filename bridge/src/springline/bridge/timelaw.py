@@ -265,6 +265,7 @@ def _checked_motion(
     acc = np.where(np.isfinite(acc), acc, 1e3)
     jerk = np.where(np.isfinite(jerk), jerk, 1e3)
     scale = np.ones(len(base))
+    dt = 4 * opts.check_dt  # coarse while searching; the answer is checked at check_dt
     for _ in range(opts.check_rounds):
         speed = base * scale
         sections = _sections(speed, opts.loose_merge)
@@ -273,28 +274,20 @@ def _checked_motion(
             for a, b in sections
         ]
         motion = _motion(spline, knots, sections, bounds)
-        t = np.union1d(
-            np.append(np.arange(0.0, motion.duration, opts.check_dt), motion.duration),
-            motion.breaks,
-        )
-        _, v, a, j = motion.evaluate(t)
-        ratio = np.stack(
-            [
-                (np.abs(v) / limits.velocity).max(axis=1),
-                (np.abs(a) / limits.acceleration).max(axis=1),
-                (np.abs(j) / limits.jerk).max(axis=1),
-            ]
-        )
-        worst = ratio.max(axis=0)
-        if worst.max() <= opts.check_margin:
+        passed, t, worst, by_jerk = _limit_ratios(motion, limits, dt, opts.check_margin)
+        if passed and dt == opts.check_dt:
             return motion
+        if passed:
+            dt = opts.check_dt
+            passed, t, worst, by_jerk = _limit_ratios(motion, limits, dt, opts.check_margin)
+            if passed:
+                return motion
         bad = worst > opts.check_margin
         cell = np.clip(
             np.searchsorted(knots, motion.s(t[bad])[0], side="right") - 1, 0, len(base) - 1
         )
-        by_jerk = ratio[2, bad] >= ratio[:2, bad].max(axis=0)
         need = np.where(
-            by_jerk,
+            by_jerk[bad],
             np.cbrt(opts.check_margin / worst[bad]),
             np.sqrt(opts.check_margin / worst[bad]),
         )
@@ -303,6 +296,24 @@ def _checked_motion(
         factor = np.minimum(factor, np.minimum(np.r_[factor[1:], 1.0], np.r_[1.0, factor[:-1]]))
         scale *= factor
     raise _NotConverged
+
+
+def _limit_ratios(
+    motion: PathMotion, limits: Limits, dt: float, margin: float
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+    """Every `dt` and at every phase start: whether all joints stay within `margin` of each
+    limit, the times, the worst ratio to a limit at each, and whether the jerk is the worst."""
+    t = np.union1d(np.append(np.arange(0.0, motion.duration, dt), motion.duration), motion.breaks)
+    _, v, a, j = motion.evaluate(t)
+    ratio = np.stack(
+        [
+            (np.abs(v) / limits.velocity).max(axis=1),
+            (np.abs(a) / limits.acceleration).max(axis=1),
+            (np.abs(j) / limits.jerk).max(axis=1),
+        ]
+    )
+    worst = ratio.max(axis=0)
+    return bool(worst.max() <= margin), t, worst, ratio[2] >= ratio[:2].max(axis=0)
 
 
 def _bounded_motion(
