@@ -85,8 +85,9 @@ def wavy(model, seed: int, n: int) -> np.ndarray:
     return model.fk_position(model.rest) + out
 
 
-def toppra_duration(model, start: np.ndarray, nodes: np.ndarray, limits) -> float:
-    """TOPP-RA (velocity + acceleration limits) on a cubic spline through start and nodes."""
+def toppra_duration(model, start: np.ndarray, nodes: np.ndarray, limits) -> tuple[float, float]:
+    """TOPP-RA (velocity + acceleration limits) on a cubic spline through start and nodes, and
+    how far (m) that spline's tool strays from the polyline through the nodes' tools."""
     import logging
 
     import toppra
@@ -108,7 +109,15 @@ def toppra_duration(model, start: np.ndarray, nodes: np.ndarray, limits) -> floa
     algo = toppra.algorithm.TOPPRA(
         [vel, acc], path, parametrizer="ParametrizeConstAccel", gridpoints=grid
     )
-    return float(algo.compute_trajectory(0, 0).duration)
+    from springline.bridge.kinematics import BatchFK
+    from springline.bridge.path import Polyline
+
+    fk = BatchFK(model.model, model.tool_id)
+    tools = fk(way)[0]
+    ss = np.linspace(0, 1, 20 * len(way))
+    poly = Polyline(tools)
+    stray = poly.nearest(fk(path(ss))[0], ss * poly.length, poly.length)[0].max()
+    return float(algo.compute_trajectory(0, 0).duration), float(stray)
 
 
 def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
@@ -172,6 +181,7 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
     durations: dict[tuple[str, int], float] = {}
     worst_dev = worst_rot = 0.0
     plan_ms: dict[int, list[float]] = {}
+    strays: dict[int, list[float]] = {}
     for name, shape in shapes.items():
         for n in (10, 50, 150, 300):
             pts = shape(n)
@@ -183,8 +193,9 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
                 continue
             plan = planned.plan
             plan_ms.setdefault(n, []).append(plan.planning_ms)
-            ref = toppra_duration(model, model.rest, np.array(plan.joint_path), limits)
+            ref, stray = toppra_duration(model, model.rest, np.array(plan.joint_path), limits)
             ratios.setdefault(n, []).append(plan.duration / ref)
+            strays.setdefault(n, []).append(stray)
             durations[name, n] = plan.duration
             worst_dev = max(worst_dev, plan.max_path_deviation)
             worst_rot = max(worst_rot, plan.max_orientation_deviation or 0.0)
@@ -197,6 +208,13 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
             )
         )
         rows.append((f"  planning, {n} nodes, median (ms)", f"{np.median(plan_ms[n]):.1f}", None))
+        rows.append(
+            (
+                f"  TOPP-RA's spline off the polyline, {n} nodes, max (mm)",
+                f"{np.max(strays[n]) * 1e3:.2f}",
+                None,
+            )
+        )
     dens = [
         durations[k, 300] / durations[k, 10]
         for k in shapes
@@ -414,14 +432,78 @@ def verdict(label: str, value: str, target: str | None) -> str:
     return f"{'ok' if v <= limit else 'MISSED'} ({v / limit:.2f} x target {limit})"
 
 
+def bench_random_paths(rows: list, count: int) -> None:
+    """Plan `count` random feasible pose paths (FK of smooth random joint paths, 10-300 nodes,
+    random speed scale, orientation free or along the path) and count, at 1 kHz, the samples
+    past a joint limit and past the path tolerance (Pinocchio's FK, every 5th sample)."""
+    from springline.bridge.model import RobotModel, quaternion_xyzw
+    from springline.bridge.path import Polyline
+    from springline.bridge.planner import PlanningError, plan_execution
+    from springline.schemas.robot import ExecuteRequest
+
+    model = RobotModel("jaco2")
+    rng = np.random.default_rng(2026)
+    refused = over_limit = off_path = samples = 0
+    worst = 0.0
+    t0 = time.perf_counter()
+    for _ in range(count):
+        n = int(rng.integers(10, 301))
+        span = rng.uniform(0.05, 0.5)
+        s = np.linspace(0, 1, n)[:, None]
+        amp, phase = rng.uniform(-span, span, (2, 7)), rng.uniform(0, 2 * np.pi, (2, 7))
+        q = model.rest + sum(
+            amp[i] * (np.sin(np.pi * (i + 1) * s + phase[i]) - np.sin(phase[i])) for i in range(2)
+        )
+        q = np.clip(q, model.limits.lower + 0.05, model.limits.upper - 0.05)
+        poses = [model.fk(qi) for qi in q]
+        pts = np.array([p.translation for p in poses])
+        orientation = (
+            "free"
+            if rng.random() < 0.5
+            else {"quaternions": [quaternion_xyzw(p.rotation).tolist() for p in poses]}
+        )
+        scale = float(rng.uniform(0.05, 1.0))
+        req = ExecuteRequest(reproduction=pts.tolist(), orientation=orientation, speed_scale=scale)
+        try:
+            planned = plan_execution(model, req, pts, q[0], "bench")
+        except PlanningError:
+            refused += 1
+            continue
+        traj = planned.trajectory
+        lim = model.limits.scaled(scale)
+        t = np.append(np.arange(0.0, traj.duration, 1e-3), traj.duration)
+        qs, v, a, j = traj.evaluate(t)
+        bad = (
+            np.any(np.abs(v) > lim.velocity * (1 + 1e-9), axis=1)
+            | np.any(np.abs(a) > lim.acceleration * (1 + 1e-9), axis=1)
+            | np.any(np.abs(j) > lim.jerk * (1 + 1e-9), axis=1)
+            | np.any((qs < model.limits.lower) | (qs > model.limits.upper), axis=1)
+        )
+        over_limit += int(bad.sum())
+        samples += len(t)
+        tool = model.fk_path(qs[::5])
+        poly = Polyline(pts)
+        dist = poly.nearest(tool, np.zeros(len(tool)), poly.length)[0]
+        off_path += int((dist > req.path_tolerance).sum())
+        worst = max(worst, float(dist.max()))
+    rows.append((f"random paths planned ({count}, 10-300 nodes), refused", f"{refused}", None))
+    rows.append(("  samples at 1 kHz past a joint limit", f"{over_limit} of {samples}", None))
+    rows.append(("  samples off the path by > path_tolerance", f"{off_path}", None))
+    rows.append(("  largest tool deviation (mm)", f"{worst * 1e3:.3f}", "dev_mm"))
+    rows.append(("  wall time (s)", f"{time.perf_counter() - t0:.1f}", None))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="streaming duration")
     parser.add_argument("--load", default="auto", choices=["auto", "engine", "numpy", "none"])
     parser.add_argument("--no-stream", action="store_true", help="skip the streaming part")
+    parser.add_argument("--paths", type=int, default=1000, help="random paths to plan and check")
     args = parser.parse_args()
     rows: list[tuple[str, str, str | None]] = []
     bench_kinematics(rows)
+    if args.paths:
+        bench_random_paths(rows, args.paths)
     if not args.no_stream:
         bench_streaming(rows, args.seconds, args.load)
     width = max(len(r[0]) for r in rows)

@@ -274,6 +274,8 @@ class Execution:
                 self.driver.halt()
                 return self._finish("stopped", progress, error, "emergency stop")
             if not self.driver.alive():
+                # told zero all the same: a robot that comes back must not resume a ramp
+                self._command(q_meas, zeros, zeros)
                 self.driver.halt()
                 gone = "robot is gone (liveliness lost)"
                 if stop is not None and stop.state == "fault":  # keep the first cause
