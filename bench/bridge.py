@@ -105,10 +105,18 @@ def toppra_duration(model, start: np.ndarray, nodes: np.ndarray, limits) -> tupl
     acc = toppra.constraint.JointAccelerationConstraint(
         np.stack([-limits.acceleration, limits.acceleration], 1)
     )
-    grid = np.linspace(0, 1, max(400, 4 * len(way)))
-    algo = toppra.algorithm.TOPPRA(
-        [vel, acc], path, parametrizer="ParametrizeConstAccel", gridpoints=grid
-    )
+    duration = float("nan")
+    for count in (max(400, 4 * len(way)), 1000, 2000):  # TOPP-RA may fail on a coarse grid
+        algo = toppra.algorithm.TOPPRA(
+            [vel, acc],
+            path,
+            parametrizer="ParametrizeConstAccel",
+            gridpoints=np.linspace(0, 1, count),
+        )
+        traj = algo.compute_trajectory(0, 0)
+        if traj is not None:
+            duration = float(traj.duration)
+            break
     from springline.bridge.kinematics import BatchFK
     from springline.bridge.path import Polyline
 
@@ -117,7 +125,36 @@ def toppra_duration(model, start: np.ndarray, nodes: np.ndarray, limits) -> tupl
     ss = np.linspace(0, 1, 20 * len(way))
     poly = Polyline(tools)
     stray = poly.nearest(fk(path(ss))[0], ss * poly.length, poly.length)[0].max()
-    return float(algo.compute_trajectory(0, 0).duration), float(stray)
+    return duration, float(stray)
+
+
+def own_path_toppra(trajectory, limits) -> float:
+    """TOPP-RA (velocity + acceleration limits) along the plan's own joint path (the spline
+    the motion follows): the time law alone against the time-optimal one without jerk."""
+    import logging
+
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    logging.getLogger("toppra").setLevel(logging.WARNING)
+    spline = trajectory.motions[-1].spline
+    ss = np.linspace(spline.t[0], spline.t[-1], 600)
+    path = toppra.SplineInterpolator(ss, spline(ss))
+    vel = toppra.constraint.JointVelocityConstraint(
+        np.stack([-limits.velocity, limits.velocity], 1)
+    )
+    acc = toppra.constraint.JointAccelerationConstraint(
+        np.stack([-limits.acceleration, limits.acceleration], 1)
+    )
+    algo = toppra.algorithm.TOPPRA(
+        [vel, acc],
+        path,
+        parametrizer="ParametrizeConstAccel",
+        gridpoints=np.linspace(ss[0], ss[-1], 1200),
+    )
+    traj = algo.compute_trajectory(0, 0)
+    return float("nan") if traj is None else float(traj.duration)
 
 
 def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
@@ -182,6 +219,7 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
     worst_dev = worst_rot = 0.0
     plan_ms: dict[int, list[float]] = {}
     strays: dict[int, list[float]] = {}
+    owns: dict[int, list[float]] = {}
     for name, shape in shapes.items():
         for n in (10, 50, 150, 300):
             pts = shape(n)
@@ -194,6 +232,12 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
             plan = planned.plan
             plan_ms.setdefault(n, []).append(plan.planning_ms)
             ref, stray = toppra_duration(model, model.rest, np.array(plan.joint_path), limits)
+            own = own_path_toppra(planned.trajectory, limits)
+            if np.isfinite(own):
+                owns.setdefault(n, []).append(plan.duration / own)
+            if not np.isfinite(ref):
+                rows.append((f"  {name} {n} nodes: TOPP-RA found no profile", "", None))
+                continue
             ratios.setdefault(n, []).append(plan.duration / ref)
             strays.setdefault(n, []).append(stray)
             durations[name, n] = plan.duration

@@ -65,10 +65,10 @@ class TimeLawOptions:
     cruise_centripetal: float = 0.95
     cruise_jerk: float = 0.9
     cruise_rounds: int = 3
-    loose_centripetal: float = 0.9
-    loose_jerk: float = 0.8
-    tangential: float = 0.7
-    loose_merge: float = 0.5
+    loose_centripetal: float = 0.99
+    loose_jerk: float = 0.86
+    tangential: float = 0.72
+    loose_merge: float = 0.33
     check_dt: float = 1e-3
     check_margin: float = 0.995
     check_rounds: int = 25
