@@ -215,7 +215,7 @@ def load_process(kind: str) -> tuple[subprocess.Popen | None, str]:
     engine = (
         "import numpy as np\n"
         "from springline.schemas import Problem\n"
-        "from springline.service.engine import solve\n"
+        "from springline.engine import solve\n"
         "t = np.linspace(0, 1, 200)\n"
         "demo = np.stack([t, np.sin(3 * t), np.cos(2 * t)], 1).tolist()\n"
         "p = Problem.model_validate({'demonstrations': [{'points': demo}], 'nodes': 200,\n"
@@ -244,7 +244,7 @@ def load_process(kind: str) -> tuple[subprocess.Popen | None, str]:
         proc.kill()
         proc.wait()
         if kind == "engine":
-            raise SystemExit("the engine is not available (springline.service.engine.solve)")
+            raise SystemExit("the engine is not available (springline.engine.solve)")
     proc = subprocess.Popen(
         [sys.executable, "-c", busy], stdout=subprocess.PIPE, text=True, env=env
     )

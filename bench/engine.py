@@ -244,7 +244,7 @@ def median_time(fn: Callable[[], Any], reps: int, warmup: int = 1) -> tuple[floa
 def cold(fn: Callable[[], Any]) -> Callable[[], Any]:
     """`fn` with the engine's objective cache emptied first: every timed call assembles its
     problem from scratch, as the baseline does."""
-    from springline.service.engine import objective
+    from springline.engine import objective
 
     def run() -> Any:
         objective.clear_cache()
@@ -254,8 +254,8 @@ def cold(fn: Callable[[], Any]) -> Callable[[], Any]:
 
 
 def run_engine(n: int, reps: int) -> dict:
+    from springline.engine import family, sensitivity, solve
     from springline.schemas import FamilyRequest, SensitivityRequest
-    from springline.service.engine import family, sensitivity, solve
 
     problem = engine_problem(n)
     t_solve, rep = median_time(cold(lambda: solve(problem)), reps)
@@ -309,8 +309,8 @@ def run_baseline(n: int, reps: int, sweep_samples: int) -> dict:
 
 
 def run_1d(reps: int, baseline_reps: int) -> dict:
+    from springline.engine import sensitivity
     from springline.schemas import SensitivityRequest
-    from springline.service.engine import sensitivity
 
     problem = paper_1d_problem()
     req = SensitivityRequest(problem=problem, constraint="via", u_min=0.0, u_max=0.25,
@@ -346,8 +346,8 @@ def memory_probe(side: str, n: int, trace: bool) -> dict:
     tracemalloc's own bookkeeping would inflate it) of one solve + sweep + family (side
     "engine"), of one solve only ("engine-solve"), or of one baseline solve."""
     if side.startswith("engine"):
+        from springline.engine import family, sensitivity, solve
         from springline.schemas import FamilyRequest, SensitivityRequest
-        from springline.service.engine import family, sensitivity, solve
 
         problem = engine_problem(n)
         solve(engine_problem(20))  # load everything lazily imported

@@ -29,18 +29,23 @@ import os
 import select
 import socket
 import statistics
+import sys
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from multiprocessing.synchronize import Event
+from pathlib import Path
 
 import zenoh
 
+from springline import engine
 from springline.schemas import Problem
-from springline.service import engine
 from springline.service.pool import await_request
-from springline.service.testing import free_port, interleaved_p50s, sample_problem
+
+# the service helpers live with the service tests
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "service"))
+from service_support import free_port, interleaved_p50s, sample_problem
 
 KEY = "floor/solve"
 REPLY = b"x" * 10992

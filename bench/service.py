@@ -37,10 +37,13 @@ from typing import Any
 import httpx
 import zenoh
 
+from springline import engine
 from springline.schemas import Problem
-from springline.service import engine
 from springline.service.app import run_operation
-from springline.service.testing import ServiceProcess, interleaved_p50s, sample_problem
+
+# the service helpers live with the service tests
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "service"))
+from service_support import ServiceProcess, interleaved_p50s, sample_problem
 
 
 def pct(values: list[float], q: float) -> float:

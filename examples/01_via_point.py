@@ -5,8 +5,8 @@ Run: uv run python examples/01_via_point.py
 
 from __future__ import annotations
 
-from springline.service import engine
-from springline.service.examples import via_point_problem
+from springline import engine
+from springline.engine.examples import via_point_problem
 
 
 def main() -> None:

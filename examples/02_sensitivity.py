@@ -5,9 +5,9 @@ Run: uv run python examples/02_sensitivity.py
 
 from __future__ import annotations
 
+from springline import engine
+from springline.engine.examples import via_point_problem
 from springline.schemas import SensitivityRequest
-from springline.service import engine
-from springline.service.examples import via_point_problem
 
 
 def main() -> None:

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import sys
 
+from springline import engine
+from springline.engine.examples import DataMissing, obstacle_problem
 from springline.schemas import FamilyRequest
-from springline.service import engine
-from springline.service.examples import DataMissing, obstacle_problem
 
 
 def main() -> int:

@@ -5,7 +5,7 @@ Starts `springline mock-robot` and `springline bridge --driver mock` as their ow
 the tool path, follows its status, and prints where the tool ended.
 
 The tool path is the reproduction of the real box-opening demonstration when the engine is
-available (`springline.service.engine.solve`, the paper's parameters: 50 nodes, stretch = bend
+available (`springline.engine.solve`, the paper's parameters: 50 nodes, stretch = bend
 = 1, un-normalised, x and y of every node in an L1 ball of radius (1 - sigma) * 0.05), else
 the demonstration itself reduced to the same 50 nodes (Douglas-Peucker).
 
@@ -53,8 +53,8 @@ def tool_path(demo: np.ndarray, sigma: float) -> tuple[np.ndarray, str]:
 
     nodes = demo[douglas_peucker(demo, 50)]
     try:
+        from springline.engine import solve
         from springline.schemas import Problem
-        from springline.service.engine import solve
 
         radius = (1.0 - sigma) * 0.05
         problem = Problem.model_validate(

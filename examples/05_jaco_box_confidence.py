@@ -11,8 +11,8 @@ import sys
 
 import numpy as np
 
-from springline.service import engine
-from springline.service.examples import DataMissing, jaco_box_problem
+from springline import engine
+from springline.engine.examples import DataMissing, jaco_box_problem
 
 
 def main() -> int:

@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 WORKSPACE = {
     "springline",
     "springline-schemas",
+    "springline-engine",
     "springline-service",
     "springline-bridge",
     "springline-client",

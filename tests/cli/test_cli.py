@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from springline.service.examples import via_point_problem
+from springline.engine.examples import via_point_problem
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -32,7 +32,7 @@ def problem_json() -> str:
 
 
 def test_solve_from_stdin_matches_the_library(problem_json: str) -> None:
-    from springline.service import engine
+    from springline import engine
 
     done = springline("solve", "-", stdin=problem_json)
     assert done.returncode == 0, done.stderr

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 
-from springline.service.testing import ServiceProcess, sample_problem
+sys.path.insert(0, str(Path(__file__).parents[1] / "service"))
+
+from service_support import ServiceProcess, sample_problem
 
 
 @pytest.fixture(scope="session")

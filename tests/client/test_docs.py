@@ -6,8 +6,7 @@ import re
 from pathlib import Path
 
 import pytest
-
-from springline.service.testing import ServiceProcess
+from service_support import ServiceProcess
 
 GUIDE = Path(__file__).resolve().parents[2] / "docs" / "sdk.md"
 

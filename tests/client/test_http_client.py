@@ -8,9 +8,9 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
+from service_support import ServiceProcess
 
 import springline.client as sdk
-from springline.service.testing import ServiceProcess
 
 
 @pytest.fixture

@@ -9,9 +9,9 @@ from typing import Any
 
 import pytest
 import zenoh
+from service_support import ServiceProcess, free_port
 
 import springline.client as sdk
-from springline.service.testing import ServiceProcess, free_port
 
 
 @pytest.fixture(scope="module")

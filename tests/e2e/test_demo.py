@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from springline.service.examples import DataMissing, data_dir
+from springline.engine.examples import DataMissing, data_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 

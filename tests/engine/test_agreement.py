@@ -21,13 +21,13 @@ from hypothesis import HealthCheck, assume, given, settings
 sys.path.insert(0, str(Path(__file__).parent))
 import _reference as ref
 
+from springline.engine import InfeasibleError, solve
 from springline.schemas import (
     Demonstration,
     PointConstraint,
     Problem,
     SphereObstacle,
 )
-from springline.service.engine import InfeasibleError, solve
 
 
 def seeded(max_examples: int) -> settings:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gc
 import threading
 
-from springline.service.engine import api
+from springline.engine import api
 
 
 def test_collector_paused_during_a_call_and_restored_after() -> None:

@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from springline.service.engine import geometry
+from springline.engine import geometry
 
 
 def brute_clearance(shapes: list[geometry.Shape], x: np.ndarray) -> float:

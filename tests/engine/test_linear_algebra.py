@@ -23,14 +23,14 @@ import scipy.sparse as sp
 sys.path.insert(0, str(Path(__file__).parent))
 import _reference as ref
 
+from springline.engine import kernel, solve
+from springline.engine import model as model_mod
+from springline.engine import polish as polish_mod
+from springline.engine.api import compile_problem
+from springline.engine.banded import BandedFactor
+from springline.engine.compact import CompactFactor
+from springline.engine.qp import INF, KKT_TOL, kkt_residual, kkt_residual_numpy
 from springline.schemas import Demonstration, PointConstraint, Problem, SphereObstacle
-from springline.service.engine import kernel, solve
-from springline.service.engine import model as model_mod
-from springline.service.engine import polish as polish_mod
-from springline.service.engine.api import compile_problem
-from springline.service.engine.banded import BandedFactor
-from springline.service.engine.compact import CompactFactor
-from springline.service.engine.qp import INF, KKT_TOL, kkt_residual, kkt_residual_numpy
 
 
 def pressed_problem(n: int, d: int = 3, *, via_radius: float = 0.01, bend: float = 0.0) -> Problem:
@@ -267,7 +267,7 @@ def test_projected_zero_gaps_match_the_l1_projection() -> None:
     """The polish's first guess for a ball the point lies outside of: the dimensions that
     the Euclidean projection onto the L1 ball zeroes, here against the projection computed
     ball by ball (sort, threshold where the excess gaps sum to the radius)."""
-    from springline.service.engine.polish import FlatBlocks, projected_zero_gaps
+    from springline.engine.polish import FlatBlocks, projected_zero_gaps
 
     rng = np.random.default_rng(3)
     for _ in range(500):

@@ -3,12 +3,17 @@ demonstrations and elastic parameters, never changing an answer, and bounded."""
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
+from springline.engine import objective, solve
+from springline.engine.api import compile_problem
 from springline.schemas import Problem
-from springline.service.engine import objective, solve
-from springline.service.engine.api import compile_problem
-from springline.service.testing import sample_problem
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "service"))
+from service_support import sample_problem
 
 
 def _problem(**changes) -> Problem:

@@ -20,8 +20,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import _reference as ref
 
+from springline.engine import family, sensitivity, solve
 from springline.schemas import FamilyRequest, Problem, SensitivityRequest
-from springline.service.engine import family, sensitivity, solve
 
 NAMES = ["via_point_1d.json", "obstacle_box2.json", "jaco_box_pushing.json"]
 

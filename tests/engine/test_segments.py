@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, assume, given, settings
 sys.path.insert(0, str(Path(__file__).parent))
 import _reference as ref
 
+from springline.engine import InfeasibleError, solve
 from springline.schemas import (
     BoxObstacle,
     Demonstration,
@@ -24,7 +25,6 @@ from springline.schemas import (
     Problem,
     SphereObstacle,
 )
-from springline.service.engine import InfeasibleError, solve
 
 GEOM_TOL = 1e-7
 

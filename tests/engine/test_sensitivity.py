@@ -17,8 +17,11 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 
 sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).parents[1] / "service"))  # service_support
 import _reference as ref
 
+from springline.engine import reproduce as reproduce_mod
+from springline.engine import sensitivity, solve
 from springline.schemas import (
     Demonstration,
     PointConstraint,
@@ -26,8 +29,6 @@ from springline.schemas import (
     SensitivityRequest,
     SphereObstacle,
 )
-from springline.service.engine import reproduce as reproduce_mod
-from springline.service.engine import sensitivity, solve
 
 
 def paper_1d() -> Problem:
@@ -329,7 +330,7 @@ def _qp_optimum(P, q, A, l, u) -> np.ndarray:
 def _deletions(problem: Problem, monkeypatch: pytest.MonkeyPatch) -> list[tuple]:
     """Every relaxed problem answered by deleting rows from the final factorization:
     (QP, l, u, answer) for each, while solving `problem` with confidence."""
-    from springline.service.engine.qp import QP
+    from springline.engine.qp import QP
 
     calls: list[tuple] = []
     original = QP.solve_without
@@ -349,7 +350,7 @@ def test_deleted_rows_give_the_relaxed_optimum() -> None:
     """On the service's sample problem every u_upper comes from the final factorization
     with the constraint's rows deleted (no new factorization), and each such answer is the
     optimum of the relaxed QP as cvxpy + Clarabel finds it."""
-    from springline.service.testing import sample_problem
+    from service_support import sample_problem
 
     problem = Problem.model_validate(sample_problem(30, confidence=True))
     calls = _deletions(problem, pytest.MonkeyPatch())

@@ -1,8 +1,13 @@
-"""Fixtures for the service tests: real service processes, SQLite and PostgreSQL stores."""
+"""Fixtures for the service tests: real service processes, SQLite and PostgreSQL stores.
+
+Helpers shared by the test modules (and by tests/client, tests/engine and bench/) live in
+`service_support.py` (put on sys.path here).
+"""
 
 from __future__ import annotations
 
 import os
+import sys
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -10,7 +15,9 @@ from typing import Any
 
 import pytest
 
-from springline.service.testing import ServiceProcess, sample_problem
+sys.path.insert(0, str(Path(__file__).parent))
+
+from service_support import ServiceProcess, sample_problem
 
 PG_ENV = "SPRINGLINE_TEST_PG_DSN"
 

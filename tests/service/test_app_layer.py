@@ -5,18 +5,18 @@ from __future__ import annotations
 import json
 
 import pytest
+from service_support import sample_problem
 
-from springline.schemas import Reproduction
-from springline.schemas.errors import INFEASIBLE, INVALID, TIMEOUT
-from springline.service.app import OperationError, answer, exit_code, problem_for, run_operation
-from springline.service.engine import (
+from springline.engine import (
     InfeasibleError,
     InvalidProblemError,
     SolverFailedError,
     SolverTimeoutError,
 )
+from springline.schemas import Reproduction
+from springline.schemas.errors import INFEASIBLE, INVALID, TIMEOUT
+from springline.service.app import OperationError, answer, exit_code, problem_for, run_operation
 from springline.service.settings import Settings
-from springline.service.testing import sample_problem
 
 LIMITS = Settings(max_nodes=50, max_samples=10, max_levels=3).limits()
 
@@ -112,7 +112,7 @@ def test_infeasible_problem() -> None:
 
 
 def test_engine_locations_inside_a_request_are_prefixed(monkeypatch: pytest.MonkeyPatch) -> None:
-    from springline.service import engine
+    from springline import engine
 
     def refuse(request, **_):
         raise InvalidProblemError([(("constraints", 1, "node"), "cannot be used")])

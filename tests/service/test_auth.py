@@ -7,9 +7,9 @@ import json
 import httpx
 import pytest
 from pydantic import ValidationError
+from service_support import ServiceProcess, sample_problem
 
 from springline.service.settings import Settings
-from springline.service.testing import ServiceProcess, sample_problem
 
 
 def test_non_loopback_needs_a_token_or_explicit_opt_out() -> None:

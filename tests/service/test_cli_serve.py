@@ -11,10 +11,10 @@ from pathlib import Path
 
 import httpx
 import zenoh
+from service_support import free_port
 from typer.testing import CliRunner
 
 from springline.cli.main import app
-from springline.service.testing import free_port
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "service.md"
 

@@ -68,8 +68,7 @@ def test_service_killed_mid_write_keeps_every_acknowledged_skill(sqlite_url: str
     import threading
 
     import httpx
-
-    from springline.service.testing import ServiceProcess
+    from service_support import ServiceProcess
 
     demos = [{"points": [[float(i), float(j), 0.0] for j in range(40)]} for i in range(10)]
     skill = {"name": "k", "demonstrations": demos}

@@ -9,11 +9,11 @@ from typing import Any
 
 import httpx
 import pytest
+from service_support import ServiceProcess, sample_problem
 
 from springline.schemas import FamilyResult, ProblemDocument, Reproduction, SensitivityResult
 from springline.service.app import run_operation
 from springline.service.http import examples
-from springline.service.testing import ServiceProcess, sample_problem
 
 PROBLEM_JSON = "application/problem+json"
 

@@ -8,8 +8,7 @@ from typing import Any
 
 import httpx
 import pytest
-
-from springline.service.testing import ServiceProcess, sample_problem
+from service_support import ServiceProcess, sample_problem
 
 
 def _heavy() -> dict[str, Any]:

@@ -15,10 +15,10 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import pytest
+from service_support import sample_problem
 
 from springline.service.pool import SolverPool
 from springline.service.settings import Settings
-from springline.service.testing import sample_problem
 
 
 def _limits(**kw: Any):

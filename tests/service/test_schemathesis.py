@@ -13,10 +13,10 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
 from schemathesis.checks import not_a_server_error
+from service_support import ServiceProcess
 
 from springline.service.http import create_app
 from springline.service.settings import Settings
-from springline.service.testing import ServiceProcess
 
 LIMITS = {"max_nodes": 200, "max_points": 2000, "max_samples": 20, "time_limit": 20}
 SCHEMA = schemathesis.openapi.from_dict(create_app(Settings(**LIMITS, zenoh=False)).openapi())

@@ -7,10 +7,10 @@ from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
+from service_support import ServiceProcess
 
 from springline.schemas.service import Skill, SkillPage, StoredReproduction
 from springline.service.http import examples
-from springline.service.testing import ServiceProcess
 
 
 @pytest.fixture

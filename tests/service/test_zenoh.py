@@ -10,9 +10,9 @@ from typing import Any
 import httpx
 import pytest
 import zenoh
+from service_support import ServiceProcess
 
 from springline.service.http import examples
-from springline.service.testing import ServiceProcess
 
 
 def _config(endpoint: str) -> zenoh.Config:
@@ -145,7 +145,7 @@ def test_published_demonstrations_are_stored(
 
 def test_client_mode_through_a_router(small_problem: dict[str, Any]) -> None:
     """A Python router session in the middle; service and querier both in client mode."""
-    from springline.service.testing import free_port
+    from service_support import free_port
 
     port = free_port()
     cfg = zenoh.Config()
@@ -167,7 +167,7 @@ def test_client_mode_through_a_router(small_problem: dict[str, Any]) -> None:
 
 def test_two_instances_answer_each_query_once(small_problem: dict[str, Any]) -> None:
     """Shared keys are complete queryables: one instance runs each query, none runs it twice."""
-    from springline.service.testing import free_port
+    from service_support import free_port
 
     port = free_port()
     connect = json.dumps([f"tcp/127.0.0.1:{port}"])

@@ -68,7 +68,7 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
     """Run the demo; 0 when the task ended `done`, 1 otherwise, 2 without the recordings."""
     import httpx
 
-    from springline.service.examples import DataMissing, data_dir
+    from springline.engine.examples import DataMissing, data_dir
 
     try:
         recording = data_dir() / "jaco_box_pushing.h5"
@@ -171,7 +171,7 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
         _wait("the bridge and the mock robot", robot_ready, 60.0, procs)
         typer.echo(f"service on {base}, bridge and mock robot up; storing the skill")
         from springline.client import Client
-        from springline.service.examples import jaco_box_problem
+        from springline.engine.examples import jaco_box_problem
 
         paper = jaco_box_problem(confidence=sigma)  # 50 nodes, the paper's parameters
         nodes = np.asarray(paper.demonstrations[0].points, dtype=float)

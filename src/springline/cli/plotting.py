@@ -22,7 +22,7 @@ def render_request(
     payload: bytes, output: Path, *, constraint: str | None = None, levels: str = ""
 ) -> Path:
     """Solve what the payload asks (Problem, SensitivityRequest or FamilyRequest), plot it."""
-    from springline.service import engine
+    from springline import engine
 
     data = json.loads(payload)
     if isinstance(data, dict) and "problem" in data and "constraint" in data:

@@ -10,10 +10,10 @@ from rich.table import Table
 
 def main(output: Path) -> None:
     """Solve, sweep the via point, print the figures, write JSON and a PNG to `output`."""
+    from springline import engine
     from springline.cli.plotting import plot
+    from springline.engine.examples import via_point_problem
     from springline.schemas import SensitivityRequest
-    from springline.service import engine
-    from springline.service.examples import via_point_problem
 
     console = Console()
     problem = via_point_problem()

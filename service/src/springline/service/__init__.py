@@ -1,1 +1,1 @@
-"""Springline engine and service."""
+"""Springline service: HTTP and zenoh fronts, solver pool, skill store (uses springline.engine)."""

@@ -628,7 +628,7 @@ def _kill(proc: mp.process.BaseProcess, conn: Connection) -> None:
 
 
 def _timeout(limit: float) -> Outcome:
-    from springline.service.engine import SolverTimeoutError
+    from springline.engine import SolverTimeoutError
 
     return outcome_for(SolverTimeoutError(f"the solve ran past its time limit of {limit:g} s"))
 

@@ -8,6 +8,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel
 
+from springline import engine
 from springline.schemas import (
     FamilyRequest,
     FamilyResult,
@@ -17,7 +18,6 @@ from springline.schemas import (
     SensitivityResult,
 )
 from springline.schemas.service import Limits
-from springline.service import engine
 
 from .limits import check_limits
 from .problems import Outcome, outcome_for

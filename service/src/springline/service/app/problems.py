@@ -7,14 +7,14 @@ from dataclasses import dataclass
 
 from pydantic import ValidationError
 
-from springline.schemas import ErrorItem, ProblemDocument, validation_problem
-from springline.schemas.errors import INFEASIBLE, INTERNAL, INVALID, NOT_FOUND, TIMEOUT, TYPE_BASE
-from springline.service.engine import (
+from springline.engine import (
     InfeasibleError,
     InvalidProblemError,
     SolverFailedError,
     SolverTimeoutError,
 )
+from springline.schemas import ErrorItem, ProblemDocument, validation_problem
+from springline.schemas.errors import INFEASIBLE, INTERNAL, INVALID, NOT_FOUND, TIMEOUT, TYPE_BASE
 
 log = logging.getLogger("springline.service")
 

@@ -1,4 +1,4 @@
-"""Helpers to run a real service in its own process (tests, benchmarks, examples).
+"""Helpers to run a real service in its own process (the service and SDK tests, benchmarks).
 
 with ServiceProcess(store="sqlite:///tmp/s.db") as svc:
     httpx.get(svc.url + "/healthz")

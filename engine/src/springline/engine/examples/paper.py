@@ -80,7 +80,13 @@ def via_point_problem() -> Problem:
 
 
 def _h5(name: str):
-    import h5py
+    try:
+        import h5py
+    except ImportError as exc:  # an optional extra of springline-engine
+        raise ImportError(
+            "reading the paper's recordings needs h5py: install springline-engine[data] "
+            "(or `pip install h5py`)"
+        ) from exc
 
     path = data_dir() / name
     if not path.exists():
