@@ -20,8 +20,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(0, str(Path(__file__).parents[1] / "service"))  # service_support
 import _reference as ref
 
+from springline.engine import InfeasibleError, sensitivity, solve
 from springline.engine import reproduce as reproduce_mod
-from springline.engine import sensitivity, solve
 from springline.schemas import (
     Demonstration,
     PointConstraint,
@@ -300,6 +300,8 @@ def test_relaxed_u_upper_agrees_with_the_walk(problem: Problem) -> None:
     try:
         rep = solve(problem.model_copy(update={"confidence": True}))
         walked = _walked_u_upper(problem, monkeypatch)
+    except InfeasibleError:
+        assume(False)  # the strategy can draw a point constraint inside an obstacle
     finally:
         monkeypatch.undo()
     scale = 1.0 + max(abs(v) for pt in problem.demonstrations[0].points for v in pt)
