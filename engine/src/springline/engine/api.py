@@ -2,15 +2,9 @@
 
 from __future__ import annotations
 
-import functools
-import gc
-import threading
 import time
-from collections.abc import Callable
-from typing import TypeVar
 
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
 from springline.schemas import (
     FamilyRequest,
@@ -32,56 +26,6 @@ from .assembly import (
 )
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
-
-F = TypeVar("F", bound=Callable)
-
-
-def single_threaded(fn: F) -> F:
-    """Run with one BLAS thread: the engine's systems are small and banded, and a threaded
-    BLAS competing for two cores with the solver (or a worker pool) is many times slower.
-    The cyclic garbage collector waits until the call returns (see `_gc_paused`)."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        with _blas().limit(limits=1, user_api="blas"), _gc_paused:
-            return fn(*args, **kwargs)
-
-    return wrapper  # type: ignore[return-value]
-
-
-class _CollectorPause:
-    """Pauses the cyclic garbage collector for the length of engine calls. A call allocates
-    thousands of short-lived containers (result documents) that reference counting frees;
-    left on, the collector keeps re-scanning the whole heap for cycles, which made small
-    calls ~30% slower and stalled about one call in 15 by 30-40 ms. Collection resumes when
-    the last concurrent call returns (if it was on before); cycles are collected then."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._calls = 0
-        self._was_enabled = False
-
-    def __enter__(self) -> None:
-        with self._lock:
-            if self._calls == 0:
-                self._was_enabled = gc.isenabled()
-                gc.disable()
-            self._calls += 1
-
-    def __exit__(self, *exc: object) -> None:
-        with self._lock:
-            self._calls -= 1
-            if self._calls == 0 and self._was_enabled:
-                gc.enable()
-
-
-_gc_paused = _CollectorPause()
-
-
-@functools.cache
-def _blas() -> ThreadpoolController:
-    """The process's thread pools, inspected once (inspection costs a fraction of a ms)."""
-    return ThreadpoolController()
 
 
 def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:
@@ -226,14 +170,12 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     )
 
 
-@single_threaded
 def solve(problem: Problem, *, time_limit: float | None = None) -> Reproduction:
     """Solve one problem: reproduction, every dual, confidence, clearance."""
     rep = compile_problem(problem, _deadline(time_limit))
     return reproduction(rep, rep.reproduce(), with_confidence=problem.confidence)
 
 
-@single_threaded
 def sensitivity(
     request: SensitivityRequest, *, time_limit: float | None = None
 ) -> SensitivityResult:
@@ -287,7 +229,6 @@ def sensitivity(
     )
 
 
-@single_threaded
 def family(request: FamilyRequest, *, time_limit: float | None = None) -> FamilyResult:
     """Reproductions at several obstacle confidence levels (set up once, warm-started)."""
     problem = request.problem

@@ -66,6 +66,8 @@ def _worker_main(conn: Connection, limits_json: str, nice: int = 0, spin: float 
     `nice` lowers the worker's priority so that the front end (HTTP, zenoh, /healthz) keeps
     the CPU it needs while every worker is busy. For `spin` seconds after each answer the
     worker polls for its next request before it blocks (`await_request`).
+    Every engine call runs under the service's process policy (one BLAS thread, the garbage
+    collector paused: `policy.single_threaded`, applied to the operations in `app.operations`).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if nice > 0:

@@ -19,6 +19,7 @@ from springline.schemas import (
 )
 from springline.schemas.service import Limits
 
+from ..policy import single_threaded
 from .limits import check_limits
 from .problems import Outcome, outcome_for
 
@@ -37,16 +38,19 @@ class Operation:
 
 OPERATIONS: dict[str, Operation] = {
     "reproduce": Operation(
-        "reproduce", Problem, Reproduction, lambda r, **kw: engine.solve(r, **kw)
+        "reproduce", Problem, Reproduction, single_threaded(lambda r, **kw: engine.solve(r, **kw))
     ),
     "sensitivity": Operation(
         "sensitivity",
         SensitivityRequest,
         SensitivityResult,
-        lambda r, **kw: engine.sensitivity(r, **kw),
+        single_threaded(lambda r, **kw: engine.sensitivity(r, **kw)),
     ),
     "family": Operation(
-        "family", FamilyRequest, FamilyResult, lambda r, **kw: engine.family(r, **kw)
+        "family",
+        FamilyRequest,
+        FamilyResult,
+        single_threaded(lambda r, **kw: engine.family(r, **kw)),
     ),
 }
 
