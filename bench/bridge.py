@@ -252,6 +252,14 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
             )
         )
         rows.append((f"  planning, {n} nodes, median (ms)", f"{np.median(plan_ms[n]):.1f}", None))
+        if owns.get(n):
+            rows.append(
+                (
+                    f"  duration / TOPP-RA on the plan's own path, {n} nodes: median (max)",
+                    f"{np.median(owns[n]):.3f} ({np.max(owns[n]):.3f})",
+                    None,
+                )
+            )
         rows.append(
             (
                 f"  TOPP-RA's spline off the polyline, {n} nodes, max (mm)",
