@@ -49,7 +49,10 @@ class PathOptions:
     """Sampling of the polyline and the refinement of the joint spline.
 
     The spline is refined until its deviation is within `budget` x the tolerance on a grid of
-    `grid` points per knot interval (the rest is margin for what a grid can miss).
+    `grid` points per knot interval (the rest is margin for what a grid can miss); samples
+    are at most `max_spacing` apart, and a sharp corner is first cut by about `corner_cut` of
+    the tolerance (a wider, faster turn the closer it is to the budget). IK solves each sample
+    to `ik_position_tol` / `ik_rotation_tol`, with `posture_gain` toward the rest posture.
     """
 
     max_spacing: float = 0.01
@@ -60,6 +63,7 @@ class PathOptions:
     ik_position_tol: float = 1e-8
     ik_rotation_tol: float = 1e-7
     posture_gain: float = 0.0
+    corner_cut: float = 0.6
 
 
 class Polyline:
@@ -159,7 +163,7 @@ def sample_arc(poly: Polyline, tolerance: float, opts: PathOptions) -> np.ndarra
     The polyline is first simplified (Douglas-Peucker within a fifth of the tolerance); a
     vertex of the simplified line that turns more than the spline could cut at full spacing
     is kept as a sample, and the samples next to it come close enough (growing back to full
-    spacing by a factor 1.5 a step) for the spline to cut it by about half the tolerance.
+    spacing by a factor 1.5 a step) for the spline to cut it by about `corner_cut` of the tolerance.
     Elsewhere the samples are evenly spaced whatever the nodes' density: even spacing keeps
     the spline's third derivative (and so the jerk) low.
     """
@@ -173,7 +177,8 @@ def sample_arc(poly: Polyline, tolerance: float, opts: PathOptions) -> np.ndarra
     if len(keep) == 1:
         keep = np.array([0, len(poly.points) - 1])
     turn = np.array([_turn(poly.points, list(keep), k) for k in range(len(keep))])
-    near = np.where(turn > 0, 3.0 * tolerance / np.maximum(turn, 1e-300), np.inf)
+    # the spline cuts a vertex with neighbours h away by about h x turn / 6
+    near = np.where(turn > 0, 6 * opts.corner_cut * tolerance / np.maximum(turn, 1e-300), np.inf)
     sharp = near < h
     breaks = [k for k in range(len(keep)) if k in (0, len(keep) - 1) or sharp[k]]
     samples: list[float] = []
