@@ -25,6 +25,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import ruckig
@@ -197,7 +198,17 @@ def spline_extrema(spline: BSpline) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def interval_maxima(spline: BSpline) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+class Maxima(NamedTuple):
+    """A spline's distinct knots (k + 1,) and, per knot interval, the exact maxima of |q'|,
+    |q''| and |q'''| per joint (each (k, n_joints))."""
+
+    knots: np.ndarray
+    q1: np.ndarray
+    q2: np.ndarray
+    q3: np.ndarray
+
+
+def interval_maxima(spline: BSpline) -> Maxima:
     """Knots (k+1,) and, per knot interval, exact max |q'|, |q''|, |q'''| per joint (k, n)."""
     knots = np.unique(spline.t)
     x0, x1 = knots[:-1], knots[1:]
@@ -214,7 +225,7 @@ def interval_maxima(spline: BSpline) -> tuple[np.ndarray, np.ndarray, np.ndarray
     h = (x1 - x0)[:, None]
     fv = f0 + g0 * h * w + 0.5 * (g1 - g0) * h * w**2
     q1 = np.maximum(q1, np.abs(fv))
-    return knots, q1, q2, q3
+    return Maxima(knots, q1, q2, q3)
 
 
 def plan_motion(
@@ -234,11 +245,11 @@ def plan_motion(
                 f"joint {j + 1} would reach [{lo[j]:.4f}, {hi[j]:.4f}] rad, outside its limits "
                 f"[{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]",
             )
-    knots, q1, q2, q3 = interval_maxima(spline)
+    maxima = interval_maxima(spline)
     try:
-        return _checked_motion(spline, knots, q1, q2, q3, limits, opts)
+        return _checked_motion(spline, maxima, limits, opts)
     except _NotConverged:
-        return _bounded_motion(spline, knots, q1, q2, q3, limits, opts)
+        return _bounded_motion(spline, maxima, limits, opts)
 
 
 class _NotConverged(Exception):
@@ -246,18 +257,13 @@ class _NotConverged(Exception):
 
 
 def _checked_motion(
-    spline: BSpline,
-    knots: np.ndarray,
-    q1: np.ndarray,
-    q2: np.ndarray,
-    q3: np.ndarray,
-    limits: Limits,
-    opts: TimeLawOptions,
+    spline: BSpline, maxima: Maxima, limits: Limits, opts: TimeLawOptions
 ) -> PathMotion:
     """Near the limits, checked: loose shares per term, every joint's velocity, acceleration
     and jerk computed exactly at every millisecond and at every phase start of the profile;
     where one passes `check_margin` of its limit, the speed bound of that knot interval and
     its neighbours is lowered by what the excess asks (square or cube root), and again."""
+    knots, q1, q2, q3 = maxima
     with np.errstate(divide="ignore"):
         base = _speed_bounds(q1, q2, q3, limits, opts.loose_centripetal, opts.loose_jerk)
         acc = np.min(opts.tangential * limits.acceleration / q1, axis=1)
@@ -317,16 +323,11 @@ def _limit_ratios(
 
 
 def _bounded_motion(
-    spline: BSpline,
-    knots: np.ndarray,
-    q1: np.ndarray,
-    q2: np.ndarray,
-    q3: np.ndarray,
-    limits: Limits,
-    opts: TimeLawOptions,
+    spline: BSpline, maxima: Maxima, limits: Limits, opts: TimeLawOptions
 ) -> PathMotion:
     """Within the limits by construction: fixed shares per term, each section's bounds from
     the triangle inequality (at every instant). Slower; the fallback of the checked law."""
+    knots, q1, q2, q3 = maxima
     speed = _speed_bounds(q1, q2, q3, limits, opts.centripetal, opts.jerk_curvature)
     cruise = _speed_bounds(q1, q2, q3, limits, opts.cruise_centripetal, opts.cruise_jerk)
     sections = _sections(speed, opts.merge)
