@@ -35,12 +35,12 @@ def test_token_is_enforced() -> None:
         ok = c.get("/v1/limits", headers={"Authorization": "Bearer s3cret"})
         assert ok.status_code == 200
         assert c.get("/healthz").status_code == 200
-        # the operations' own path (fastpath.py) refuses exactly as the framework's routes
+        # the engine operations refuse exactly as every other /v1 route
         body = json.dumps(sample_problem(12, confidence=False))
         for auth in (None, "Basic s3cret", "Bearer", "Bearer wrong", "bearer s3cret"):
             headers = {"Authorization": auth} if auth else {}
-            framework = c.get("/v1/limits", headers=headers)
-            fast = c.post("/v1/reproduce", content=body, headers=headers)
-            assert fast.status_code == framework.status_code, auth
-            assert fast.headers.get("www-authenticate") == framework.headers.get("www-authenticate")
-            assert fast.content == framework.content or fast.status_code == 200, auth
+            other = c.get("/v1/limits", headers=headers)
+            solve = c.post("/v1/reproduce", content=body, headers=headers)
+            assert solve.status_code == other.status_code, auth
+            assert solve.headers.get("www-authenticate") == other.headers.get("www-authenticate")
+            assert solve.content == other.content or solve.status_code == 200, auth

@@ -135,8 +135,8 @@ def _read_response(sock: socket.socket, buf: bytearray) -> tuple[int, dict[str, 
 def test_pipelined_responses_arrive_whole_and_in_order(
     service: ServiceProcess, small_problem: dict[str, Any]
 ) -> None:
-    """A response's head and body leave in one write (HttpProtocol): three requests sent
-    in one piece on a keep-alive socket get three whole responses, in order."""
+    """Three requests sent in one piece on a keep-alive socket get three whole responses,
+    in order."""
     host, port = service.url.removeprefix("http://").split(":")
     body = json.dumps(small_problem).encode()
     post = (

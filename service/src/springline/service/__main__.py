@@ -7,7 +7,6 @@ import logging
 import uvicorn
 
 from .http import create_app
-from .http.protocol import HttpProtocol
 from .settings import Settings
 
 
@@ -23,7 +22,6 @@ def main(settings: Settings | None = None) -> None:
         port=settings.port,
         log_level=settings.log_level,
         access_log=False,
-        http=HttpProtocol,
         timeout_graceful_shutdown=10,
     )
 

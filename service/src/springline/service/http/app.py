@@ -25,7 +25,6 @@ from ..runtime import Runtime
 from ..settings import Settings
 from . import errors
 from . import skills as _skills  # noqa: F401  (registers the skill routes on v1)
-from .fastpath import OperationsFastPath
 from .middleware import BodyLimitMiddleware, MetricsMiddleware
 from .routes import health, v1
 
@@ -72,8 +71,7 @@ def create_app(settings: Settings | None = None, runtime: Runtime | None = None)
     errors.install(app)
     app.include_router(v1)
     app.include_router(health)
-    # innermost first: the operations' fast path inside the body limit and the metrics
-    app.add_middleware(OperationsFastPath, runtime=rt, token=settings.auth_token, routes=v1.routes)
+    # the last added runs first: metrics around the body limit around the routes
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=rt.metrics)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
