@@ -11,8 +11,8 @@ that problem's Reproduction), so neither JSON, validation nor serialisation is t
 - `inline`: the zenoh callback solves and replies itself (no second process; not an option
   for the service, whose solves must leave the front end free);
 - `process`: the callback hands the request to a solver process over a socket pair, a
-  reader thread replies with its answer, and the solver polls for its next request for
-  3 ms before it sleeps, as the service's pool does.
+  reader thread replies with its answer (a thread waiting on the solver, as the service's
+  pool has one per worker).
 
 Each is measured in alternating blocks with the same solve in this process, so the
 machine's slow and fast phases fall on both sides; the figure is the median over the rounds
@@ -26,7 +26,6 @@ import argparse
 import json
 import multiprocessing as mp
 import os
-import select
 import socket
 import statistics
 import sys
@@ -41,7 +40,6 @@ import zenoh
 
 from springline import engine
 from springline.schemas import Problem
-from springline.service.pool import await_request
 
 # the service helpers live with the service tests
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "service"))
@@ -49,7 +47,6 @@ from service_support import free_port, interleaved_p50s, sample_problem
 
 KEY = "floor/solve"
 REPLY = b"x" * 10992
-SPIN = 0.003
 NICE = 5  # the service's default worker niceness (and this load generator's)
 
 
@@ -68,17 +65,13 @@ def _problem() -> Problem:
 
 
 def _solver(sock: socket.socket, other: socket.socket) -> None:
-    """Solve once per request on `sock`, answering REPLY; poll SPIN seconds before sleeping,
-    with the pool's own `await_request` (`other`, the front end's end inherited by the fork,
-    is closed: its closing ends this)."""
+    """Solve once per request on `sock`, answering REPLY (`other`, the front end's end
+    inherited by the fork, is closed: its closing ends this)."""
     other.close()
     os.nice(NICE)
     problem = _problem()
     engine.solve(problem)
-    poller = select.poll()
-    poller.register(sock.fileno(), select.POLLIN)
     while True:
-        await_request(poller, SPIN)
         if not sock.recv(1 << 16):
             return
         engine.solve(problem)

@@ -1,7 +1,7 @@
 """The solver pool on its own: crashes, overload, shutdown, cancellation, every caller kind.
 
-The pool runs real worker processes (forked from its fork server) on an event loop; these
-tests drive it directly, from its own loop thread and from a loop it is handed.
+The pool runs real worker processes (forked from its fork server); these tests drive it
+directly, from threads and from an event loop.
 """
 
 from __future__ import annotations
@@ -38,9 +38,10 @@ SMALL = json.dumps(sample_problem(20, confidence=False)).encode()
 def _busy_pid(pool: SolverPool, timeout: float = 30.0) -> int:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        for w in list(pool._live):
-            if w.task is not None:
-                return w.proc.pid
+        for slot in pool._slots:
+            proc = slot.proc
+            if slot.task is not None and proc is not None and proc.pid is not None:
+                return proc.pid
         time.sleep(0.01)
     raise AssertionError("no worker became busy")
 
@@ -65,12 +66,8 @@ def test_a_killed_worker_answers_500_and_is_replaced(pool: SolverPool) -> None:
     assert pool.status().busy == 0 and pool.status().queued == 0
 
 
-def test_threads_hand_requests_to_idle_workers_themselves_and_nothing_is_lost(
-    pool: SolverPool,
-) -> None:
-    """`submit` from a thread writes to an idle worker at once (the loop writes what the
-    socket did not take), or queues behind what waits for the next worker that answers:
-    racing threads, more of them than workers, and requests far larger than a socket takes
+def test_racing_threads_are_each_answered_once_and_nothing_is_lost(pool: SolverPool) -> None:
+    """Racing threads, more of them than workers, and requests far larger than a pipe takes
     in one write, are each answered once, with nothing leaked."""
     big = SMALL + b" " * 3_000_000  # the same problem after trailing blanks: many writes
     expected = json.loads(pool.run("reproduce", SMALL).body)
@@ -85,11 +82,7 @@ def test_threads_hand_requests_to_idle_workers_themselves_and_nothing_is_lost(
             expected["constraints"],
         )
     assert pool.status().busy == 0 and pool.status().queued == 0
-    assert len(pool._idle) == pool.workers and all(w.task is None for w in pool._idle)
-    deadline = time.monotonic() + 5  # the deadline check stops once no worker is busy
-    while pool._watching and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert not pool._watching
+    assert all(slot.task is None for slot in pool._slots) and pool.ready
 
 
 def test_overload_is_refused_with_503_and_nothing_is_lost(pool: SolverPool) -> None:
@@ -118,9 +111,9 @@ def test_close_answers_waiting_and_running_requests_with_503() -> None:
     assert not p.ready
 
 
-def test_on_a_handed_loop_awaiting_callers_threads_and_cancellation_agree() -> None:
+def test_on_an_event_loop_awaiting_callers_threads_and_cancellation_agree() -> None:
     async def main() -> None:
-        p = SolverPool(2, _limits(time_limit=60.0)).start(asyncio.get_running_loop())
+        p = SolverPool(2, _limits(time_limit=60.0)).start()
         while not p.ready:
             await asyncio.sleep(0.05)
         direct = await p.solve("reproduce", SMALL)
@@ -164,55 +157,3 @@ def test_a_worker_past_its_deadline_is_killed_answered_503_and_replaced() -> Non
         assert p.run("reproduce", SMALL).status == 200
     finally:
         p.close()
-
-
-def _cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process so far (from /proc)."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def test_a_spinning_worker_answers_inside_and_after_its_window_then_sleeps() -> None:
-    """With a poll window after each answer, requests arriving inside it, after it and
-    from threads are all answered with the same result as without one; once the window
-    has passed the worker uses no CPU; one killed inside its window is replaced."""
-    from springline.service.app.operations import answer
-
-    def result(body: bytes) -> dict[str, Any]:
-        doc = json.loads(body)
-        for timing in ("setup_ms", "solve_ms"):
-            doc["solver"].pop(timing)
-        return doc
-
-    expected = result(answer("reproduce", SMALL, limits=_limits()).body)
-    p = SolverPool(1, _limits(), spin=0.2).start()
-    assert p.wait_ready(60)
-    try:
-        for _ in range(3):  # back to back: each arrives while the worker polls
-            assert result(p.run("reproduce", SMALL).body) == expected
-        time.sleep(0.3)  # past the window: the worker blocks in recv
-        assert result(p.run("reproduce", SMALL).body) == expected
-        (worker,) = p._live
-        time.sleep(0.3)
-        before = _cpu_seconds(worker.proc.pid)
-        time.sleep(0.5)
-        assert _cpu_seconds(worker.proc.pid) - before < 0.05
-        with ThreadPoolExecutor(4) as threads:
-            outcomes = list(threads.map(lambda _: p.run("reproduce", SMALL), range(8)))
-        assert all(result(o.body) == expected for o in outcomes)
-        os.kill(worker.proc.pid, signal.SIGKILL)  # inside its window
-        deadline = time.monotonic() + 60
-        while p.restarts == 0 and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert p.wait_ready(60) and p.restarts == 1
-        assert result(p.run("reproduce", SMALL).body) == expected
-    finally:
-        p.close()
-
-
-def test_workers_poll_only_when_each_has_a_core() -> None:
-    """More workers than cores: a polling worker would take CPU from a solving one."""
-    cores = len(os.sched_getaffinity(0))
-    assert SolverPool(cores, _limits(), spin=0.003).spin == 0.003
-    assert SolverPool(cores + 1, _limits(), spin=0.003).spin == 0.0

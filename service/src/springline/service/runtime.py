@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import logging
 from importlib.metadata import PackageNotFoundError, version
 
@@ -37,7 +36,6 @@ class Runtime:
             max_queue=settings.max_queue,
             grace=settings.kill_grace,
             nice=settings.worker_nice,
-            spin=settings.worker_spin,
             on_solve=self.metrics.observe_solve,
         )
         self.store: SkillStore | None = None
@@ -45,10 +43,10 @@ class Runtime:
         self.zenoh = None
         self.version = _version()
 
-    def start(self, loop: asyncio.AbstractEventLoop | None = None) -> Runtime:
-        """Start the pool (in the background, on `loop`: the HTTP server's; else on a thread
-        of its own), open the store and the zenoh session."""
-        self.pool.start(loop)
+    def start(self) -> Runtime:
+        """Start the pool (its workers come up in the background), open the store and the
+        zenoh session."""
+        self.pool.start()
         self.metrics.track_pool(
             lambda: self.pool.queue_depth, lambda: self.pool.status().busy, self.pool.workers
         )

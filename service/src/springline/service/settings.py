@@ -48,14 +48,6 @@ class Settings(BaseSettings):
     worker_nice: int = Field(
         default=5, ge=0, le=19, description="Niceness of the solver processes over the front end."
     )
-    worker_spin: float = Field(
-        default=0.003,
-        ge=0,
-        le=0.1,
-        description="Seconds a solver process polls for its next request after answering, "
-        "before it sleeps (a CPU left idle between solves makes the next one slower; 0: off; "
-        "off too with more workers than cores).",
-    )
     instance: str = Field(default_factory=lambda: uuid.uuid4().hex[:12], pattern=r"^[\w-]+$")
     store: str = Field(
         default="sqlite:///springline.db",

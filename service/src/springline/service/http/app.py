@@ -46,7 +46,7 @@ def create_app(settings: Settings | None = None, runtime: Runtime | None = None)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        rt.start(asyncio.get_running_loop())  # the pool runs on the server's own loop
+        rt.start()
         # everything built so far lives as long as the process: keep it out of the cyclic
         # collector's scans, so that its pauses under load stay short
         gc.collect()
