@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING
 
 from springline.schemas.service import Health
 
@@ -12,6 +13,9 @@ from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
 from .store import SkillStore
+
+if TYPE_CHECKING:
+    from .zenoh_front import ZenohFrontEnd
 
 log = logging.getLogger("springline.service")
 
@@ -40,7 +44,7 @@ class Runtime:
         )
         self.store: SkillStore | None = None
         self.skills: SkillService | None = None
-        self.zenoh = None
+        self.zenoh: ZenohFrontEnd | None = None
         self.version = _version()
 
     def start(self) -> Runtime:
@@ -51,11 +55,17 @@ class Runtime:
             lambda: self.pool.queue_depth, lambda: self.pool.status().busy, self.pool.workers
         )
         self.store = SkillStore(self.settings.store)
-        self.skills = SkillService(self.store, self.pool.run, self.limits)
+        self.skills = skills = SkillService(self.store, self.pool.run, self.limits)
         if self.settings.zenoh:
-            from .zenoh_front import ZenohFrontEnd
+            from .zenoh_front import ZenohFrontEnd  # zenoh loads only when it is on
 
-            self.zenoh = ZenohFrontEnd(self.settings, self).start()
+            self.zenoh = ZenohFrontEnd(
+                self.settings,
+                pool=self.pool,
+                skills=skills,
+                metrics=self.metrics,
+                health=self.health,
+            ).start()
         return self
 
     def close(self) -> None:

@@ -17,16 +17,19 @@ import contextlib
 import json
 import logging
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import zenoh
 
-from .app.problems import INVALID, OperationError, Outcome, not_found, outcome_for
-from .settings import Settings
+from springline.schemas.service import Health
 
-if TYPE_CHECKING:
-    from .runtime import Runtime
+from .app.problems import INVALID, OperationError, Outcome, not_found, outcome_for
+from .app.skills import SkillService
+from .metrics import Metrics
+from .pool import SolverPool
+from .settings import Settings
 
 log = logging.getLogger("springline.service.zenoh")
 
@@ -56,11 +59,24 @@ def session_config(settings: Settings) -> zenoh.Config:
 
 
 class ZenohFrontEnd:
-    """One zenoh session serving the service's keys until `close()`."""
+    """One zenoh session serving the service's keys until `close()`: solves go to `pool`,
+    skill operations to `skills`; `health` reports the process's state."""
 
-    def __init__(self, settings: Settings, runtime: Runtime) -> None:
+    def __init__(
+        self,
+        settings: Settings,
+        *,
+        pool: SolverPool,
+        skills: SkillService,
+        metrics: Metrics,
+        health: Callable[[], Health],
+    ) -> None:
         self.settings = settings
-        self.rt = runtime
+        self.pool = pool
+        self.skills = skills
+        self.metrics = metrics
+        self.health = health
+        self.limits = pool.limits
         self.instance = settings.instance
         self.session: zenoh.Session | None = None
         self._entities: list[Any] = []
@@ -117,7 +133,7 @@ class ZenohFrontEnd:
             log.exception("zenoh reply on %s failed", query.key_expr)
         finally:
             query.drop()
-            self.rt.metrics.observe_request(
+            self.metrics.observe_request(
                 "zenoh", route, outcome.status, time.perf_counter() - started
             )
 
@@ -127,17 +143,17 @@ class ZenohFrontEnd:
         def handler(query: zenoh.Query) -> None:
             started = time.perf_counter()
             payload = query.payload.to_bytes() if query.payload is not None else b""
-            future = self.rt.pool.submit(name, payload)
+            future = self.pool.submit(name, payload)
             future.add_done_callback(lambda f: self._reply(query, f.result(), name, started))
 
         return handler
 
     def _on_limits(self, query: zenoh.Query) -> None:
-        body = self.rt.limits.model_dump_json().encode()
+        body = self.limits.model_dump_json().encode()
         self._reply(query, Outcome(200, body), "limits", time.perf_counter())
 
     def _on_health(self, query: zenoh.Query) -> None:
-        body = self.rt.health().model_dump_json(exclude_none=True).encode()
+        body = self.health().model_dump_json(exclude_none=True).encode()
         self._reply(query, Outcome(200, body), "health", time.perf_counter())
 
     # -- skills ---------------------------------------------------------------------------------
@@ -164,8 +180,7 @@ class ZenohFrontEnd:
         self._reply(query, outcome, route, started)
 
     def _skill_outcome(self, parts: list[str], payload: bytes | None, params: Any) -> Outcome:
-        skills = self.rt.skills
-        assert skills is not None
+        skills = self.skills
         key = params.get("idempotency_key")
         if not parts:
             if payload:
@@ -197,10 +212,9 @@ class ZenohFrontEnd:
             self._executor.submit(self._store_demonstrations, skill_id, payload)
 
     def _store_demonstrations(self, skill_id: str, payload: bytes) -> None:
-        skills = self.rt.skills
-        assert skills is not None
+        skills = self.skills
         outcome = skills.add_demonstrations(skill_id, payload)
-        self.rt.metrics.demonstrations.labels("stored" if outcome.ok else "refused").inc()
+        self.metrics.demonstrations.labels("stored" if outcome.ok else "refused").inc()
         if not outcome.ok:
             log.warning("demonstrations for %s refused: %s", skill_id, outcome.body.decode())
 
