@@ -66,6 +66,21 @@ def test_a_killed_worker_answers_500_and_is_replaced(pool: SolverPool) -> None:
     assert pool.status().busy == 0 and pool.status().queued == 0
 
 
+def test_idle_workers_that_die_are_replaced_and_no_request_pays_for_it(pool: SolverPool) -> None:
+    """A worker killed while idle is replaced; a request that reaches it before its feeder
+    noticed goes to the replacement instead of being answered 500."""
+    procs = [slot.proc for slot in pool._slots if slot.proc is not None]
+    for proc in procs:
+        os.kill(proc.pid, signal.SIGKILL)
+    deadline = time.monotonic() + 10
+    while any(proc.is_alive() for proc in procs) and time.monotonic() < deadline:
+        time.sleep(0.005)
+    outcomes = [pool.submit("reproduce", SMALL) for _ in range(4)]
+    assert [f.result(timeout=60).status for f in outcomes] == [200] * 4
+    assert pool.wait_ready(60) and pool.restarts == 2
+    assert pool.status().busy == 0 and pool.status().queued == 0
+
+
 def test_racing_threads_are_each_answered_once_and_nothing_is_lost(pool: SolverPool) -> None:
     """Racing threads, more of them than workers, and requests far larger than a pipe takes
     in one write, are each answered once, with nothing leaked."""

@@ -193,7 +193,8 @@ class SolverPool:
                     log.error("solver worker failed to start; retrying")
                     time.sleep(1.0)
                 continue
-            task = self._take(slot)
+            # a request its worker died before receiving goes to the replacement
+            task = slot.task or self._take(slot)
             if task is not None:
                 self._run(slot, task)
         self._retire(slot, None)
@@ -227,13 +228,20 @@ class SolverPool:
 
     def _run(self, slot: _Slot, task: _Task) -> None:
         """Send `task` to the worker and answer it: its result, or 503 past its deadline
-        (the worker killed), or 500 when the worker died."""
+        (the worker killed), or 500 when the worker died during it. A worker found dead
+        before it had the request is retired and `task` left on the slot for the next."""
         request, conn = task.request, slot.conn
         assert conn is not None
         allowed = request.time_limit * 1.1 + self.grace
         deadline = time.monotonic() + allowed
         try:
             conn.send_bytes(encode_request(request))  # the idle worker waits in recv_bytes
+        except OSError:
+            pid = slot.proc.pid if slot.proc is not None else None
+            log.error("solver worker %s died while idle", pid)
+            self._retire(slot, None, keep_task=True)
+            return
+        try:
             if not conn.poll(max(0.0, deadline - time.monotonic())):
                 pid = slot.proc.pid if slot.proc is not None else None
                 log.warning("%s ran past %.3g s: worker %s killed", request.name, allowed, pid)
@@ -281,12 +289,15 @@ class SolverPool:
         _stop(proc, parent)
         return False
 
-    def _retire(self, slot: _Slot, outcome: Outcome | None) -> None:
-        """Take `slot`'s worker out for good, answering its request (if any) with `outcome`
-        (503 once the pool is closing). The counts change before the request is answered,
-        so whoever it wakes sees the pool a worker short and the restart counted."""
+    def _retire(self, slot: _Slot, outcome: Outcome | None, *, keep_task: bool = False) -> None:
+        """Take `slot`'s worker out for good, answering its request (if any, unless
+        `keep_task`) with `outcome` (503 once the pool is closing). The counts change before
+        the request is answered, so whoever it wakes sees the pool a worker short and the
+        restart counted."""
         with self._lock:
-            task, slot.task = slot.task, None
+            task = None
+            if not keep_task or self._closed:
+                task, slot.task = slot.task, None
             proc, conn, slot.proc, slot.conn = slot.proc, slot.conn, None, None
             if task is not None:
                 self._busy -= 1
