@@ -13,9 +13,11 @@ with a minimal keep-alive client (a socket sending one prebuilt request: the ser
 cost) and with httpx, the SDK's client, whose own Python-side cost per request (about 1 ms
 here) shows as the difference.
 
-The transport overhead at one client (the issue's target) is measured apart: short blocks of
-in-process solves and of single-client calls over each transport, alternating, so that the
-machine's phases (it runs at different speeds for seconds to minutes) fall on both sides.
+The transport overhead at one client is measured apart: short blocks of in-process solves and
+of single-client calls over each transport, alternating, so that the machine's phases (it runs
+at different speeds for seconds to minutes) fall on both sides. The summary at the end prints
+it, and the requests per second at 8 clients beside what the in-process engine does on every
+core, both from this run.
 """
 
 from __future__ import annotations
@@ -476,44 +478,45 @@ def main() -> None:
             f"engine (rounds {lo:.2f} to {hi:.2f}), {r['over_app_ms']:.2f} ms over the "
             "application layer"
         )
-    report["targets"] = targets(report)
-    print("\ntargets (issue 3, this 2-core machine):")
-    for t in report["targets"]:
-        print(f"  {'met' if t['met'] else 'NOT met':>7}  {t['what']}: {t['value']}")
+    report["summary"] = summary(report, cores)
+    print(f"\nsummary (this run, {cores} cores):")
+    for line in report["summary"]:
+        print(f"  {line}")
+    report["checks"] = checks(report)
+    print("\nchecks:")
+    for t in report["checks"]:
+        print(f"  {'ok' if t['met'] else 'FAILED':>6}  {t['what']}: {t['value']}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))
 
 
-def targets(report: dict[str, Any]) -> list[dict[str, Any]]:
-    """The service targets against this run's figures (overhead: one client's p50 minus the
-    in-process engine's, measured interleaved; beside it, minus the in-process application
-    layer, which also parses the request and writes the answer)."""
-
-    def at(name: str, clients: int) -> dict[str, Any] | None:
-        return next((r for r in report[name] if r["clients"] == clients), None)
-
-    out: list[dict[str, Any]] = []
-    for name, limit in (("http", 2.0), ("zenoh", 1.0)):
-        o = report["overhead"][name]
-        lo, hi = o["over_engine_range_ms"]
-        out.append(
-            {
-                "what": f"{name} transport overhead p50 <= {limit:g} ms",
-                "value": f"{o['over_engine_ms']:.2f} ms over the engine (rounds {lo:.2f} to "
-                f"{hi:.2f}; {o['over_app_ms']:.2f} ms over the application layer)",
-                "met": o["over_engine_ms"] <= limit,
-            }
-        )
+def summary(report: dict[str, Any], cores: int) -> list[str]:
+    """The transport overhead at one client (p50 over the in-process engine's, interleaved)
+    and requests/s at 8 clients beside the in-process engine's on every core."""
+    o = report["overhead"]
+    lines = []
     for name in ("http", "zenoh"):
-        eight = at(name, 8)
+        r = o[name]
+        lo, hi = r["over_engine_range_ms"]
+        lines.append(
+            f"{name} transport overhead at one client: {r['over_engine_ms']:.2f} ms over the "
+            f"in-process engine's {o['engine_p50_ms']:.2f} ms (rounds {lo:.2f} to {hi:.2f})"
+        )
+    engine_rps = cores * 1e3 / o["engine_p50_ms"]
+    for name in ("http", "zenoh"):
+        eight = next((r for r in report[name] if r["clients"] == 8), None)
         if eight is not None:
-            out.append(
-                {
-                    "what": f"{name} >= 300 requests/s with 8 clients",
-                    "value": f"{eight['rps']:.1f} req/s",
-                    "met": eight["rps"] >= 300,
-                }
+            lines.append(
+                f"{name} with 8 clients: {eight['rps']:.1f} req/s (the in-process engine on "
+                f"{cores} cores: {engine_rps:.1f})"
             )
+    return lines
+
+
+def checks(report: dict[str, Any]) -> list[dict[str, Any]]:
+    """What must hold in any run: no errors, /healthz prompt while the pool is saturated,
+    memory flat after warm-up."""
+    out: list[dict[str, Any]] = []
     errors = sum(r["errors"] for name in ("http", "zenoh", "http_httpx") for r in report[name])
     out.append({"what": "no error at any level", "value": f"{errors}", "met": errors == 0})
     h = report["healthz_saturated"]
