@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import asyncio
 import logging
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING
 
 from springline.schemas.service import Health
 
@@ -13,6 +13,9 @@ from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
 from .store import SkillStore
+
+if TYPE_CHECKING:
+    from .zenoh_front import ZenohFrontEnd
 
 log = logging.getLogger("springline.service")
 
@@ -37,27 +40,32 @@ class Runtime:
             max_queue=settings.max_queue,
             grace=settings.kill_grace,
             nice=settings.worker_nice,
-            spin=settings.worker_spin,
             on_solve=self.metrics.observe_solve,
         )
         self.store: SkillStore | None = None
         self.skills: SkillService | None = None
-        self.zenoh = None
+        self.zenoh: ZenohFrontEnd | None = None
         self.version = _version()
 
-    def start(self, loop: asyncio.AbstractEventLoop | None = None) -> Runtime:
-        """Start the pool (in the background, on `loop`: the HTTP server's; else on a thread
-        of its own), open the store and the zenoh session."""
-        self.pool.start(loop)
+    def start(self) -> Runtime:
+        """Start the pool (its workers come up in the background), open the store and the
+        zenoh session."""
+        self.pool.start()
         self.metrics.track_pool(
             lambda: self.pool.queue_depth, lambda: self.pool.status().busy, self.pool.workers
         )
         self.store = SkillStore(self.settings.store)
-        self.skills = SkillService(self.store, self.pool.run, self.limits)
+        self.skills = skills = SkillService(self.store, self.pool.run, self.limits)
         if self.settings.zenoh:
-            from .zenoh_front import ZenohFrontEnd
+            from .zenoh_front import ZenohFrontEnd  # zenoh loads only when it is on
 
-            self.zenoh = ZenohFrontEnd(self.settings, self).start()
+            self.zenoh = ZenohFrontEnd(
+                self.settings,
+                pool=self.pool,
+                skills=skills,
+                metrics=self.metrics,
+                health=self.health,
+            ).start()
         return self
 
     def close(self) -> None:

@@ -25,7 +25,6 @@ from ..runtime import Runtime
 from ..settings import Settings
 from . import errors
 from . import skills as _skills  # noqa: F401  (registers the skill routes on v1)
-from .fastpath import OperationsFastPath
 from .middleware import BodyLimitMiddleware, MetricsMiddleware
 from .routes import health, v1
 
@@ -47,7 +46,7 @@ def create_app(settings: Settings | None = None, runtime: Runtime | None = None)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        rt.start(asyncio.get_running_loop())  # the pool runs on the server's own loop
+        rt.start()
         # everything built so far lives as long as the process: keep it out of the cyclic
         # collector's scans, so that its pauses under load stay short
         gc.collect()
@@ -72,8 +71,7 @@ def create_app(settings: Settings | None = None, runtime: Runtime | None = None)
     errors.install(app)
     app.include_router(v1)
     app.include_router(health)
-    # innermost first: the operations' fast path inside the body limit and the metrics
-    app.add_middleware(OperationsFastPath, runtime=rt, token=settings.auth_token, routes=v1.routes)
+    # the last added runs first: metrics around the body limit around the routes
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=rt.metrics)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
