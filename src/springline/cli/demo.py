@@ -17,12 +17,12 @@ import sys
 import time
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
-import numpy as np
 import typer
 
-from springline.bridge.processes import stop as stop_process
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def register(app: typer.Typer) -> None:
@@ -67,7 +67,9 @@ def _wait(what: str, ready, timeout: float, procs: dict[str, subprocess.Popen]) 
 def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int:
     """Run the demo; 0 when the task ended `done`, 1 otherwise, 2 without the recordings."""
     import httpx
+    import numpy as np
 
+    from springline.bridge.processes import stop as stop_process
     from springline.engine.examples import DataMissing, data_dir
 
     try:
@@ -245,6 +247,7 @@ def _report(
 ) -> dict:
     """Write report.json and report.png: Cartesian paths and joint positions with limits."""
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -9,6 +9,9 @@ from . import demo, robot, serve, solve
 app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
+    # Plain help: typer's rich help imports rich's markdown, table and traceback modules
+    # (about 0.3 s), more than the rest of `springline --help` together.
+    rich_markup_mode=None,
     help="Springline: confidence-based skill reproduction through perturbation analysis.",
 )
 
