@@ -26,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-DATA = REPO.parent / "shared" / "data"
+from springline.engine.examples import find_data_dir
+
+DATA = find_data_dir()  # $SPRINGLINE_DATA, else ../shared/data beside the checkout
 TARGETS = {
     "fk_mean_mm": 1.0,
     "fk_max_mm": 2.0,
@@ -48,6 +49,8 @@ def free_port() -> int:
 
 def recordings() -> list[tuple[np.ndarray, np.ndarray]]:
     """(joints, positions) of both Jaco2 recordings, or [] when the data folder is absent."""
+    if DATA is None:
+        return []
     files = [DATA / "jaco_box_pushing.h5", DATA / "jaco_box_reaching.h5"]
     if not all(f.is_file() for f in files):
         return []

@@ -93,27 +93,15 @@ def engine_problem(n: int, *, confidence: bool = False):
 
 
 def paper_1d_problem():
-    from springline.schemas import Demonstration, PointConstraint, Problem
+    """The paper's 1-D via-point experiment (springline.engine.examples), timed bare."""
+    from springline.engine.examples import via_point_problem
 
-    x = paper_1d_demo()
-    return Problem(
-        demonstrations=[Demonstration(points=[[v] for v in x])],
-        stretch=8.0,
-        bend=8.0,
-        normalize=False,
-        constraints=[
-            PointConstraint(id="start", node=0, center=[x[0]]),
-            PointConstraint(id="via", node=22, center=[x[22]], radius=0.01),
-            PointConstraint(id="end", node=49, center=[x[49]]),
-        ],
-        segment_clearance=False,
-        confidence=False,
-    )
+    return via_point_problem().model_copy(update={"segment_clearance": False, "confidence": False})
 
 
 def paper_1d_demo() -> np.ndarray:
-    t = np.linspace(0.0, 10.0, 50)
-    return np.sin(t) + 0.01 * t**2 - 0.05 * (t - 5) ** 2
+    """Its demonstration (50 samples of the paper's formula)."""
+    return np.asarray(paper_1d_problem().demonstrations[0].points, dtype=float).ravel()
 
 
 def sphere_l1_distance(c: np.ndarray, radius: float, p: np.ndarray) -> float:

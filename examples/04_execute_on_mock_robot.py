@@ -4,13 +4,13 @@ Starts `springline mock-robot` and `springline bridge --driver mock` as their ow
 (zenoh peers, multicast scouting off, explicit 127.0.0.1 endpoints), asks the bridge to execute
 the tool path, follows its status, and prints where the tool ended.
 
-The tool path is the reproduction of the real box-opening demonstration when the engine is
-available (`springline.engine.solve`, the paper's parameters: 50 nodes, stretch = bend
-= 1, un-normalised, x and y of every node in an L1 ball of radius (1 - sigma) * 0.05), else
-the demonstration itself reduced to the same 50 nodes (Douglas-Peucker).
+The tool path is the reproduction of the real box-opening demonstration
+(`springline.engine.examples.jaco_box_problem`, the paper's parameters: 50 nodes,
+stretch = bend = 1, un-normalised, x and y of every node in an L1 ball of radius
+(1 - sigma) * 0.05), or the demonstration's 50 nodes themselves if the engine refuses.
 
 Usage: `uv run python examples/04_execute_on_mock_robot.py [--limit N] [--sigma 0.5]`.
-Needs `../shared/data/jaco_box_pushing.h5` beside the repository; says so and exits otherwise.
+Reads ../shared/data/jaco_box_pushing.h5 (or $SPRINGLINE_DATA); says so and exits otherwise.
 """
 
 from __future__ import annotations
@@ -22,12 +22,10 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-DATA = REPO.parent / "shared" / "data" / "jaco_box_pushing.h5"
+from springline.engine.examples import DataMissing, jaco_box_problem, recording
 
 
 def free_port() -> int:
@@ -37,64 +35,40 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def load_demonstration() -> tuple[np.ndarray, np.ndarray]:
-    """Recorded tool positions (n, 3) and the recorded start configuration (7,)."""
+def start_configuration() -> np.ndarray:
+    """The recorded start configuration (7,) of the box-opening demonstration."""
     import h5py
 
-    with h5py.File(DATA, "r") as f:
-        return np.array(f["cartesian_info/positions"]), np.array(
-            f["joint_state_info/joint_positions"][0]
-        )
+    with h5py.File(recording("jaco_box_pushing.h5"), "r") as f:
+        return np.array(f["joint_state_info/joint_positions"][0])
 
 
-def tool_path(demo: np.ndarray, sigma: float) -> tuple[np.ndarray, str]:
-    """The path to execute: the engine's reproduction if it is available, else the demo nodes."""
-    from springline.bridge.paths import douglas_peucker
-
-    nodes = demo[douglas_peucker(demo, 50)]
+def tool_path(sigma: float) -> tuple[np.ndarray, str]:
+    """The path to execute: the engine's reproduction, or the demo nodes if it refuses."""
+    problem = jaco_box_problem(confidence=sigma).model_copy(update={"confidence": False})
+    nodes = np.array(problem.demonstrations[0].points)
     try:
         from springline.engine import solve
-        from springline.schemas import Problem
 
-        radius = (1.0 - sigma) * 0.05
-        problem = Problem.model_validate(
-            {
-                "demonstrations": [{"points": nodes.tolist()}],
-                "nodes": len(nodes),
-                "stretch": 1.0,
-                "bend": 1.0,
-                "normalize": False,
-                "constraints": [
-                    {
-                        "id": f"xy{i}",
-                        "node": i,
-                        "center": p.tolist(),
-                        "radius": radius,
-                        "dims": [0, 1],
-                    }
-                    for i, p in enumerate(nodes)
-                ],
-                "confidence": False,
-            }
-        )
         result = solve(problem)
         return np.array(result.reproduction), f"engine reproduction (sigma = {sigma})"
-    except Exception as exc:  # engine absent, not implemented yet, or refusing: say which
+    except Exception as exc:  # the engine refusing: say why
         reason = type(exc).__name__ + (f": {exc}" if str(exc) else "")
-        return nodes, f"demonstration nodes (engine not available: {reason})"
+        return nodes, f"demonstration nodes (the engine refused: {reason})"
 
 
 def main(limit: int | None, sigma: float, speed_scale: float) -> int:
     """Run the whole thing; returns the process exit code."""
-    if not DATA.is_file():
-        print(f"skipped: the Jaco2 recording is not at {DATA} (../shared/data beside the repo)")
+    try:
+        q0 = start_configuration()
+    except DataMissing as exc:
+        print(f"skipped: {exc}")
         return 0
     from springline.bridge.model import RobotModel
     from springline.bridge.processes import stop as stop_process
     from springline.bridge.zenoh_config import open_session
 
-    demo, q0 = load_demonstration()
-    path, source = tool_path(demo, sigma)
+    path, source = tool_path(sigma)
     if limit is not None:
         path = path[:limit]
     print(f"tool path: {len(path)} nodes, {source}")

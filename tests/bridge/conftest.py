@@ -29,11 +29,12 @@ from bridge_support import (
 
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
-    """`../shared/data` beside the repository; tests that need it skip when it is absent."""
-    if not all((DATA / name).is_file() for name in RECORDINGS):
+    """The recordings folder (`$SPRINGLINE_DATA`, else `../shared/data` beside the repository:
+    `springline.engine.examples.data_dir`); tests that need it skip when it is absent."""
+    if DATA is None or not all((DATA / name).is_file() for name in RECORDINGS):
         pytest.skip(
-            f"Jaco2 recordings not found in {DATA} (the shared data folder beside the "
-            "repository checkout); these tests need the real recordings"
+            f"Jaco2 recordings not found (in {DATA or 'no data folder'}: set SPRINGLINE_DATA "
+            "or put ../shared/data beside the checkout); these tests need the real recordings"
         )
     return DATA
 
@@ -50,7 +51,7 @@ def box_opening(recordings: list[Recording]) -> tuple[np.ndarray, np.ndarray]:
 
     Stands in for its reproduction: the tool path the bridge is asked to execute.
     """
-    from springline.bridge.paths import douglas_peucker
+    from springline.engine.examples import douglas_peucker
 
     rec = recordings[0]
     return rec.positions[douglas_peucker(rec.positions, 50)], rec.joints[0]

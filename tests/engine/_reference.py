@@ -19,7 +19,8 @@ What it computes (docs/engine.md, section by section):
   distances (signed distance along the segment, minimised exactly or by a convex
   line search).
 
-Also the loaders of the paper's reference experiments (`../shared/data/reference`).
+Also the loaders of the paper's reference experiments (`reference/` of the recordings
+folder that `springline.engine.examples.find_data_dir` finds: the only engine import here).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import numpy as np
 from hypothesis import assume
 from hypothesis import strategies as st
 
+from springline.engine.examples import find_data_dir
 from springline.schemas import (
     BoxObstacle,
     Demonstration,
@@ -43,9 +45,9 @@ from springline.schemas import (
     SphereObstacle,
 )
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-DATA_DIR = REPO_ROOT.parent / "shared" / "data"
-REFERENCE_DIR = DATA_DIR / "reference"
+DATA_DIR = find_data_dir()
+"""The recordings folder ($SPRINGLINE_DATA, else ../shared/data), or None when absent."""
+REFERENCE_DIR = (DATA_DIR or Path("$SPRINGLINE_DATA")) / "reference"
 
 CLARABEL_TIGHT = {
     "tol_gap_abs": 1e-12,

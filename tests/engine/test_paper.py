@@ -21,6 +21,14 @@ sys.path.insert(0, str(Path(__file__).parent))
 import _reference as ref
 
 from springline.engine import family, sensitivity, solve
+from springline.engine.examples import (
+    DataMissing,
+    douglas_peucker,
+    jaco_box_problem,
+    obstacle_problem,
+    recording,
+    via_point_problem,
+)
 from springline.schemas import FamilyRequest, Problem, SensitivityRequest
 
 NAMES = ["via_point_1d.json", "obstacle_box2.json", "jaco_box_pushing.json"]
@@ -242,11 +250,39 @@ def test_jaco_confidence_levels_closer_to_demonstration() -> None:
 
 
 def test_paper_problem_built_from_data_is_the_papers() -> None:
-    """Guard the test inputs themselves: the 1-D demo is the paper's formula."""
-    d = data("via_point_1d.json")
-    p = d["problems"][0]
-    t = np.linspace(0.0, 10.0, 50)
-    x = np.sin(t) + 0.01 * t**2 - 0.05 * (t - 5) ** 2
-    np.testing.assert_allclose(np.asarray(p["demo"]).ravel(), x, atol=1e-12)
+    """Guard the test inputs themselves: the 1-D demo is the example's (the paper's formula)."""
+    p = data("via_point_1d.json")["problems"][0]
+    example = via_point_problem()
+    demo = np.asarray(example.demonstrations[0].points).ravel()
+    np.testing.assert_allclose(np.asarray(p["demo"]).ravel(), demo, atol=1e-12)
     problem: Problem = ref.problem_from_reference(p)
     assert problem.normalize is False and problem.stretch == 8.0 and problem.bend == 8.0
+    assert (example.normalize, example.stretch, example.bend) == (False, 8.0, 8.0)
+    ours = {c.id: (c.node % len(demo), c.radius) for c in example.constraints}
+    theirs = {c["name"]: (c["node"], c["r"]) for c in p["constraints"]}
+    assert list(ours.values()) == list(theirs.values())
+
+
+def test_paper_path_simplification_is_the_authors() -> None:
+    """douglas_peucker (distance to the chord line) picks the authors' nodes: the Jaco
+    experiment's 50 of 248 samples and the obstacle experiment's 100 of 1000."""
+    jaco = data("jaco_box_pushing.json")
+    obstacle = data("obstacle_box2.json")
+    try:
+        pushing = recording("jaco_box_pushing.h5")
+    except DataMissing as exc:
+        pytest.skip(str(exc))
+    import h5py
+
+    with h5py.File(pushing, "r") as f:
+        positions = np.asarray(f["cartesian_info/positions"], dtype=float)
+    assert douglas_peucker(positions, 50).tolist() == jaco["downsample_indices"]
+    raw = np.asarray(obstacle["raw_demo_before_downsampling"], dtype=float)
+    demo = np.asarray(obstacle["problems"][0]["demo"], dtype=float)
+    assert np.array_equal(raw[douglas_peucker(raw, 100)], demo)
+    # and the example problems are built from exactly those demonstrations
+    np.testing.assert_array_equal(np.asarray(obstacle_problem().demonstrations[0].points), demo)
+    np.testing.assert_array_equal(
+        np.asarray(jaco_box_problem().demonstrations[0].points),
+        positions[jaco["downsample_indices"]],
+    )

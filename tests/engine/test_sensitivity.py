@@ -22,6 +22,7 @@ import _reference as ref
 
 from springline.engine import InfeasibleError, sensitivity, solve
 from springline.engine import reproduce as reproduce_mod
+from springline.engine.examples import via_point_problem
 from springline.schemas import (
     Demonstration,
     PointConstraint,
@@ -32,21 +33,8 @@ from springline.schemas import (
 
 
 def paper_1d() -> Problem:
-    """The paper's 1-D via-point experiment, generated from its formula."""
-    t = np.linspace(0.0, 10.0, 50)
-    x = np.sin(t) + 0.01 * t**2 - 0.05 * (t - 5) ** 2
-    return Problem(
-        demonstrations=[Demonstration(points=[[v] for v in x])],
-        stretch=8.0,
-        bend=8.0,
-        normalize=False,
-        constraints=[
-            PointConstraint(id="start", node=0, center=[x[0]]),
-            PointConstraint(id="via", node=22, center=[x[22]], radius=0.01),
-            PointConstraint(id="end", node=49, center=[x[49]]),
-        ],
-        segment_clearance=False,
-    )
+    """The paper's 1-D via-point experiment (springline.engine.examples), segments off."""
+    return via_point_problem().model_copy(update={"segment_clearance": False})
 
 
 def obstacle_2d() -> Problem:

@@ -1,41 +1,13 @@
-"""Cartesian path utilities: reducing a dense recorded path to the nodes that shape it."""
+"""Cartesian path utilities: the nodes of a dense path that keep it within a tolerance.
+
+The paper's reduction of a recording to a fixed number of nodes is
+`springline.engine.examples.douglas_peucker` (distances to the chord line, as the authors'
+code); `simplify` here is by tolerance, with distances to the segment, for sampling a path.
+"""
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
-
-
-def douglas_peucker(points: np.ndarray, count: int) -> np.ndarray:
-    """Indices (sorted, first and last included) of `count` nodes of `points` (shape (n, d)).
-
-    Greedy Douglas-Peucker: repeatedly keep the point farthest from the polyline through the
-    nodes kept so far, until `count` are kept (the reduction the paper applies to its
-    demonstrations).
-    """
-    pts = np.asarray(points, dtype=float)
-    n = len(pts)
-    if count >= n:
-        return np.arange(n)
-    if count < 2:
-        raise ValueError("count must be at least 2")
-    keep = [0, n - 1]
-    while len(keep) < count:
-        keep.sort()
-        best, best_i = -1.0, -1
-        for a, b in itertools.pairwise(keep):
-            if b - a < 2:
-                continue
-            seg = pts[a + 1 : b]
-            d = _distance_to_segment(seg, pts[a], pts[b])
-            i = int(np.argmax(d))
-            if d[i] > best:
-                best, best_i = float(d[i]), a + 1 + i
-        if best_i < 0:
-            break
-        keep.append(best_i)
-    return np.array(sorted(keep))
 
 
 def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

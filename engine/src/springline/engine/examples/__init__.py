@@ -1,13 +1,14 @@
 """The paper's three experiments as Problems (used by the quickstart, examples, benchmarks).
 
 The 1-D via-point experiment is generated from its formula; the 2-D obstacle and the
-Jaco2 box-opening experiments read the authors' recordings from `shared/data` (h5py, the
-`data` extra of springline-engine, imported only when a recording is read).
+Jaco2 box-opening experiments read the authors' recordings (h5py, the `data` extra of
+springline-engine, imported only when a recording is read) from the one folder that
+`data_dir()` finds (`$SPRINGLINE_DATA`, else `../shared/data` beside the checkout; see
+`springline.engine.examples.data`). `douglas_peucker` is the paper's path simplification.
 """
 
+from .data import DataMissing, data_dir, find_data_dir, recording
 from .paper import (
-    DataMissing,
-    data_dir,
     douglas_peucker,
     jaco_box_problem,
     obstacle_problem,
@@ -18,7 +19,9 @@ __all__ = [
     "DataMissing",
     "data_dir",
     "douglas_peucker",
+    "find_data_dir",
     "jaco_box_problem",
     "obstacle_problem",
+    "recording",
     "via_point_problem",
 ]

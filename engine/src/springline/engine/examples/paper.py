@@ -2,41 +2,33 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 
 from springline.schemas import Problem
 
-
-class DataMissing(FileNotFoundError):
-    """The recordings folder (`shared/data`) is not where it is looked for."""
-
-
-def data_dir() -> Path:
-    """`$SPRINGLINE_DATA`, else `../shared/data` beside the repository (or the cwd)."""
-    env = os.environ.get("SPRINGLINE_DATA")
-    candidates = [Path(env)] if env else []
-    here = Path(__file__).resolve()
-    candidates += [p.parent / "shared" / "data" for p in here.parents]
-    candidates.append(Path.cwd().parent / "shared" / "data")
-    for c in candidates:
-        if (c / "box2.h5").exists():
-            return c
-    raise DataMissing(
-        "the recordings are not found: set SPRINGLINE_DATA to the folder holding "
-        "box2.h5 and jaco_box_pushing.h5 (in CI: ../shared/data beside the checkout)"
-    )
+from .data import recording
 
 
 def douglas_peucker(points: np.ndarray, n: int) -> np.ndarray:
-    """Indices of `n` points of a polyline, Douglas-Peucker to a fixed count (sorted).
+    """Indices (sorted, first and last included) of `n` points of a polyline (shape (m, d)):
+    Douglas-Peucker to a fixed count, the path simplification of the paper's experiments.
 
-    As in the paper's experiments: start from both ends and repeatedly add the sample
-    farthest (perpendicular distance to the line through its segment's ends) from the
-    current simplification, scanning segments in order and keeping the first maximum.
+    Start from both ends and repeatedly add the sample farthest from the current
+    simplification, where a sample's distance is its perpendicular distance to the *line*
+    through the ends of its segment (not to the segment), segments scanned in order, the
+    first strict maximum kept. This is the authors' `DouglasPeuckerPoints` /
+    `DouglasPeuckerPoints2` (`scripts/downsampling.py` of brenhertel/LfD-Perturbations,
+    the code the reference results in `shared/data/reference/` were re-run with): it
+    reproduces those files' `downsample_indices` of `jaco_box_pushing.h5` and the
+    100-node `box2.h5` demonstration exactly (tests/engine/test_paper.py). Two departures
+    where theirs breaks: a segment whose ends coincide measures plain distances to its
+    start (theirs divides by zero), and when no sample lies off the simplification the
+    reduction stops short of `n` (theirs re-inserts sample 0).
+
+    (`springline.bridge.paths.simplify` is the bridge's simplification by tolerance, with
+    distances to the segment, for sampling a path; it is not the paper's.)
     """
+    points = np.asarray(points, dtype=float)
     m = len(points)
     inds = [0, m - 1]
     while len(inds) < min(n, m):
@@ -88,10 +80,7 @@ def _h5(name: str):
             "(or `pip install h5py`)"
         ) from exc
 
-    path = data_dir() / name
-    if not path.exists():
-        raise DataMissing(f"{path} is missing")
-    return h5py.File(path, "r")
+    return h5py.File(recording(name), "r")
 
 
 def obstacle_problem(confidence: float = 0.0, *, segment_clearance: bool = True) -> Problem:
