@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -252,11 +253,17 @@ def wait_moving(stack: Stack, since: float, timeout: float = 30.0) -> None:
     wait_for(moved, timeout, "the arm to move")
 
 
+@functools.cache
+def jaco2_limits() -> Any:
+    """The Jaco2 model's joint limits (one model per test process)."""
+    from springline.bridge.model import RobotModel
+
+    return RobotModel("jaco2").limits
+
+
 def assert_states_within_limits(states: list[dict]) -> None:
     """No received joint state breaks a position or velocity limit of the model."""
-    from springline.bridge.model import shared_model
-
-    lim = shared_model("jaco2").limits
+    lim = jaco2_limits()
     assert states, "no joint state received"
     q = np.array([s["position"] for s in states])
     v = np.array([s["velocity"] for s in states])

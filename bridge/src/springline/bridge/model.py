@@ -8,7 +8,6 @@ and jerk limits are not published by Kinova, so conservative values are set here
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 from importlib.resources import files
 
 import numpy as np
@@ -101,12 +100,6 @@ class RobotModel:
 def urdf_text(name: str) -> str:
     """The URDF text shipped for robot `name`."""
     return files("springline.bridge.robots").joinpath(str(ROBOTS[name]["urdf"])).read_text()
-
-
-@cache
-def shared_model(name: str) -> RobotModel:
-    """A process-wide model instance for single-threaded callers (CLI, planning)."""
-    return RobotModel(name)
 
 
 def quaternion_xyzw(rotation: np.ndarray) -> np.ndarray:
