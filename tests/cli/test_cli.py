@@ -94,3 +94,10 @@ def test_plot_writes_a_png(tmp_path: Path, problem_json: str) -> None:
     done = springline("plot", str(f), "-o", str(out))
     assert done.returncode == 0, done.stderr
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_every_operation_has_a_command() -> None:
+    from springline.cli.solve import COMMANDS
+    from springline.schemas.operations import OPERATION_NAMES
+
+    assert sorted(COMMANDS.values()) == sorted(OPERATION_NAMES)

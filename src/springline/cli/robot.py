@@ -54,15 +54,9 @@ def _read_rows(source: str) -> list[list[float]]:
 
 def _refuse(kind: str, detail: str, loc: list | None = None, code: int = 2) -> None:
     """Print a problem document on standard error and exit with `code`."""
-    from springline.schemas.errors import TYPE_BASE, ErrorItem, ProblemDocument
+    from springline.schemas.errors import problem_document
 
-    doc = ProblemDocument(
-        type=TYPE_BASE + kind,
-        title=kind.replace("-", " ").capitalize(),
-        status=422,
-        detail=detail,
-        errors=[ErrorItem(loc=loc, msg=detail)] if loc is not None else [],
-    )
+    doc = problem_document(kind, detail, loc)
     typer.echo(doc.model_dump_json(exclude_none=True), err=True)
     raise typer.Exit(code)
 
@@ -206,7 +200,7 @@ def plan(source: RequestArg, robot: RobotOpt = "jaco2") -> None:
     import numpy as np
 
     from springline.bridge.planner import PLANNING_TITLES, PlanningError, plan_execution
-    from springline.schemas.errors import TYPE_BASE, ErrorItem, ProblemDocument
+    from springline.schemas.errors import problem_document
 
     request = _read_request(source)
     model = _model(robot)
@@ -227,13 +221,7 @@ def plan(source: RequestArg, robot: RobotOpt = "jaco2") -> None:
         planned = plan_execution(model, request, points, q0, f"offline-{os.getpid():x}")
     except PlanningError as exc:
         loc = ["reproduction", exc.node] if exc.node is not None else None
-        doc = ProblemDocument(
-            type=TYPE_BASE + exc.kind,
-            title=PLANNING_TITLES.get(exc.kind, exc.kind.replace("-", " ").capitalize()),
-            status=422,
-            detail=exc.detail,
-            errors=[ErrorItem(loc=loc, msg=exc.detail)] if loc is not None else [],
-        )
+        doc = problem_document(exc.kind, exc.detail, loc, title=PLANNING_TITLES.get(exc.kind))
         _problem(doc, EXIT_REFUSED_PLAN)
     typer.echo(planned.plan.model_dump_json())
 
@@ -350,11 +338,9 @@ class _Follower:
 
     def _no_bridge(self, detail: str) -> int:
         """Report on standard error that no bridge answered; the exit code to use."""
-        from springline.schemas.errors import TYPE_BASE, ProblemDocument
+        from springline.schemas.errors import problem_document
 
-        doc = ProblemDocument(
-            type=TYPE_BASE + "no-bridge", title="No bridge", status=503, detail=detail
-        )
+        doc = problem_document("no-bridge", detail, status=503)
         typer.echo(doc.model_dump_json(exclude_none=True), err=True)
         return EXIT_NO_BRIDGE
 

@@ -2,7 +2,11 @@
 
 Each reads one JSON request from a file or standard input, writes the result JSON to
 standard output and, on refusal, the problem document to standard error with exit code
-2 (invalid input), 3 (infeasible), 4 (time limit) or 1 (solver failure).
+2 (invalid input), 3 (infeasible), 4 (time limit) or 1 (solver failure)
+(`springline.schemas.errors.exit_code`).
+
+Nothing heavy at module level: the schemas, the service's application layer and the engine
+are imported when a command runs (`springline --help` imports none of them).
 """
 
 from __future__ import annotations
@@ -14,9 +18,9 @@ from typing import Annotated
 
 import typer
 
-EXIT_INVALID = 2
-EXIT_INFEASIBLE = 3
-EXIT_TIMEOUT = 4
+COMMANDS = {"solve": "reproduce", "sensitivity": "sensitivity", "family": "family"}
+"""The command of each operation of `springline.schemas.operations` (a test checks that
+every operation has one)."""
 
 FileArg = Annotated[str, typer.Argument(help="JSON request file, or - for standard input.")]
 TimeLimit = Annotated[
@@ -30,16 +34,12 @@ def _read(path: str) -> bytes:
     try:
         return Path(path).read_bytes()
     except OSError as exc:
-        _refuse(
-            {
-                "type": "https://springline.dev/problems/invalid-input",
-                "title": "Invalid input",
-                "status": 422,
-                "detail": f"cannot read {path}: {exc.strerror}",
-                "errors": [{"loc": ["file"], "msg": str(exc.strerror)}],
-            },
-            EXIT_INVALID,
+        from springline.schemas.errors import EXIT_INVALID, problem_document
+
+        doc = problem_document(
+            "invalid-input", f"cannot read {path}: {exc.strerror}", ["file"], msg=str(exc.strerror)
         )
+        _refuse(doc.model_dump(exclude_none=True), EXIT_INVALID)
         raise  # unreachable
 
 
@@ -52,8 +52,8 @@ def run(operation: str, payload: bytes, time_limit: float | None = None) -> str:
     """Validate, run and serialise one operation exactly as REST and zenoh do (the service's
     application layer); a refusal exits with its problem document and exit code."""
     from springline.schemas import ProblemDocument
+    from springline.schemas.errors import exit_code
     from springline.service.app.operations import answer
-    from springline.service.app.problems import exit_code
 
     out = answer(operation, payload, time_limit=time_limit)  # type: ignore[arg-type]
     if not out.ok:
@@ -68,17 +68,17 @@ def register(app: typer.Typer) -> None:
     @app.command()
     def solve(file: FileArg, time_limit: TimeLimit = None) -> None:
         """Solve a Problem: reproduction, every dual, confidence, clearance."""
-        typer.echo(run("reproduce", _read(file), time_limit))
+        typer.echo(run(COMMANDS["solve"], _read(file), time_limit))
 
     @app.command()
     def sensitivity(file: FileArg, time_limit: TimeLimit = None) -> None:
         """Perturbation sweep of one constraint (a SensitivityRequest)."""
-        typer.echo(run("sensitivity", _read(file), time_limit))
+        typer.echo(run(COMMANDS["sensitivity"], _read(file), time_limit))
 
     @app.command()
     def family(file: FileArg, time_limit: TimeLimit = None) -> None:
         """Reproductions at several obstacle confidence levels (a FamilyRequest)."""
-        typer.echo(run("family", _read(file), time_limit))
+        typer.echo(run(COMMANDS["family"], _read(file), time_limit))
 
     @app.command()
     def plot(

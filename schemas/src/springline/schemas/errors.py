@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from typing import Any
 
 from pydantic import Field, ValidationError
@@ -15,6 +16,15 @@ INFEASIBLE = TYPE_BASE + "infeasible"
 TIMEOUT = TYPE_BASE + "timeout"
 NOT_FOUND = TYPE_BASE + "not-found"
 INTERNAL = TYPE_BASE + "internal"
+
+EXIT_FAILED = 1
+"""CLI exit code of any other refusal (a solver failure, an internal error)."""
+EXIT_INVALID = 2
+"""CLI exit code of invalid input (400, 413, 422 other than infeasible)."""
+EXIT_INFEASIBLE = 3
+"""CLI exit code of an infeasible problem."""
+EXIT_TIMEOUT = 4
+"""CLI exit code of a solver time limit."""
 
 
 class ErrorItem(OpenModel):
@@ -37,6 +47,40 @@ class ProblemDocument(OpenModel):
     )
     instance: str | None = None
     extra: dict[str, Any] | None = None
+
+
+def problem_document(
+    kind: str,
+    detail: str,
+    loc: Sequence[str | int] | None = None,
+    *,
+    status: int = 422,
+    title: str | None = None,
+    msg: str | None = None,
+) -> ProblemDocument:
+    """The problem document of a refusal of kind `kind` (`invalid-input`, `unreachable`, ...;
+    its type is `TYPE_BASE + kind`, its title the kind in words unless given), with one
+    located error at `loc` (its message `msg`, else `detail`) when `loc` is given."""
+    return ProblemDocument(
+        type=TYPE_BASE + kind,
+        title=title or kind.replace("-", " ").capitalize(),
+        status=status,
+        detail=detail,
+        errors=[ErrorItem(loc=list(loc), msg=detail if msg is None else msg)]
+        if loc is not None
+        else [],
+    )
+
+
+def exit_code(problem: ProblemDocument) -> int:
+    """The CLI exit status for a refusal: 2 invalid input, 3 infeasible, 4 timeout, 1 other."""
+    if problem.type.endswith("infeasible"):
+        return EXIT_INFEASIBLE
+    if problem.type.endswith("timeout"):
+        return EXIT_TIMEOUT
+    if problem.status in (400, 413, 422):
+        return EXIT_INVALID
+    return EXIT_FAILED
 
 
 _UNION_TAG = re.compile(r"^(float|int|str|bool|none|.*\[.*\])$")

@@ -16,14 +16,12 @@ from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from springline.schemas import (
     Demonstration,
-    FamilyRequest,
     FamilyResult,
-    Problem,
     Reproduction,
-    SensitivityRequest,
     SensitivityResult,
     validation_problem,
 )
+from springline.schemas.operations import OPERATION_MODELS, OperationName
 from springline.schemas.service import (
     Health,
     Limits,
@@ -106,19 +104,24 @@ class BaseClient:
 
     # -- engine operations ------------------------------------------------------------------------
 
+    def _operation(
+        self, name: OperationName, request: JSONLike | None, fields: Mapping[str, Any]
+    ) -> Call[Any]:
+        """POST /v1/<name> (zenoh springline/v1/<name>) with the operation's request model."""
+        models = OPERATION_MODELS[name]
+        body = _model(models.request, request, self.validate, **fields)
+        return Call("POST", f"/v1/{name}", name, models.result, body)
+
     def _reproduce(self, problem: JSONLike | None, fields: Mapping[str, Any]) -> Call[Reproduction]:
-        body = _model(Problem, problem, self.validate, **fields)
-        return Call("POST", "/v1/reproduce", "reproduce", Reproduction, body)
+        return self._operation("reproduce", problem, fields)
 
     def _sensitivity(
         self, request: JSONLike | None, fields: Mapping[str, Any]
     ) -> Call[SensitivityResult]:
-        body = _model(SensitivityRequest, request, self.validate, **fields)
-        return Call("POST", "/v1/sensitivity", "sensitivity", SensitivityResult, body)
+        return self._operation("sensitivity", request, fields)
 
     def _family(self, request: JSONLike | None, fields: Mapping[str, Any]) -> Call[FamilyResult]:
-        body = _model(FamilyRequest, request, self.validate, **fields)
-        return Call("POST", "/v1/family", "family", FamilyResult, body)
+        return self._operation("family", request, fields)
 
     def _limits(self) -> Call[Limits]:
         return Call("GET", "/v1/limits", "limits", Limits)

@@ -4,26 +4,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel
 
 from springline import engine
-from springline.schemas import (
-    FamilyRequest,
-    FamilyResult,
-    Problem,
-    Reproduction,
-    SensitivityRequest,
-    SensitivityResult,
-)
+from springline.schemas.operations import OPERATION_MODELS, OperationName
 from springline.schemas.service import Limits
 
 from ..policy import single_threaded
 from .limits import check_limits
 from .problems import Outcome, outcome_for
-
-OperationName = Literal["reproduce", "sensitivity", "family"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,22 +27,16 @@ class Operation:
     run: Callable[..., BaseModel]
 
 
+_ENGINE: dict[OperationName, Callable[..., BaseModel]] = {
+    "reproduce": lambda r, **kw: engine.solve(r, **kw),
+    "sensitivity": lambda r, **kw: engine.sensitivity(r, **kw),
+    "family": lambda r, **kw: engine.family(r, **kw),
+}
+"""The engine function behind each operation (springline.schemas.operations names them)."""
+
 OPERATIONS: dict[str, Operation] = {
-    "reproduce": Operation(
-        "reproduce", Problem, Reproduction, single_threaded(lambda r, **kw: engine.solve(r, **kw))
-    ),
-    "sensitivity": Operation(
-        "sensitivity",
-        SensitivityRequest,
-        SensitivityResult,
-        single_threaded(lambda r, **kw: engine.sensitivity(r, **kw)),
-    ),
-    "family": Operation(
-        "family",
-        FamilyRequest,
-        FamilyResult,
-        single_threaded(lambda r, **kw: engine.family(r, **kw)),
-    ),
+    name: Operation(name, models.request, models.result, single_threaded(_ENGINE[name]))
+    for name, models in OPERATION_MODELS.items()
 }
 
 

@@ -14,7 +14,15 @@ from springline.engine import (
     SolverTimeoutError,
 )
 from springline.schemas import ErrorItem, ProblemDocument, validation_problem
-from springline.schemas.errors import INFEASIBLE, INTERNAL, INVALID, NOT_FOUND, TIMEOUT, TYPE_BASE
+from springline.schemas.errors import (
+    INFEASIBLE,
+    INTERNAL,
+    INVALID,
+    NOT_FOUND,
+    TIMEOUT,
+    TYPE_BASE,
+)
+from springline.schemas.errors import exit_code as exit_code  # the CLI's, re-exported
 
 log = logging.getLogger("springline.service")
 
@@ -126,14 +134,3 @@ def outcome_for(exc: BaseException) -> Outcome:
 def not_found(what: str, ident: str) -> OperationError:
     """404 for a missing resource."""
     return OperationError.make(404, NOT_FOUND, "Not found", f"no {what} with id {ident!r}")
-
-
-def exit_code(problem: ProblemDocument) -> int:
-    """The CLI exit status for a refusal: 2 invalid input, 3 infeasible, 4 timeout, 1 other."""
-    if problem.type.endswith("infeasible"):
-        return 3
-    if problem.type.endswith("timeout"):
-        return 4
-    if problem.status in (400, 413, 422):
-        return 2
-    return 1
