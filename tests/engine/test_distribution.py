@@ -61,7 +61,7 @@ def test_engine_installs_alone_without_the_service_stack(tmp_path: Path) -> None
     probe = subprocess.run(
         [str(python), "-c", _PROBE],
         cwd=tmp_path,  # not the repository: only what is installed is importable
-        env={**env, "SPRINGLINE_KERNEL": "0"},  # no run-time C build into the cache
+        env=env,
         capture_output=True,
         text=True,
         timeout=120,
@@ -69,7 +69,8 @@ def test_engine_installs_alone_without_the_service_stack(tmp_path: Path) -> None
     assert probe.returncode == 0, probe.stderr
     found = json.loads(probe.stdout)
     installed = set(found["installed"])
-    assert {"springline-engine", "springline-schemas", "numpy", "scipy"} <= installed
+    assert {"springline-engine", "springline-schemas", "numpy", "scipy", "piqp"} <= installed
+    assert "osqp" not in installed
     assert not installed & SERVICE_STACK, sorted(installed & SERVICE_STACK)
     assert "springline-service" not in installed
     assert "threadpoolctl" not in installed  # process policy is the service's

@@ -1,35 +1,33 @@
 """The engine's structured linear algebra against plain dense algebra and an independent
-solver: banded and eliminated KKT factorizations, and the interior-point start.
+solver: banded and eliminated KKT factorizations, and the PIQP start.
 
 Each reduced KKT system is taken from a real solve (its active set), then solved three
 ways: the eliminated factorization (L1 balls' t variables substituted out), the banded LU
 in node order, and numpy's dense solve of the same matrix; the three must agree. The
-interior-point start must land close enough for the exact polish, and the engine's answer
-on problems whose lazy rounds add many constraints at once (the interior-point path) must
-match cvxpy + Clarabel.
+PIQP start must land close enough for the exact polish, and the engine's answer on
+problems whose lazy rounds add many constraints at once (the cold-start path) must match
+cvxpy + Clarabel.
 """
 
 from __future__ import annotations
 
-import os
-import shutil
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).parent))
 import _reference as ref
 
-from springline.engine import kernel, solve
 from springline.engine import model as model_mod
-from springline.engine import polish as polish_mod
+from springline.engine import solve
 from springline.engine.api import compile_problem
-from springline.engine.banded import BandedFactor
-from springline.engine.compact import CompactFactor
-from springline.engine.qp import INF, KKT_TOL, kkt_residual, kkt_residual_numpy
+from springline.engine.qp import KKT_TOL, kkt_residual
+from springline.engine.qp import kkt as polish_mod
+from springline.engine.qp.banded import BandedFactor
+from springline.engine.qp.compact import CompactFactor
+from springline.engine.qp.start import PiqpStart
 from springline.schemas import Demonstration, PointConstraint, Problem, SphereObstacle
 
 
@@ -128,7 +126,7 @@ def test_singular_system_is_refused() -> None:
     assert f is None or f.solve(rhs) is None
 
 
-def test_interior_point_start_is_polished_to_an_exact_answer() -> None:
+def test_piqp_start_is_polished_to_an_exact_answer() -> None:
     problem = pressed_problem(150)
     rep = compile_problem(problem)
     c = rep.c
@@ -136,27 +134,29 @@ def test_interior_point_start_is_polished_to_an_exact_answer() -> None:
     present = c.point_specs + sorted(int(s) for s in c.obstacle_specs.ravel())
     st = c.structure(present, b, ())
     lo, up = st.bounds(b)
-    found = st.qp.ipm_start(lo, up, np.zeros(st.qp.n))
-    assert found is not None
-    v, y = found
+    found = PiqpStart(st.qp.P, st.qp.q, st.qp.A_csr).solve(lo, up)
+    assert found.status == "optimal"
+    v, y = found.v, found.y
     loose = kkt_residual(st.qp.P_full, st.qp.q, st.qp.A_csr, lo, up, v, y)
     assert loose <= 1e-6, loose
     v2, _, exact = st.qp._polish(lo, up, v, y)
     assert exact <= KKT_TOL
-    assert np.abs(v2 - v).max() <= 1e-5 * (1.0 + np.abs(v2).max())
+    nz = c.n * c.d  # positions (an inactive ball's t is anywhere above |z - e| before)
+    assert np.abs(v2[:nz] - v[:nz]).max() <= 1e-5 * (1.0 + np.abs(v2[:nz]).max())
 
 
 @pytest.mark.parametrize(("n", "d"), [(60, 2), (40, 3), (90, 3)])
 def test_many_new_constraints_round_agrees_with_reference(
     n: int, d: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A lazy round that adds many obstacle constraints (interior-point path) gives the
+    """A lazy round that adds many obstacle constraints (the PIQP start) gives the
     reference answer, pruned and unpruned."""
     monkeypatch.setattr(model_mod, "MANY_NEW_ROWS", 0)  # every added round counts as many
     problem = pressed_problem(n, d)
     rep = solve(problem)
     assert len(rep.critical) >= 6, "the fixture should press on many nodes"
-    assert rep.solver.name == "interior-point", "the round should take the interior-point path"
+    assert rep.solver.name == "piqp", "the round should start from PIQP"
+    assert rep.solver.kkt_residual <= 1e-12
     res = ref.solve(problem)
     assert ref.compare(problem, rep, res) == []
     unpruned = problem.model_copy(update={"prune": False})
@@ -181,93 +181,11 @@ def test_compact_factor_used_in_polish() -> None:
     assert CompactFactor in used
 
 
-def test_compiled_kernel_is_built_where_a_compiler_is() -> None:
-    """With a C compiler on the machine the interior point runs compiled (else every other
-    test would silently exercise only the numpy fallback)."""
-    if os.environ.get("SPRINGLINE_KERNEL") == "0":
-        pytest.skip("the compiled kernel is switched off")
-    if not any(shutil.which(c) for c in ("cc", "gcc", "clang")):
-        pytest.skip("no C compiler")
-    assert kernel.load() is not None
-
-
-@pytest.mark.parametrize(("n", "d", "bend"), [(150, 3, 0.0), (80, 2, 0.3), (120, 3, 0.5)])
-def test_compiled_and_numpy_interior_points_agree(
-    n: int, d: int, bend: float, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The compiled iteration and the numpy one are the same method: same iterate up to
-    rounding, and both polish to the same exact answer."""
-    if kernel.load() is None:
-        pytest.skip("no compiled kernel here")
-    problem = pressed_problem(n, d, bend=bend)
-    c = compile_problem(problem).c
-    b = np.asarray(c.radii, dtype=float).copy()
-    present = c.point_specs + sorted(int(s) for s in c.obstacle_specs.ravel())
-    st = c.structure(present, b, ())
-    lo, up = st.bounds(b)
-    compiled = st.qp.ipm_start(lo, up, np.zeros(st.qp.n))
-    monkeypatch.setattr(kernel, "load", lambda: None)
-    plain = st.qp.ipm_start(lo, up, np.zeros(st.qp.n))
-    assert compiled is not None and plain is not None
-    scale = 1.0 + np.abs(plain[0]).max()
-    assert np.abs(compiled[0] - plain[0]).max() <= 1e-7 * scale
-    assert np.abs(compiled[1] - plain[1]).max() <= 1e-6 * (1.0 + np.abs(plain[1]).max())
-    a = st.qp._polish(lo, up, *compiled)
-    p = st.qp._polish(lo, up, *plain)
-    assert a[2] <= KKT_TOL and p[2] <= KKT_TOL
-    assert np.abs(a[0] - p[0]).max() <= 1e-9 * scale
-
-
-def test_compiled_kkt_residual_is_the_numpy_one() -> None:
-    """The compiled KKT check computes exactly what the numpy one does (it is the engine's
-    acceptance test): on the QPs of a real solve at their answer, perturbed answers, and
-    random QPs with infinite bounds and NaNs."""
-    lib = kernel.load()
-    if lib is None:
-        pytest.skip("no compiled kernel here")
-    rng = np.random.default_rng(7)
-    cases = []
-    problem = pressed_problem(60)
-    c = compile_problem(problem).c
-    b = np.asarray(c.radii, dtype=float).copy()
-    st = c.structure(c.point_specs + sorted(int(s) for s in c.obstacle_specs.ravel()), b, ())
-    lo, up = st.bounds(b)
-    res = st.qp.solve(lo, up)
-    qp = st.qp
-    for scale in (0.0, 1e-9, 1e-3):
-        v = res.v + scale * rng.normal(size=res.v.shape)
-        y = res.y + scale * rng.normal(size=res.y.shape)
-        cases.append((qp.P_full, qp.q, qp.A_csr, lo, up, v, y))
-    for trial in range(200):
-        m, n = int(rng.integers(1, 40)), int(rng.integers(1, 40))
-        A = sp.random(m, n, density=0.3, random_state=trial, format="csr")
-        B = sp.random(n, n, density=0.2, random_state=trial + 1, format="csr")
-        P = (B @ B.T + sp.eye(n)).tocsr()
-        lo_r = rng.normal(size=m) - 1.0
-        up_r = lo_r + rng.random(m)
-        lo_r[rng.random(m) < 0.3] = -INF
-        up_r[rng.random(m) < 0.3] = INF
-        y = rng.normal(size=m) * (rng.random(m) < 0.5)
-        v = rng.normal(size=n)
-        if trial % 50 == 0:
-            v[0] = np.nan
-        cases.append((P, rng.normal(size=n), A, lo_r, up_r, v, y))
-    assert res.kkt <= KKT_TOL
-    for P, q, A, lo_c, up_c, v, y in cases:
-        fast = kernel.kkt_residual(lib, P, q, A, lo_c, up_c, v, y, INF)
-        ref = kkt_residual_numpy(P, q, A, lo_c, up_c, v, y)
-        assert fast is not None
-        if np.isnan(ref) or np.isnan(fast):
-            assert np.isnan(fast)
-        else:
-            assert fast == ref
-
-
 def test_projected_zero_gaps_match_the_l1_projection() -> None:
     """The polish's first guess for a ball the point lies outside of: the dimensions that
     the Euclidean projection onto the L1 ball zeroes, here against the projection computed
     ball by ball (sort, threshold where the excess gaps sum to the radius)."""
-    from springline.engine.polish import FlatBlocks, projected_zero_gaps
+    from springline.engine.qp.blocks import FlatBlocks, projected_zero_gaps
 
     rng = np.random.default_rng(3)
     for _ in range(500):

@@ -1,6 +1,6 @@
 """The confidence engine: elastic-map QP, exact duals, perturbation analysis, pruning.
 
-Pure mathematics (numpy, scipy.sparse, osqp, clarabel): no I/O, no FastAPI, no zenoh. It
+Pure mathematics (numpy, scipy, piqp, clarabel): no I/O, no FastAPI, no zenoh. It
 leaves process-wide state alone (BLAS thread pools, the garbage collector): that is the
 caller's policy (the service's is `springline.service.policy`).
 The public API takes and returns the schema models:

@@ -29,4 +29,4 @@ class SolverTimeoutError(EngineError):
 
 
 class SolverFailedError(EngineError):
-    """Neither OSQP nor the fallback delivered an answer that passes the KKT check (500)."""
+    """No answer passed the KKT check, from the PIQP start or the Clarabel fallback (500)."""

@@ -15,8 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polish import FlatBlocks, polish
-from .qp import QP
+from .qp import QP, FlatBlocks
 
 MAX_EVENTS = 400
 
@@ -63,8 +62,7 @@ def walk(
     multiplier (the sum row of its L1 block, or its bound rows). Raises WalkFailed.
     """
     A, blocks = qp.A_csr, qp.blocks
-    known = qp.active[1] if qp.active is not None and qp.active[0] is v else None
-    out = polish(qp.kkt, qp.q, l, u, v, y, qp.flat, start=known)
+    out = qp.exact(l, u, v, y)
     if out is None:
         raise WalkFailed("no exact start")
     v, y, act = out
@@ -88,7 +86,7 @@ def walk(
         rows = np.flatnonzero(use)
         cols = np.flatnonzero(keep)
         drhs = np.where(upper[rows], du[rows], dl[rows])
-        sol = qp.kkt.solve(rows, cols, np.concatenate([np.zeros(len(cols)), drhs]))
+        sol = qp.kkt_solve(rows, cols, np.concatenate([np.zeros(len(cols)), drhs]))
         if sol is None:
             raise WalkFailed("singular active set")
         dv = np.zeros(n)

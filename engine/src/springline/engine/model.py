@@ -3,7 +3,7 @@
 The variable is z = x - anchors (node-major within each dimension block: index d*N + i),
 so the large constant of the positions does not cancel in the solver. Point and obstacle
 constraints are `Spec`s; a structure (which specs are present and how each is encoded)
-maps to one cached OSQP instance, so sweeps and families only update bounds.
+maps to one cached QP (springline.engine.qp), so sweeps and families only update bounds.
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ from . import geometry
 from .assembly import Demos
 from .errors import InfeasibleError, InvalidProblemError
 from .objective import Objective
-from .polish import FlatBlocks
-from .qp import INF, QP, QPResult
+from .qp import INF, QP, FlatBlocks, QPResult
 
 CRITICAL_REL = 1e-6
 MANY_NEW_ROWS = 8  # a lazy round adding more constraints starts at the interior point
@@ -357,7 +356,7 @@ class Compiled:
     ) -> Solution:
         """Solve with exactly these constraints present; refuse when infeasible.
 
-        `active_set=False` skips the exact active-set start (left to OSQP, warm-started),
+        `active_set=False` skips the exact active-set start (left to the cold start, PIQP),
         for a guess too far from the answer, such as a round that added many constraints."""
         st = self.structure(present, b, hs)
         lo, up = st.bounds(b)

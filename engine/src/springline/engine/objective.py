@@ -21,7 +21,7 @@ import scipy.sparse as sp
 from springline.schemas import Problem
 
 from .assembly import Demos, Elastic, elastic, time_association
-from .ipm import NodeLayout
+from .qp import NodeLayout
 
 CACHE_ENTRIES = 16
 CACHE_MAX_VARIABLES = 6000  # nodes x dimensions: larger objectives are cheap to rebuild
