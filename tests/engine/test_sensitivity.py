@@ -369,7 +369,10 @@ def test_deleted_rows_give_the_relaxed_optimum() -> None:
 def test_deletion_answers_are_relaxed_optima(problem: Problem) -> None:
     """Whatever the problem, an answer the row deletion accepts is the optimum of the
     relaxed QP (checked against cvxpy + Clarabel), and a refused one falls back silently."""
-    calls = _deletions(problem, pytest.MonkeyPatch())
+    try:
+        calls = _deletions(problem, pytest.MonkeyPatch())
+    except InfeasibleError:
+        assume(False)  # the strategy can draw a point constraint inside an obstacle
     for qp, l, u, res in calls:
         if res is None:
             continue

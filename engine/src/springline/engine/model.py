@@ -443,7 +443,8 @@ class Compiled:
         cert = res.certificate if res.certificate is not None else np.zeros(0)
         ids: list[str] = []
         if len(cert) and np.abs(cert).max() > 0:
-            big = np.abs(cert) > 1e-6 * np.abs(cert).max()
+            # an interior-point certificate carries noise near 1e-5 of its largest entry
+            big = np.abs(cert) > 1e-3 * np.abs(cert).max()
             for pos, s in enumerate(st.specs):
                 if big[st.spec_all[pos]].any():
                     ids.append(self.specs[s].cid)
