@@ -11,7 +11,10 @@ press against it (one obstacle constraint per node). For each N, in the same run
   sample with dense I/E/R matrices (as the authors' ElMap_Perturbation_Analysis builds
   them), every constraint present, solved with cvxpy's default solver (OSQP).
 
-Also the paper's 1-D via-point 50-sample sweep (engine vs cvxpy rebuild). Times are medians of
+Also the paper's 1-D via-point 50-sample sweep (engine vs cvxpy rebuild), and at N = 1000 the
+solve with every obstacle constraint present (prune off: 1,001 L1 balls in one QP). Every
+engine answer's KKT residual is asserted <= 1e-12. bench/compare.py times two versions of
+the engine on these problems side by side. Times are medians of
 several repetitions of time.perf_counter; memory (tracemalloc peak, peak RSS) is measured in
 a fresh subprocess per N and side.
 
@@ -41,6 +44,8 @@ SAMPLES = 50
 LEVELS = [0.0, 0.5, 1.0]
 BASELINE_MAX_N = 1000  # dense I/E/R at N = 5000 in 3-D: 4 x (15000^2 x 8 B) = 7.2 GB
 RADIUS = 0.08
+UNPRUNED_N = 1000  # also solved with every obstacle constraint present (1,001 L1 balls)
+KKT_MAX = 1e-12  # every answer's KKT residual
 
 
 # --------------------------------------------------------------------------- problems
@@ -69,7 +74,7 @@ def stretch_of(n: int) -> float:
     return 0.05 * n
 
 
-def engine_problem(n: int, *, confidence: bool = False):
+def engine_problem(n: int, *, confidence: bool = False, prune: bool = True):
     from springline.schemas import Demonstration, PointConstraint, Problem, SphereObstacle
 
     demo = demo_points(n)
@@ -86,7 +91,7 @@ def engine_problem(n: int, *, confidence: bool = False):
             ),
         ],
         obstacles=[SphereObstacle(id="ball", center=sphere_center().tolist(), radius=RADIUS)],
-        prune=True,
+        prune=prune,
         segment_clearance=False,
         confidence=confidence,
     )
@@ -267,7 +272,15 @@ def run_engine(n: int, reps: int) -> dict:
     freq = FamilyRequest(problem=problem, levels=LEVELS)
     t_fam, fam = median_time(cold(lambda: family(freq)), reps)
     via = next(c for c in rep.constraints if c.id == "via")
+    extra: dict[str, Any] = {}
+    if n == UNPRUNED_N:  # every obstacle constraint present at once (1,001 L1 balls)
+        full = engine_problem(n, prune=False)
+        extra["solve_unpruned_s"], every = median_time(cold(lambda: solve(full)), reps)
+        assert every.solver.kkt_residual <= KKT_MAX, every.solver.kkt_residual
+    for answer in [rep, *fam.reproductions]:
+        assert answer.solver.kkt_residual <= KKT_MAX, answer.solver.kkt_residual
     return {
+        **extra,
         "solve_s": t_solve,
         "solve_cached_objective_s": t_warm,
         "solve_confidence_s": t_conf,
@@ -498,6 +511,10 @@ def main(argv: list[str] | None = None) -> int:
         "engine vs baseline (cvxpy default OSQP tolerances). Every engine time is cold: the "
         "objective cache is emptied before each call."
     )
+    for n, r in results["sizes"].items():
+        if "solve_unpruned_s" in r["engine"]:
+            console.print(f"N={n}, every obstacle constraint present (prune off): "
+                          f"{r['engine']['solve_unpruned_s'] * 1e3:.1f} ms")  # fmt: skip
     cached = [
         f"N={n}: {r['engine']['solve_cached_objective_s'] * 1e3:.1f} ms"
         for n, r in results["sizes"].items()
@@ -549,14 +566,18 @@ def main(argv: list[str] | None = None) -> int:
     targets = []
     targets.append(("1-D sweep >= 100x baseline", one["ratio"] >= 100, f"{one['ratio']:.0f}x"))
     targets.append(
-        ("1-D sweep <= 5 ms", one["engine_s"] <= 5e-3, f"{one['engine_s'] * 1e3:.2f} ms")
+        ("1-D sweep <= 3 ms", one["engine_s"] <= 3e-3, f"{one['engine_s'] * 1e3:.2f} ms")
     )
     if "1000" in results["sizes"]:
         r = results["sizes"]["1000"]
         ratio = r["baseline"]["solve_s"] / r["engine"]["solve_s"]
         targets.append(("N=1000 solve >= 100x baseline", ratio >= 100, f"{ratio:.0f}x"))
-        targets.append(("N=1000 solve <= 30 ms", r["engine"]["solve_s"] <= 0.03,
+        targets.append(("N=1000 solve <= 20 ms", r["engine"]["solve_s"] <= 0.02,
                         f"{r['engine']['solve_s'] * 1e3:.1f} ms"))  # fmt: skip
+        full = r["engine"].get("solve_unpruned_s")
+        if full is not None:
+            targets.append(("N=1000 solve, every ball present, <= 20 ms", full <= 0.02,
+                            f"{full * 1e3:.1f} ms"))  # fmt: skip
     if 5000 in sizes:
         for key in ("solve_s", "sweep_s", "family_s", "tracemalloc_peak", "rss_increment"):
             v = growth.get(key)
