@@ -95,7 +95,7 @@ class FailingStart:
 
     calls = 0
 
-    def __init__(self, P, q, A, *structure) -> None:
+    def __init__(self, P, q, A) -> None:
         pass
 
     def solve(self, l, u) -> Started:
@@ -107,7 +107,7 @@ class WrongStart:
     """A start that answers, far from the optimum: the polish corrects it or Clarabel
     takes over; either way the answer is exact."""
 
-    def __init__(self, P, q, A, *structure) -> None:
+    def __init__(self, P, q, A) -> None:
         self.n, self.m = P.shape[0], A.shape[0]
 
     def solve(self, l, u) -> Started:

@@ -62,7 +62,7 @@ class QP:
     balls (auxiliary variables), `var_node` and `layout` the node structure that makes
     every reduced KKT system banded."""
 
-    starter: Callable[..., Start] = PiqpStart  # (P upper, q, A, L1 blocks, positions)
+    starter: Callable[[sp.csc_matrix, np.ndarray, sp.csr_matrix], Start] = PiqpStart
 
     def __init__(
         self,
@@ -174,8 +174,7 @@ class QP:
         name = "piqp"
         try:
             if self._start is None:
-                nz = self.layout.n_nodes * self.layout.dim if self.layout is not None else 0
-                self._start = type(self).starter(self.P, self.q, self.A_csr, self.flat, nz)
+                self._start = type(self).starter(self.P, self.q, self.A_csr)
             found = self._start.solve(l, u)
         except StartFailed:
             found = None
