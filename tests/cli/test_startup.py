@@ -73,17 +73,10 @@ def engine_alone() -> set[str]:
     return modules
 
 
-def test_solve_adds_no_solver_package_to_the_engines(
-    solved: set[str], engine_alone: set[str]
-) -> None:
-    """osqp (and the jinja2 it imports) is the engine's last-resort solver: the CLI adds
-    neither; whatever the engine imports when imported is the engine's."""
-    assert not {"osqp", "jinja2"} & (_top(solved) - _top(engine_alone))
-
-
 def test_solve_imports_no_osqp_or_jinja2(solved: set[str], engine_alone: set[str]) -> None:
-    if {"osqp", "jinja2"} & _top(engine_alone):
-        pytest.xfail("springline.engine imports osqp (and so jinja2) at import time")
+    """Neither the engine (its start is piqp, its fallback Clarabel) nor the CLI imports
+    osqp or the jinja2 it brings."""
+    assert not {"osqp", "jinja2"} & _top(engine_alone)
     assert not {"osqp", "jinja2"} & _top(solved)
 
 
