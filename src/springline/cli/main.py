@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from . import demo, robot, serve, solve
+from . import demo, robot, serve, solve, view
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -12,7 +12,7 @@ app = typer.Typer(
     help="Springline: confidence-based skill reproduction through perturbation analysis.",
 )
 
-for _module in (solve, serve, robot, demo):
+for _module in (solve, serve, robot, demo, view):
     _module.register(app)
 
 
