@@ -7,13 +7,14 @@ Heavy imports (viser, the engine, the bridge's model) stay inside the commands s
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated
 
 import typer
 
 
 def register(app: typer.Typer) -> None:
-    """Add `urdf` to `app`."""
+    """Add `urdf` and `view` to `app`."""
 
     @app.command()
     def urdf(
@@ -26,3 +27,22 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"unknown robot {robot!r}; known: {', '.join(sorted(ROBOTS))}", err=True)
             raise typer.Exit(2)
         typer.echo(urdf_text(robot), nl=False)
+
+    @app.command()
+    def view(
+        file: Annotated[
+            Path,
+            typer.Argument(help='JSON file: a Problem, or {"problem": ..., "reproduction": ...}.'),
+        ],
+        port: Annotated[int, typer.Option("--port", help="HTTP/websocket port.")] = 8080,
+        host: Annotated[str, typer.Option("--host", help="Address to listen on.")] = "127.0.0.1",
+        levels: Annotated[
+            str,
+            typer.Option(help="Obstacle confidence levels of the family slider, comma separated."),
+        ] = "0,0.25,0.5,0.75,1",
+    ) -> None:
+        """Show a Problem and its Reproduction in the browser (viser): duals, confidence,
+        p*(u) of any constraint, the family over obstacle confidence."""
+        from springline.viewer.app import serve_forever
+
+        serve_forever(file, host=host, port=port, levels=[float(v) for v in levels.split(",")])
