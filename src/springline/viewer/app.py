@@ -326,9 +326,13 @@ class Viewer:
 
                 @self.sweep_button.on_click
                 def _(_event: object) -> None:
+                    from springline.engine.errors import EngineError
+
                     self.sweep_button.disabled = True
                     try:
                         self.compute_sweep(self.dropdown.value)
+                    except EngineError as exc:  # e.g. infeasible at u = -radius
+                        self.sweep_text.content = f"**refused:** {exc}"
                     finally:
                         self.sweep_button.disabled = False
             else:

@@ -1,0 +1,139 @@
+"""The view's scene and panel, read through viser's own server-side handles (in process)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import viser
+
+from springline import engine
+from springline.schemas import FamilyRequest, SensitivityRequest
+from springline.viewer import figures
+from springline.viewer.app import Viewer
+from springline.viewer.geometry import ball_mesh
+from springline.viewer.load import load
+
+from .problems import box_problem, helix_problem
+
+LEVELS = [0.0, 0.5, 1.0]
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[viser.ViserServer]:
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="module")
+def box_view(server: viser.ViserServer, tmp_path_factory: pytest.TempPathFactory) -> Viewer:
+    path = tmp_path_factory.mktemp("view") / "box.json"
+    path.write_text(box_problem().model_dump_json())
+    return Viewer(server, load(path), LEVELS)
+
+
+def test_every_node_is_drawn_coloured_by_its_confidence(box_view: Viewer) -> None:
+    rep = engine.solve(box_problem())
+    shaped = box_view.handles["/reproduction/nodes"]
+    free = box_view.handles["/reproduction/nodes_free"]
+    assert len(shaped.points) + len(free.points) == box_problem().n_nodes
+    conf = figures.node_confidence(rep, box_problem().n_nodes)
+    assert len(shaped.points) == int(np.sum(~np.isnan(conf)))
+    np.testing.assert_allclose(
+        shaped.points[:, :2], np.asarray(rep.reproduction)[~np.isnan(conf)], atol=1e-6
+    )
+    np.testing.assert_array_equal(shaped.colors, figures.confidence_colours(conf[~np.isnan(conf)]))
+    assert np.all(free.colors == figures.FREE)
+    assert np.all(shaped.points[:, 2] == 0.0)  # 2-D in the z = 0 plane
+
+
+def test_constraints_are_l1_balls_with_id_dual_and_confidence(box_view: Viewer) -> None:
+    rep = engine.solve(box_problem())
+    results = {c.id: c for c in rep.constraints if c.kind == "point"}
+    for c in box_problem().constraints:
+        mesh = box_view.handles[f"/constraints/{c.id}"]
+        assert isinstance(mesh, viser.MeshHandle)
+        assert mesh.vertices.shape == (4, 3)  # a diamond in the plane
+        shown = max(c.radius, 0.01 * box_view.scale)
+        np.testing.assert_allclose(np.abs(mesh.vertices).max(), shown, rtol=1e-6)
+        np.testing.assert_allclose(mesh.position[:2], c.center, atol=1e-6)
+        label = box_view.handles[f"/constraint_labels/{c.id}"]
+        assert label.text.startswith(c.id)
+        assert f"λ={results[c.id].dual:.4g}" in label.text
+        assert f"σ={results[c.id].confidence:.2f}" in label.text
+    assert "(pinned)" in box_view.handles["/constraint_labels/start"].text
+
+
+def test_obstacles_and_critical_nodes(box_view: Viewer) -> None:
+    rep = engine.solve(box_problem())
+    box = box_view.handles["/obstacles/box"]
+    np.testing.assert_allclose(box.dimensions[:2], [0.4, 0.5], atol=1e-6)
+    np.testing.assert_allclose(box.position[:2], [1.1, 0.25], atol=1e-6)
+    critical = sorted({int(cid.rsplit(":", 1)[1]) for cid in rep.critical})
+    assert critical and box_view.critical_nodes(rep) == critical
+    marks = box_view.handles["/critical"]
+    np.testing.assert_allclose(
+        marks.points[:, :2], np.asarray(rep.reproduction)[critical], atol=1e-6
+    )
+    assert box_view.handles["/obstacle_labels/box"].text == "obstacle box"
+
+
+def test_sweep_on_demand_matches_the_engine(box_view: Viewer) -> None:
+    assert box_view.dropdown.value == "via"  # the most binding constraint
+    sweep = box_view.compute_sweep("via", samples=20)
+    ref = engine.sensitivity(
+        SensitivityRequest(problem=box_problem(), constraint="via", samples=20)
+    )
+    assert sweep.u_upper == pytest.approx(ref.u_upper, abs=1e-12)
+    assert box_view.sweep_image.visible
+    assert box_view.sweep_image.image.shape[2] == 3
+    assert f"u_upper = {ref.u_upper:.4g}" in box_view.sweep_text.content
+
+
+def test_the_slider_switches_between_the_family(box_view: Viewer) -> None:
+    fam = engine.family(FamilyRequest(problem=box_problem(), levels=[1.0]))
+    assert box_view.levels == LEVELS
+    box_view.slider.value = 1.0  # as the browser does; the callback redraws
+    box_view.show(box_view.level_of(box_view.slider.value))
+    try:
+        rep = fam.reproductions[0]
+        assert box_view.reproduction.objective == pytest.approx(rep.objective, rel=1e-9)
+        marks = box_view.handles["/critical"].points
+        np.testing.assert_allclose(
+            marks[:, :2], np.asarray(rep.reproduction)[box_view.critical_nodes(rep)], atol=1e-6
+        )
+        assert "σ_s = 1" in box_view._summary.content
+    finally:
+        box_view.show(0.5)
+
+
+def test_three_d_balls_and_a_file_with_its_reproduction(
+    server: viser.ViserServer, tmp_path: Path
+) -> None:
+    problem = helix_problem()
+    rep = engine.solve(problem)
+    path = tmp_path / "both.json"
+    path.write_text(json.dumps({"problem": problem.model_dump(), "reproduction": rep.model_dump()}))
+    scene = load(path)
+    assert not scene.solved_here
+    view = Viewer(server, scene)
+    via = view.handles["/constraints/via"]
+    assert via.vertices.shape == (6, 3) and via.faces.shape == (8, 3)  # an octahedron
+    goal = view.handles["/constraints/goal"]
+    assert goal.vertices.shape == (8, 3)  # L-inf: a cube
+    nodes = view.handles["/reproduction/nodes"].points
+    free = view.handles["/reproduction/nodes_free"].points
+    assert len(nodes) + len(free) == 25
+    assert not hasattr(view, "slider")  # no obstacles, no family
+
+
+def test_octahedron_faces_point_outward() -> None:
+    v, f = ball_mesh(1.0, [0, 1, 2])
+    for face in f:
+        a, b, c = v[face]
+        normal = np.cross(b - a, c - a)
+        assert normal @ (a + b + c) > 0
