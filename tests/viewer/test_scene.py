@@ -137,3 +137,17 @@ def test_octahedron_faces_point_outward() -> None:
         a, b, c = v[face]
         normal = np.cross(b - a, c - a)
         assert normal @ (a + b + c) > 0
+
+
+def test_the_arm_is_drawn_from_its_urdf_kinematics(server: viser.ViserServer) -> None:
+    from springline.bridge.model import RobotModel
+    from springline.viewer.robot import draw_robot
+
+    model = RobotModel("jaco2")
+    handles = draw_robot(server, "jaco2")
+    joints = [k for k in handles if "/joint_" in k]
+    assert len(joints) == model.nq
+    links = handles["/robot/jaco2/links"].points
+    assert links.shape == (model.nq + 1, 2, 3)  # base -> joint 1 -> ... -> tool
+    np.testing.assert_allclose(links[-1, 1], model.fk_position(model.rest), atol=1e-6)
+    np.testing.assert_allclose(handles["/robot/jaco2/tool"].position, links[-1, 1], atol=1e-6)

@@ -40,9 +40,19 @@ def register(app: typer.Typer) -> None:
             str,
             typer.Option(help="Obstacle confidence levels of the family slider, comma separated."),
         ] = "0,0.25,0.5,0.75,1",
+        robot: Annotated[
+            str | None,
+            typer.Option(help="Also draw this arm at its rest posture (jaco2), base frame."),
+        ] = None,
     ) -> None:
         """Show a Problem and its Reproduction in the browser (viser): duals, confidence,
         p*(u) of any constraint, the family over obstacle confidence."""
         from springline.viewer.app import serve_forever
 
-        serve_forever(file, host=host, port=port, levels=[float(v) for v in levels.split(",")])
+        serve_forever(
+            file,
+            host=host,
+            port=port,
+            levels=[float(v) for v in levels.split(",")],
+            robot=robot,
+        )

@@ -431,11 +431,17 @@ class Viewer:
         return "\n".join(rows)
 
 
-def serve_forever(path: Path, *, host: str, port: int, levels: list[float]) -> None:
-    """Load `path`, serve the view on host:port until Ctrl-C."""
+def serve_forever(
+    path: Path, *, host: str, port: int, levels: list[float], robot: str | None = None
+) -> None:
+    """Load `path`, serve the view on host:port until Ctrl-C (with the arm `robot`)."""
     scene = load(path)
     server = viser.ViserServer(host=host, port=port, label="Springline", verbose=False)
     Viewer(server, scene, levels, title=Path(path).name)
+    if robot is not None:
+        from .robot import draw_robot
+
+        draw_robot(server, robot)
     print(f"springline view: http://{host}:{server.get_port()}/ (Ctrl-C to stop)", flush=True)
     try:
         while True:
