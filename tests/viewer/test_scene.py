@@ -97,8 +97,7 @@ def test_sweep_on_demand_matches_the_engine(box_view: Viewer) -> None:
 def test_the_slider_switches_between_the_family(box_view: Viewer) -> None:
     fam = engine.family(FamilyRequest(problem=box_problem(), levels=[1.0]))
     assert box_view.levels == LEVELS
-    box_view.slider.value = 1.0  # as the browser does; the callback redraws
-    box_view.show(box_view.level_of(box_view.slider.value))
+    box_view.slider.value = 1.0  # runs the slider's callback, as the browser does
     try:
         rep = fam.reproductions[0]
         assert box_view.reproduction.objective == pytest.approx(rep.objective, rel=1e-9)
@@ -108,19 +107,21 @@ def test_the_slider_switches_between_the_family(box_view: Viewer) -> None:
         )
         assert "σ_s = 1" in box_view._summary.content
     finally:
-        box_view.show(0.5)
+        box_view.slider.value = 0.5
 
 
-def test_three_d_balls_and_a_file_with_its_reproduction(
-    server: viser.ViserServer, tmp_path: Path
-) -> None:
+def test_three_d_balls_and_a_file_with_its_reproduction(tmp_path: Path) -> None:
     problem = helix_problem()
     rep = engine.solve(problem)
     path = tmp_path / "both.json"
     path.write_text(json.dumps({"problem": problem.model_dump(), "reproduction": rep.model_dump()}))
     scene = load(path)
     assert not scene.solved_here
-    view = Viewer(server, scene)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)  # its own scene
+    try:
+        view = Viewer(server, scene)
+    finally:
+        server.stop()
     via = view.handles["/constraints/via"]
     assert via.vertices.shape == (6, 3) and via.faces.shape == (8, 3)  # an octahedron
     goal = view.handles["/constraints/goal"]
@@ -151,3 +152,13 @@ def test_the_arm_is_drawn_from_its_urdf_kinematics(server: viser.ViserServer) ->
     assert links.shape == (model.nq + 1, 2, 3)  # base -> joint 1 -> ... -> tool
     np.testing.assert_allclose(links[-1, 1], model.fk_position(model.rest), atol=1e-6)
     np.testing.assert_allclose(handles["/robot/jaco2/tool"].position, links[-1, 1], atol=1e-6)
+
+
+def test_the_labels_checkbox_hides_and_shows_the_constraint_labels(box_view: Viewer) -> None:
+    labels = [h for k, h in box_view.handles.items() if k.startswith("/constraint_labels/")]
+    assert box_view.labels_box.value and all(h.visible for h in labels)  # 3 constraints
+    box_view.labels_box.value = False  # runs the checkbox's callback, as a click does
+    try:
+        assert not any(h.visible for h in labels)
+    finally:
+        box_view.labels_box.value = True

@@ -43,6 +43,8 @@ from .load import Scene, load
 DEMO_COLOUR = (90, 90, 90)
 OBSTACLE_COLOUR = (150, 150, 160)
 CRITICAL_COLOUR = (230, 40, 40)
+LABELS_MAX = 12
+"""More point constraints than this: their labels start hidden (a checkbox shows them)."""
 
 
 def _safe(name: str) -> str:
@@ -269,6 +271,7 @@ class Viewer:
                     self.constraint_text(c.id, res, radius),
                     position=tuple(centre + np.array([1, 1, 0]) * 0.7 * shown),
                     anchor="bottom-left",
+                    visible=self.labels_box.value,
                 ),
             )
 
@@ -312,6 +315,16 @@ class Viewer:
         gui.add_markdown(f"**Springline** {title}  \n_{source}_")
         self._summary = gui.add_markdown("")
         gui.add_image(figures.colour_bar(), label="confidence scale", format="png")
+        self.labels_box = gui.add_checkbox(
+            "constraint labels", initial_value=len(self.problem.constraints) <= LABELS_MAX
+        )
+
+        @self.labels_box.on_update
+        def _(_event: object) -> None:
+            for name, handle in self.handles.items():
+                if name.startswith("/constraint_labels/"):
+                    handle.visible = self.labels_box.value
+
         point_ids = [c.id for c in self.problem.constraints]
         with gui.add_folder("Perturbation p*(u)"):
             if point_ids:
