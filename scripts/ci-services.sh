@@ -90,3 +90,15 @@ springline_ci_services_stop() {
 
 _sl_pg_start || { springline_ci_services_stop; return 1 2>/dev/null || exit 1; }
 trap springline_ci_services_stop EXIT
+
+# Chromium (Debian's package) for the viewer's browser tests: installed when missing; those
+# tests skip with a message when it cannot be had.
+_sl_chromium() {
+  if command -v chromium >/dev/null 2>&1 || [ "$(id -u)" -ne 0 ]; then
+    return 0
+  fi
+  echo "== installing Chromium from Debian packages (the viewer's browser tests)"
+  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+    >/dev/null 2>&1 || echo "ci-services: Chromium could not be installed; browser tests skip" >&2
+}
+_sl_chromium
