@@ -339,7 +339,7 @@ class Viewer:
 
                 @self.sweep_button.on_click
                 def _(_event: object) -> None:
-                    from springline.engine.errors import EngineError
+                    from springline.engine import EngineError
 
                     self.sweep_button.disabled = True
                     try:
