@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -10,7 +11,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -133,6 +134,33 @@ class Stack:
     def put(self, name: str, body: Any) -> None:
         """Publish on `springline/v1/robots/<robot>/<name>`."""
         self.session.put(f"springline/v1/robots/{self.robot}/{name}", json.dumps(body))
+
+    def put_as_bridge(self, name: str, body: Any) -> None:
+        """Publish like the bridge does: with this session's id as zenoh source info."""
+        import zenoh
+
+        pub = self.session.declare_publisher(f"springline/v1/robots/{self.robot}/{name}")
+        try:
+            pub.put(json.dumps(body), source_info=zenoh.SourceInfo(pub.id, 1))
+        finally:
+            pub.undeclare()
+
+    @contextlib.contextmanager
+    def announced(self, execution: str) -> Iterator[None]:
+        """Stand in for the bridge: announce `execution` (running) to the mock robot, end it after.
+
+        The mock robot then follows commands of `execution` sent with `put_as_bridge`.
+        """
+        self.put_as_bridge(
+            "status", {"robot": self.robot, "execution": execution, "state": "running"}
+        )
+        time.sleep(0.05)
+        try:
+            yield
+        finally:
+            self.put_as_bridge(
+                "status", {"robot": self.robot, "execution": execution, "state": "done"}
+            )
 
     def alive(self) -> set[str]:
         """Liveliness tokens currently visible."""

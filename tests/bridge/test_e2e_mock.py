@@ -209,7 +209,9 @@ def test_out_of_limit_command_is_refused_by_the_mock_robot(stack) -> None:
         "velocity": [3.0] + [0.0] * 6,
         "acceleration": [0.0] * 7,
     }
-    stack.put("joint_command", bad)
+    with stack.announced("test"):
+        stack.put_as_bridge("joint_command", bad)
+        time.sleep(0.1)
     refusal = wait_for(lambda: stack.recorder.get("refusals", since), 10, "a refusal")[0]
     assert refusal["command_seq"] == 10**9 and "joint 1 velocity" in refusal["reason"]
     time.sleep(0.1)
@@ -232,11 +234,16 @@ def test_mock_robot_stops_when_commands_stop(stack) -> None:
         "velocity": v.tolist(),
         "acceleration": [0.0] * 7,
     }
-    stack.put("joint_command", cmd)  # one command, then silence
-    wait_for(lambda: any(moving(s) for s in stack.recorder.get("joint_state", since)), 10, "motion")
-    wait_for(
-        lambda: not moving(stack.recorder.get("joint_state", since)[-1]), 10, "the robot to stop"
-    )
+    with stack.announced("test-timeout"):
+        stack.put_as_bridge("joint_command", cmd)  # one command, then silence
+        wait_for(
+            lambda: any(moving(s) for s in stack.recorder.get("joint_state", since)), 10, "motion"
+        )
+        wait_for(
+            lambda: not moving(stack.recorder.get("joint_state", since)[-1]),
+            10,
+            "the robot to stop",
+        )
     time.sleep(0.1)
     states = stack.recorder.get("joint_state", since)
     assert not moving(states[-1])

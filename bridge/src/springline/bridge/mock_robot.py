@@ -7,6 +7,14 @@ stops instead). It stops when commands stop for longer than `command_timeout`, h
 on `.../estop` (latched until `{"reset": true}`), publishes `joint_state` at its own fixed
 rate, and declares the liveliness token `springline/v1/alive/robot/<robot>`.
 
+It follows only the execution the bridge announced: a `status` in state planned or running
+names the execution and, in its zenoh source info, the bridge's session id; a command is
+executed only when it belongs to that execution and carries source info from that same
+session. Anything else (an idle robot, another execution, another publisher) is refused and
+reported. Without access control a determined publisher can still copy both; TLS and an
+access-control policy (docs/bridge.md) are what make the bridge the only possible source.
+An estop reset is refused while the announced execution runs or the arm still moves.
+
 Fault injection, for testing the bridge's supervision: `freeze_after` (the arm stops moving
 that long after the first command of an execution, for `freeze_for` or the rest of the
 execution, and keeps publishing its state: position held, velocity zero), `lag` (motion follows
@@ -28,12 +36,21 @@ from dataclasses import dataclass
 import numpy as np
 import zenoh
 
-from springline.schemas.robot import CommandRefusal, JointCommand, JointState
+from springline.schemas.robot import CommandRefusal, JointCommand, JointState, Status
 
-from .keys import ESTOP, JOINT_COMMAND, JOINT_STATE, REFUSALS, alive_key, robot_key
+from .keys import ESTOP, JOINT_COMMAND, JOINT_STATE, REFUSALS, STATUS, alive_key, robot_key
 from .model import RobotModel
 from .safety import check_command
 from .stream import raise_priority, wait_until
+
+MOVING = 1e-3
+"""Speed (rad/s, any joint) above which the arm counts as moving: an estop reset is refused."""
+
+
+def source_zid(sample: zenoh.Sample) -> str | None:
+    """The zenoh session id a sample's publisher put in its source info (None without)."""
+    info = sample.source_info
+    return None if info is None else str(info.source_id.zid)
 
 
 @dataclass(frozen=True)
@@ -86,6 +103,7 @@ class MockRobot:
         self._first_command = 0.0
         self.dropped = 0
         self._estop = False
+        self._announced: tuple[str, str] | None = None  # (execution, bridge session id)
         self._stop = threading.Event()
         self.session = session
         self._state_pub = session.declare_publisher(
@@ -100,6 +118,7 @@ class MockRobot:
         self._subs = [
             session.declare_subscriber(robot_key(robot_name, JOINT_COMMAND), self._on_command),
             session.declare_subscriber(robot_key(robot_name, ESTOP), self._on_estop),
+            session.declare_subscriber(robot_key(robot_name, STATUS), self._on_status),
         ]
         self._token = session.liveliness().declare_token(alive_key("robot", robot_name))
         self._seq = 0
@@ -111,6 +130,10 @@ class MockRobot:
             cmd = JointCommand.model_validate_json(sample.payload.to_bytes())
         except Exception as exc:  # refuse, never crash the callback thread
             self._refuse(-1, "", f"invalid joint command: {exc}")
+            return
+        foreign = self._foreign(cmd, source_zid(sample))
+        if foreign is not None:
+            self._refuse(cmd.seq, cmd.execution, foreign)
             return
         now = time.monotonic()
         with self._lock:
@@ -125,6 +148,35 @@ class MockRobot:
             self._last = cmd
             self._pending.append((cmd, now))
 
+    def _foreign(self, cmd: JointCommand, zid: str | None) -> str | None:
+        """Why `cmd` (published by session `zid`) is not the bridge's announced stream, or None."""
+        with self._lock:
+            announced = self._announced
+        if announced is None:
+            return f"no execution announced by the bridge (command for {cmd.execution!r})"
+        if cmd.execution != announced[0]:
+            return f"execution {cmd.execution!r} is not the announced {announced[0]!r}"
+        if zid != announced[1]:
+            return f"command from {zid or 'an unnamed publisher'}, not the bridge ({announced[1]})"
+        return None
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        """Track the execution the bridge announced (only statuses naming their session count)."""
+        zid = source_zid(sample)
+        if zid is None:
+            return
+        try:
+            status = Status.model_validate_json(sample.payload.to_bytes())
+        except Exception:  # not a status: ignore, never crash the callback thread
+            return
+        with self._lock:
+            if status.state in ("planned", "running") and status.execution:
+                self._announced = (status.execution, zid)
+            elif self._announced is not None and (
+                status.state == "idle" or status.execution == self._announced[0]
+            ):
+                self._announced = None  # the execution ended (or the bridge went idle)
+
     def _on_estop(self, sample: zenoh.Sample) -> None:
         reset = False
         try:
@@ -132,12 +184,27 @@ class MockRobot:
             reset = isinstance(body, dict) and body.get("reset") is True
         except ValueError:
             pass
+        if reset:
+            why = self._reset_refused()
+            if why is not None:
+                self._refuse(0, self._announced[0] if self._announced else "", why)
+                return
         with self._lock:
             self._estop = not reset
             if not reset:
                 self.v = np.zeros(self.model.nq)
                 self._command = None
                 self._pending.clear()
+
+    def _reset_refused(self) -> str | None:
+        """Why an estop reset is refused now (an execution runs, the arm moves), or None."""
+        with self._lock:
+            announced, speed = self._announced, float(np.max(np.abs(self.v)))
+        if announced is not None:
+            return f"estop reset refused: execution {announced[0]} is still running"
+        if speed > MOVING:
+            return f"estop reset refused: the arm is still moving ({speed:.3f} rad/s)"
+        return None
 
     def _refuse(self, seq: int, execution: str, reason: str) -> None:
         self.refusals += 1

@@ -4,9 +4,9 @@
 dedicated thread; `plan` only plans. Both reply with the `Plan` or a problem document
 (`reply_err`). Motion is refused while no robot is alive, while the emergency stop is latched,
 or while another execution runs on the same robot. `estop` latches from any payload and clears
-on `{"reset": true}`. Status goes out on `.../status`; the bridge's liveliness token is
-`springline/v1/alive/bridge/<robot>`. Query handling runs on a worker thread, never on the
-zenoh callback thread (ROBOTICS.md 1.3).
+on `{"reset": true}`, unless an execution still runs or the arm still moves. Status goes out
+on `.../status`; the bridge's liveliness token is `springline/v1/alive/bridge/<robot>`.
+Query handling runs on a worker thread, never on the zenoh callback thread (ROBOTICS.md 1.3).
 """
 
 from __future__ import annotations
@@ -41,6 +41,9 @@ from .keys import skill_reproduction_key as _skill_key
 from .model import RobotModel
 from .planner import PLANNING_TITLES, PlannedExecution, PlanningError, plan_execution
 from .stream import Execution, StreamOptions
+
+MOVING_SPEED = 1e-3
+"""Measured joint speed (rad/s, any joint) above which the arm counts as moving."""
 
 Handler = Callable[[bytes], BaseModel | dict[str, Any]]
 """A query handler: request payload in, reply model (or JSON-able dict) out; raises Refusal."""
@@ -102,8 +105,13 @@ class Bridge:
         self._command_seq = itertools.count(1)
         self._plan_seq = itertools.count(1)
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="bridge-query")
+        # Real-time priority and express, like the commands: the `planned` status that
+        # announces an execution to the mock robot must not be overtaken by its first command.
         self._status_pub = session.declare_publisher(
-            robot_key(robot, STATUS), encoding=zenoh.Encoding.APPLICATION_JSON
+            robot_key(robot, STATUS),
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
         )
         self._queryables = [
             session.declare_queryable(robot_key(robot, name), self._dispatch(name), complete=True)
@@ -148,11 +156,18 @@ class Bridge:
                 query.reply_err(doc.model_dump_json(), encoding=zenoh.Encoding.APPLICATION_JSON)
 
     def publish_status(self, status: Status) -> None:
-        """Publish a status (re-numbered by this bridge so `seq` counts up per publisher)."""
+        """Publish a status (re-numbered by this bridge so `seq` counts up per publisher), with
+        the driver's count of refused joint states and this session's id as source info."""
+        seq = next(self._status_seq)
         status = status.model_copy(
-            update={"seq": next(self._status_seq), "stamp": status.stamp or time.time()}
+            update={
+                "seq": seq,
+                "stamp": status.stamp or time.time(),
+                "rejected_states": int(getattr(self.driver, "rejected_states", 0)),
+            }
         )
-        self._status_pub.put(status.model_dump_json())
+        source = zenoh.SourceInfo(self._status_pub.id, seq)
+        self._status_pub.put(status.model_dump_json(), source_info=source)
 
     def _on_estop(self, sample: zenoh.Sample) -> None:
         received = time.time()  # the status below is stamped with the moment of receipt
@@ -163,15 +178,49 @@ class Bridge:
         except ValueError:
             pass
         if reset:
-            self.estop.clear()
-        else:
-            self.estop.set()
-            self.driver.halt()
-        state = "stopped" if not reset else "idle"
-        msg = "emergency stop reset" if reset else "emergency stop latched"
+            self._reset_estop(received)
+            return
+        self.estop.set()
+        self.driver.halt()
         self.publish_status(
-            Status(stamp=received, robot=self.robot_name, state=state, estop=not reset, message=msg)
+            Status(
+                stamp=received,
+                robot=self.robot_name,
+                state="stopped",
+                estop=True,
+                message="emergency stop latched",
+            )
         )
+
+    def _reset_estop(self, received: float) -> None:
+        """Clear the latch, unless an execution still runs or the arm still moves (then say why)."""
+        why = self._reset_refused()
+        if why is None:
+            self.estop.clear()
+        self.publish_status(
+            Status(
+                stamp=received,
+                robot=self.robot_name,
+                state="idle" if why is None else "stopped",
+                estop=self.estop.is_set(),
+                message="emergency stop reset" if why is None else why,
+            )
+        )
+
+    def _reset_refused(self) -> str | None:
+        """Why an estop reset is refused now, or None: a running execution, a moving arm."""
+        with self._lock:
+            run, thread = self._current, self._thread
+        if run is not None and thread is not None and thread.is_alive():
+            return f"emergency stop reset refused: execution {run.execution} is still running"
+        state = self.driver.state()
+        speed = 0.0 if state is None else float(np.max(np.abs(state.velocity), initial=0.0))
+        if speed > MOVING_SPEED:
+            return (
+                f"emergency stop reset refused: the arm is still moving ({speed:.3f} rad/s, "
+                f"above {MOVING_SPEED:g})"
+            )
+        return None
 
     # -- handlers ---------------------------------------------------------------------------
 

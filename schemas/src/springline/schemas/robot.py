@@ -248,6 +248,12 @@ class Status(Stamped):
     period_p99: FiniteFloat | None = Field(default=None, description="Stream period p99 (s).")
     period_max: FiniteFloat | None = Field(default=None, description="Longest period (s).")
     commands: int = Field(default=0, ge=0, description="Commands sent in this execution.")
+    rejected_states: int = Field(
+        default=0,
+        ge=0,
+        description="Joint states the bridge refused since it started (malformed, stamped "
+        "in the future, or an impossible seq jump).",
+    )
 
 
 class Estop(Model):

@@ -2,7 +2,9 @@
 
 Commands go out on `springline/v1/robots/<robot>/joint_command` (express, real-time
 priority); states come in on `.../joint_state`; the robot is alive while its liveliness token
-`springline/v1/alive/robot/<robot>` exists.
+`springline/v1/alive/robot/<robot>` exists. Commands carry the publisher's entity id as
+zenoh source info, so the mock robot can tell the bridge's stream from another publisher's.
+States pass `StateGate` (no future stamps, no impossible seq jumps) before they count.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import zenoh
 from springline.schemas.robot import JointCommand, JointState
 
 from ..keys import JOINT_COMMAND, JOINT_STATE, alive_key, robot_key
+from ..plausibility import StateGate
 from .base import StateSample
 
 
@@ -40,7 +43,13 @@ class ZenohDriver:
         self._live = session.liveliness().declare_subscriber(
             alive_key("robot", robot), self._on_alive, history=True
         )
-        self.rejected_states = 0
+        self._malformed = 0
+        self._gate = StateGate()
+
+    @property
+    def rejected_states(self) -> int:
+        """States refused so far: malformed, or refused by the plausibility gate."""
+        return self._malformed + self._gate.rejected
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         try:
@@ -52,11 +61,10 @@ class ZenohDriver:
                 np.array(msg.position), np.array(vel), msg.stamp, time.monotonic(), msg.seq
             )
         except Exception:  # a bad state must never kill the zenoh callback thread
-            self.rejected_states += 1
+            self._malformed += 1
             return
         with self._lock:
-            last = self._state
-            if last is None or s.seq > last.seq or s.stamp > last.stamp:  # a restarted robot
+            if self._gate.admit(s, time.time()):
                 self._state = s
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
@@ -67,6 +75,7 @@ class ZenohDriver:
             else:
                 self._alive.discard(key)
                 self._state = None  # a robot that went away has no current state
+                self._gate.reset()  # and one that comes back starts a new state stream
 
     def alive(self) -> bool:
         """True while the robot's liveliness token exists."""
@@ -79,8 +88,9 @@ class ZenohDriver:
             return self._state
 
     def send(self, command: JointCommand) -> None:
-        """Publish one command."""
-        self._pub.put(command.model_dump_json())
+        """Publish one command, with this publisher's id as source info (see the module)."""
+        source = zenoh.SourceInfo(self._pub.id, command.seq)
+        self._pub.put(command.model_dump_json(), source_info=source)
 
     def halt(self) -> None:
         """Nothing is buffered on the mock robot; its own e-stop subscription stops it."""
