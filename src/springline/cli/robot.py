@@ -533,12 +533,29 @@ class _Follower:
         return {"done": 0, "stopped": EXIT_STOPPED}.get(final.state, EXIT_FAULT)
 
 
+ZenohConfigOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--zenoh-config",
+        help="Zenoh JSON5 config file (TLS, access control); --mode, --listen and --connect "
+        "given explicitly override its values.",
+    ),
+]
+FileModeOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--mode", help="Zenoh mode: peer, client or router (default: peer, or the file's)."
+    ),
+]
+
+
 def bridge(
     robot: RobotOpt = "jaco2",
     driver: Annotated[str, typer.Option("--driver", help="mock or kinova.")] = "mock",
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: FileModeOpt = None,
+    zenoh_config: ZenohConfigOpt = None,
     watchdog: Annotated[float, typer.Option(help="Joint state staleness bound (s).")] = 0.1,
     kinova_lib: Annotated[
         str | None,
@@ -576,7 +593,7 @@ def bridge(
     from springline.bridge.model import RobotModel
     from springline.bridge.server import Bridge, BridgeOptions
     from springline.bridge.stream import StreamOptions, favour_process, parse_following_error
-    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
+    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN
 
     if driver not in ("mock", "kinova"):
         _refuse("invalid-input", f"--driver must be mock or kinova, got {driver!r}", ["driver"])
@@ -587,9 +604,10 @@ def bridge(
         except ValueError as exc:
             _refuse("invalid-input", f"--following-error: {exc}", ["following_error"])
         stream = StreamOptions(watchdog=watchdog, following_error=bounds)
-    listen = listen if listen is not None else [DEFAULT_BRIDGE_LISTEN]
+    if listen is None and zenoh_config is None:
+        listen = [DEFAULT_BRIDGE_LISTEN]
     favour_process()  # before zenoh starts its threads, so they inherit it
-    session = open_session(listen, connect or [], mode)
+    session = _open_robot_session(listen, connect, mode, zenoh_config)
     try:
         drv = _make_driver(driver, session, robot, kinova_lib, state_rate)
     except Exception as exc:
@@ -599,12 +617,26 @@ def bridge(
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
-    typer.echo(f"bridge for {robot} ({driver}) on {', '.join(listen) or 'no listener'}", err=True)
+    where = ", ".join(listen) if listen is not None else f"the endpoints of {zenoh_config}"
+    typer.echo(f"bridge for {robot} ({driver}) on {where or 'no listener'}", err=True)
     try:
         done.wait()
     finally:
         server.close()
         session.close()
+
+
+def _open_robot_session(
+    listen: list[str] | None, connect: list[str] | None, mode: str | None, config: Path | None
+):
+    """The bridge's or mock robot's zenoh session; a bad config file or mode exits 2."""
+    from springline.bridge.zenoh_config import open_session
+
+    try:
+        return open_session(listen, connect, mode, config)
+    except Exception as exc:  # zenoh reports a bad file as ZError
+        where = "zenoh_config" if config is not None else "mode"
+        _refuse("invalid-input", f"cannot open the zenoh session: {exc}", [where])
 
 
 def _make_driver(kind: str, session, robot: str, lib: str | None, state_rate: float):
@@ -631,7 +663,8 @@ def mock_robot(
     robot: RobotOpt = "jaco2",
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: FileModeOpt = None,
+    zenoh_config: ZenohConfigOpt = None,
     rate: Annotated[float, typer.Option(help="Integration and joint_state rate (Hz).")] = 100.0,
     command_timeout: Annotated[
         float, typer.Option(help="Stop when no command arrived for this long (s).")
@@ -659,7 +692,7 @@ def mock_robot(
     """
     from springline.bridge.mock_robot import MockOptions, serve
     from springline.bridge.stream import favour_process
-    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
+    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN
 
     try:
         q0 = None if initial is None else tuple(float(v) for v in initial.split(","))
@@ -675,9 +708,10 @@ def mock_robot(
         )
     except ValueError as exc:
         _refuse("invalid-input", str(exc))
-    connect = connect if connect is not None else [DEFAULT_BRIDGE_LISTEN]
+    if connect is None and zenoh_config is None:
+        connect = [DEFAULT_BRIDGE_LISTEN]
     favour_process()  # before zenoh starts its threads, so they inherit it
-    session = open_session(listen or [], connect, mode)
+    session = _open_robot_session(listen, connect, mode, zenoh_config)
     try:
         serve(session, robot, options)
     finally:
