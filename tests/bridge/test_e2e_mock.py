@@ -137,6 +137,7 @@ def test_one_execution_at_a_time_and_cancel_is_a_controlled_stop(stack) -> None:
         other, err = stack.query("plan", body)
         assert err is None and other["execution"] != plan["execution"]
     _, busy = stack.query("execute", body)
+    assert busy is not None, stack.recorder.final_status(plan["execution"])
     assert busy["status"] == 409 and busy["type"].endswith("busy")
     reply, err = stack.query("cancel", {})
     assert err is None and reply["cancelled"] and reply["execution"] == plan["execution"]

@@ -43,6 +43,11 @@ from .model import RobotModel
 from .safety import check_command
 from .stream import raise_priority, wait_until
 
+EARLY_S = 0.05
+"""How long a command waits for the status announcing its execution before it is refused (s):
+the status and the first commands travel on different publishers and may arrive in any order."""
+EARLY_MAX = 100
+"""Most commands held at once; a flood beyond is refused at once."""
 MOVING = 1e-3
 """Speed (rad/s, any joint) above which the arm counts as moving: an estop reset is refused."""
 
@@ -104,6 +109,8 @@ class MockRobot:
         self.dropped = 0
         self._estop = False
         self._announced: tuple[str, str] | None = None  # (execution, bridge session id)
+        # commands not (yet) announced: (command, source zid, received, why refused)
+        self._early: deque[tuple[JointCommand, str | None, float, str]] = deque()
         self._stop = threading.Event()
         self.session = session
         self._state_pub = session.declare_publisher(
@@ -131,11 +138,23 @@ class MockRobot:
         except Exception as exc:  # refuse, never crash the callback thread
             self._refuse(-1, "", f"invalid joint command: {exc}")
             return
-        foreign = self._foreign(cmd, source_zid(sample))
-        if foreign is not None:
-            self._refuse(cmd.seq, cmd.execution, foreign)
+        zid, now = source_zid(sample), time.monotonic()
+        foreign = self._foreign(cmd, zid)
+        if foreign is None:
+            self._accept(cmd, now)
             return
-        now = time.monotonic()
+        if not any(cmd.velocity):  # a zero command moves nothing: the bridge's last one after
+            return  # its final status (another publisher), nothing to follow or to refuse
+        # Not (yet) announced: the status that announces it may still be on its way. Held, never
+        # executed, for EARLY_S; then refused (see `_expire_early`).
+        with self._lock:
+            self._early.append((cmd, zid, now, foreign))
+            flood = self._early.popleft() if len(self._early) > EARLY_MAX else None
+        if flood is not None:
+            self._refuse(flood[0].seq, flood[0].execution, flood[3])
+
+    def _accept(self, cmd: JointCommand, now: float) -> None:
+        """Queue a command of the announced stream (received at monotonic `now`)."""
         with self._lock:
             if self.opts.drop_rate > 0.0 and self._rng.random() < self.opts.drop_rate:
                 self.dropped += 1
@@ -169,13 +188,32 @@ class MockRobot:
             status = Status.model_validate_json(sample.payload.to_bytes())
         except Exception:  # not a status: ignore, never crash the callback thread
             return
+        early: list[tuple[JointCommand, float]] = []
         with self._lock:
             if status.state in ("planned", "running") and status.execution:
                 self._announced = (status.execution, zid)
+                early = [
+                    (c, t)
+                    for c, z, t, _ in self._early
+                    if (c.execution, z) == (status.execution, zid)
+                ]
+                self._early = deque(
+                    e for e in self._early if (e[0].execution, e[1]) != (status.execution, zid)
+                )
             elif self._announced is not None and (
                 status.state == "idle" or status.execution == self._announced[0]
             ):
                 self._announced = None  # the execution ended (or the bridge went idle)
+        for cmd, received in early:  # they came before their announcement: follow them now
+            self._accept(cmd, received)
+
+    def _expire_early(self, now: float) -> None:
+        """Refuse the held commands whose announcement did not come within EARLY_S."""
+        with self._lock:
+            expired = [e for e in self._early if now - e[2] > EARLY_S]
+            self._early = deque(e for e in self._early if now - e[2] <= EARLY_S)
+        for cmd, _, _, reason in expired:
+            self._refuse(cmd.seq, cmd.execution, reason)
 
     def _on_estop(self, sample: zenoh.Sample) -> None:
         reset = False
@@ -237,6 +275,7 @@ class MockRobot:
 
     def step(self, dt: float, now: float) -> None:
         """Integrate one period of length `dt` with the command valid at monotonic `now`."""
+        self._expire_early(now)
         with self._lock:
             command, estop = self._due_command(now), self._estop
             frozen = self.frozen(now)

@@ -1,0 +1,56 @@
+"""Helpers of the reliability tests: short paths from where the arm is, motion checks."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from springline.bridge.model import RobotModel
+
+MODEL = RobotModel("jaco2")
+
+
+def arm_q(stack) -> np.ndarray:
+    """The arm's configuration in its latest joint state."""
+    return np.array(stack.recorder.get("joint_state")[-1]["position"])
+
+
+def line(q: np.ndarray, dz: float = 0.06, n: int = 20) -> list[list[float]]:
+    """A straight tool path from the tool position of `q`, down and sideways by `dz` m."""
+    p = MODEL.fk_position(q)
+    return (p + np.outer(np.linspace(0.0, 1.0, n), [0.0, -0.5 * dz, -dz])).tolist()
+
+
+def long_path(q: np.ndarray, nodes: int, dz: float = 0.06) -> list[list[float]]:
+    """`nodes` nodes along the same line (a maximum-size plan query)."""
+    return line(q, dz, nodes)
+
+
+def moving(state: dict, threshold: float = 0.0) -> bool:
+    """True when any joint of a joint state moves faster than `threshold` (rad/s)."""
+    return bool(np.max(np.abs(state["velocity"])) > threshold)
+
+
+def still_since(stack, t: float) -> bool:
+    """True when every joint state since monotonic `t` reports zero velocity and one pose."""
+    states = stack.recorder.get("joint_state", t)
+    if not states:
+        return False
+    q = np.array([s["position"] for s in states])
+    return not any(moving(s) for s in states) and float(np.ptp(q, axis=0).max()) == 0.0
+
+
+def rest_time(stack, since: float, timeout: float = 10.0) -> float:
+    """Monotonic time of the first joint state after `since` from which the arm stays at rest."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with stack.recorder.lock:
+            states = [(t, m) for t, m in stack.recorder.messages["joint_state"] if t >= since]
+        moving_at = [t for t, m in states if moving(m)]
+        last_move = moving_at[-1] if moving_at else since
+        after = [t for t, _ in states if t > last_move]
+        if len(after) >= 20:  # 0.2 s of states at rest
+            return after[0]
+        time.sleep(0.05)
+    raise AssertionError("the arm did not come to rest")
