@@ -581,6 +581,13 @@ def bridge(
             "past it the motion stops and faults. Default 0.1."
         ),
     ] = None,
+    max_nodes: Annotated[
+        int, typer.Option(min=1, help="Longest path planned (nodes); longer: 413 too-large.")
+    ] = 20_000,
+    plan_timeout: Annotated[
+        float,
+        typer.Option(min=0.01, help="Planning time limit (s); longer: 503 plan-timeout."),
+    ] = 10.0,
 ) -> None:
     """Serve springline/v1/robots/<robot>/{execute,plan,cancel} and stream to the arm."""
     import os
@@ -613,7 +620,8 @@ def bridge(
     except Exception as exc:
         session.close()
         _refuse("driver", f"cannot start the {driver} driver: {exc}", code=1)
-    server = Bridge(session, robot, drv, BridgeOptions(stream=stream))
+    options = BridgeOptions(stream=stream, max_nodes=max_nodes, plan_timeout=plan_timeout)
+    server = Bridge(session, robot, drv, options)
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())

@@ -2,11 +2,18 @@
 
 `execute` plans (IK + time law) and, unless `dry_run`, streams the plan to the driver on a
 dedicated thread; `plan` only plans. Both reply with the `Plan` or a problem document
-(`reply_err`). Motion is refused while no robot is alive, while the emergency stop is latched,
-or while another execution runs on the same robot. `estop` latches from any payload and clears
-on `{"reset": true}`, unless an execution still runs or the arm still moves. Status goes out
-on `.../status`; the bridge's liveliness token is `springline/v1/alive/bridge/<robot>`.
-Query handling runs on a worker thread, never on the zenoh callback thread (ROBOTICS.md 1.3).
+(`reply_err`, `application/problem+json`). Motion is refused while no robot is alive, while
+the emergency stop is latched, or while another execution runs on the same robot. `estop`
+latches from any payload and clears on `{"reset": true}`, unless an execution still runs or
+the arm still moves. Status goes out on `.../status`; the bridge's liveliness token is
+`springline/v1/alive/bridge/<robot>`.
+
+Control never waits behind work: `cancel` is answered on its own thread and `estop` on its
+subscriber's; planning runs `plan_workers` at a time, each with its own robot model, with at
+most `plan_queue` more waiting (beyond that `busy` at once), at most `max_nodes` nodes
+(`too-large`) and `plan_timeout` seconds (`plan-timeout`; the late plan is dropped and its
+model replaced, so the next request is not blocked behind it). No query is handled on the
+zenoh callback thread (ROBOTICS.md 1.3).
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import contextlib
 import itertools
 import json
 import os
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -45,8 +53,15 @@ from .stream import Execution, StreamOptions
 MOVING_SPEED = 1e-3
 """Measured joint speed (rad/s, any joint) above which the arm counts as moving."""
 
+PROBLEM_JSON = zenoh.Encoding("application/problem+json")
+"""The encoding of every refusal (RFC 9457)."""
+
 Handler = Callable[[bytes], BaseModel | dict[str, Any]]
-"""A query handler: request payload in, reply model (or JSON-able dict) out; raises Refusal."""
+"""A control query handler: request payload in, reply model (or JSON-able dict) out; raises
+Refusal."""
+PlanHandler = Callable[[bytes, RobotModel, Callable[[], bool]], BaseModel]
+"""A planning handler: payload, its own robot model and `claim` (True when the answer is still
+wanted: call it before any side effect, such as starting motion)."""
 
 
 class Refusal(Exception):
@@ -69,11 +84,15 @@ def problem(kind: str, title: str, status: int, detail: str, loc: list | None = 
 
 @dataclass(frozen=True)
 class BridgeOptions:
-    """Stream options (with the supervision bounds every Plan reports) and how long to wait for
-    the service to resolve a stored reproduction."""
+    """Stream options (with the supervision bounds every Plan reports), how long to wait for
+    the service to resolve a stored reproduction, and the planning limits (see the module)."""
 
     stream: StreamOptions = field(default_factory=StreamOptions)
     store_timeout: float = 5.0
+    max_nodes: int = 20_000
+    plan_timeout: float = 10.0
+    plan_workers: int = 1
+    plan_queue: int = 2
 
 
 class Bridge:
@@ -88,13 +107,16 @@ class Bridge:
     ) -> None:
         self.session = session
         self.robot_name = robot
-        # Pinocchio data is not thread-safe: planning (query threads, one at a time under
-        # `_plan_lock`) and streaming (its own thread) each get their own model.
-        self.model = RobotModel(robot)
-        self._stream_model = RobotModel(robot)
-        self._plan_lock = threading.Lock()
-        self.driver = driver
+        # Pinocchio data is not thread-safe: every planning worker (a model from `_models`)
+        # and streaming (its own thread) each get their own model.
         self.opts = options or BridgeOptions()
+        self.model = RobotModel(robot)  # read-only here: nq, rest, joint names
+        self._stream_model = RobotModel(robot)
+        self._models: queue.SimpleQueue[RobotModel] = queue.SimpleQueue()
+        for _ in range(self.opts.plan_workers):
+            self._models.put(RobotModel(robot))
+        self._plan_slots = threading.BoundedSemaphore(self.opts.plan_workers + self.opts.plan_queue)
+        self.driver = driver
         self.estop = threading.Event()
         self._lock = threading.Lock()
         self._current: Execution | None = None
@@ -104,7 +126,7 @@ class Bridge:
         self._status_seq = itertools.count(1)
         self._command_seq = itertools.count(1)
         self._plan_seq = itertools.count(1)
-        self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="bridge-query")
+        self._control = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bridge-control")
         # Real-time priority and express, like the commands: the `planned` status that
         # announces an execution to the mock robot must not be overtaken by its first command.
         self._status_pub = session.declare_publisher(
@@ -124,12 +146,69 @@ class Bridge:
     # -- zenoh plumbing ---------------------------------------------------------------------
 
     def _dispatch(self, name: str) -> Callable[[zenoh.Query], None]:
-        handler = {EXECUTE: self._execute, PLAN: self._plan, CANCEL: self._cancel}[name]
+        if name == CANCEL:
+            return lambda query: self._control.submit(self._answer, query, self._cancel)
+        handler = {EXECUTE: self._execute, PLAN: self._plan}[name]
+        return lambda query: self._admit(query, handler)
 
-        def callback(query: zenoh.Query) -> None:
-            self._pool.submit(self._answer, query, handler)
+    def _admit(self, query: zenoh.Query, handler: PlanHandler) -> None:
+        """Start a planning thread for `query`, or refuse at once (`busy`) when all are taken."""
+        if not self._plan_slots.acquire(blocking=False):
+            slots = self.opts.plan_workers + self.opts.plan_queue
+            busy = problem(
+                "busy",
+                "Planner busy",
+                503,
+                f"{slots} plans are running or waiting on {self.robot_name}; try again later",
+            )
+            with query:
+                _reply_err(query, busy.problem)
+            return
+        reply = _Reply(query)
+        threading.Thread(
+            target=self._answer_plan, args=(reply, handler), name="bridge-plan", daemon=True
+        ).start()
 
-        return callback
+    def _answer_plan(self, reply: _Reply, handler: PlanHandler) -> None:
+        """Plan on a model of the pool within `plan_timeout` (the timer answers otherwise)."""
+        timer = threading.Timer(self.opts.plan_timeout, self._plan_timed_out, (reply,))
+        timer.daemon = True
+        timer.start()
+        try:
+            model = self._models.get()
+            if not reply.take_model(model):  # timed out while waiting: leave the model
+                self._models.put(model)
+                return
+            payload = reply.query.payload
+            try:
+                outcome: BaseModel | ProblemDocument = handler(
+                    payload.to_bytes() if payload is not None else b"", model, reply.claim
+                )
+            except Refusal as exc:
+                outcome = exc.problem
+            except Exception as exc:  # report, never leave the querier waiting
+                outcome = _internal(exc)
+            if reply.claim():  # also True when the handler claimed it on this thread
+                reply.send(outcome)
+                self._models.put(model)
+            # else: timed out and answered; the timer put a fresh model in this one's place
+        finally:
+            timer.cancel()
+            self._plan_slots.release()
+
+    def _plan_timed_out(self, reply: _Reply) -> None:
+        if not reply.claim():
+            return
+        doc = problem(
+            "plan-timeout",
+            "Planning time limit",
+            503,
+            f"planning took longer than {self.opts.plan_timeout:g} s (--plan-timeout); "
+            "the plan was dropped",
+        ).problem
+        reply.send(doc)
+        if reply.model is not None:  # that model stays with the late plan: replace it
+            self._models.put(RobotModel(self.robot_name))
 
     def _answer(self, query: zenoh.Query, handler: Handler) -> None:
         with query:
@@ -142,18 +221,9 @@ class Bridge:
                     encoding=zenoh.Encoding.APPLICATION_JSON,
                 )
             except Refusal as exc:
-                query.reply_err(
-                    exc.problem.model_dump_json(exclude_none=True),
-                    encoding=zenoh.Encoding.APPLICATION_JSON,
-                )
+                _reply_err(query, exc.problem)
             except Exception as exc:  # report, never leave the querier waiting
-                doc = ProblemDocument(
-                    type=TYPE_BASE + "internal",
-                    title="Internal error",
-                    status=500,
-                    detail=repr(exc),
-                )
-                query.reply_err(doc.model_dump_json(), encoding=zenoh.Encoding.APPLICATION_JSON)
+                _reply_err(query, _internal(exc))
 
     def publish_status(self, status: Status) -> None:
         """Publish a status (re-numbered by this bridge so `seq` counts up per publisher), with
@@ -230,39 +300,21 @@ class Bridge:
         except ValidationError as exc:
             raise Refusal(validation_problem(exc)) from exc
 
-    def _plan(self, payload: bytes) -> Plan:
+    def _plan(self, payload: bytes, model: RobotModel, claim: Callable[[], bool]) -> Plan:
         request = self._request(payload)
-        return self._make_plan(request, moving=False).plan
+        return self._make_plan(request, False, model).plan
 
-    def _execute(self, payload: bytes) -> Plan:
+    def _execute(self, payload: bytes, model: RobotModel, claim: Callable[[], bool]) -> Plan:
         request = self._request(payload)
         if request.dry_run:
-            return self._make_plan(request, moving=False).plan
+            return self._make_plan(request, False, model).plan
         with self._lock:
-            if self._thread is not None and self._thread.is_alive():
-                raise problem(
-                    "busy",
-                    "Robot busy",
-                    409,
-                    f"execution {self._current.execution if self._current else '?'} is running "
-                    f"on {self.robot_name}; one execution at a time",
-                )
-            if self.estop.is_set():
-                raise problem(
-                    "estop", "Emergency stop latched", 409, 'publish {"reset": true} on estop'
-                )
-            if not self.driver.alive():
-                raise problem("no-robot", "No robot", 503, f"no {self.robot_name} robot is alive")
-            rate = getattr(self.driver, "required_rate_hz", None)
-            if rate is not None and request.rate_hz != rate:
-                raise problem(
-                    "invalid-input",
-                    "Invalid input",
-                    422,
-                    f"this driver streams at exactly {rate:g} Hz, not {request.rate_hz:g}",
-                    ["rate_hz"],
-                )
-            planned = self._make_plan(request, moving=True)
+            self._check_can_move(request)
+        planned = self._make_plan(request, True, model)  # outside the lock: cancel never waits
+        with self._lock:
+            self._check_can_move(request)  # again: something may have started meanwhile
+            if not claim():  # the plan came too late and was refused: never start it
+                raise problem("plan-timeout", "Planning time limit", 503, "plan dropped")
             run = Execution(
                 self._stream_model,
                 self.driver,
@@ -279,6 +331,32 @@ class Bridge:
             )
             self._thread.start()
         return planned.plan
+
+    def _check_can_move(self, request: ExecuteRequest) -> None:
+        """Refuse motion now (call under `_lock`): busy, estop, no robot, a wrong stream rate."""
+        if self._thread is not None and self._thread.is_alive():
+            raise problem(
+                "busy",
+                "Robot busy",
+                409,
+                f"execution {self._current.execution if self._current else '?'} is running "
+                f"on {self.robot_name}; one execution at a time",
+            )
+        if self.estop.is_set():
+            raise problem(
+                "estop", "Emergency stop latched", 409, 'publish {"reset": true} on estop'
+            )
+        if not self.driver.alive():
+            raise problem("no-robot", "No robot", 503, f"no {self.robot_name} robot is alive")
+        rate = getattr(self.driver, "required_rate_hz", None)
+        if rate is not None and request.rate_hz != rate:
+            raise problem(
+                "invalid-input",
+                "Invalid input",
+                422,
+                f"this driver streams at exactly {rate:g} Hz, not {request.rate_hz:g}",
+                ["rate_hz"],
+            )
 
     def _cancel(self, payload: bytes) -> dict[str, Any]:
         try:
@@ -300,7 +378,9 @@ class Bridge:
         run.cancel()
         return {"cancelled": True, "execution": run.execution}
 
-    def _make_plan(self, request: ExecuteRequest, moving: bool) -> PlannedExecution:
+    def _make_plan(
+        self, request: ExecuteRequest, moving: bool, model: RobotModel
+    ) -> PlannedExecution:
         state = self.driver.state()
         if state is not None:
             q0 = state.position
@@ -321,8 +401,7 @@ class Bridge:
         points = self._points(request)
         execution = f"e-{self._prefix}-{next(self._ids)}"
         try:
-            with self._plan_lock:
-                planned = plan_execution(self.model, request, points, q0, execution)
+            planned = plan_execution(model, request, points, q0, execution)
             bound = self.opts.stream.following_bounds(self.model.nq).tolist()
             plan = planned.plan.model_copy(
                 update={"seq": next(self._plan_seq), "following_error": bound}
@@ -333,9 +412,21 @@ class Bridge:
             raise problem(exc.kind, PLANNING_TITLES[exc.kind], 422, exc.detail, loc) from exc
 
     def _points(self, request: ExecuteRequest) -> np.ndarray:
+        """The tool path, inline or stored; more than `max_nodes` nodes is refused (413)."""
         if isinstance(request.reproduction, list):
-            return np.array(request.reproduction, dtype=float)
-        return self._stored(request.reproduction)
+            points = np.array(request.reproduction, dtype=float)
+        else:
+            points = self._stored(request.reproduction)
+        if len(points) > self.opts.max_nodes:
+            raise problem(
+                "too-large",
+                PLANNING_TITLES["too-large"],
+                413,
+                f"the path has {len(points)} nodes, more than this bridge plans "
+                f"({self.opts.max_nodes}, --max-nodes)",
+                ["reproduction"],
+            )
+        return points
 
     def _stored(self, ref: StoredReproductionRef) -> np.ndarray:
         """Fetch a stored reproduction from the service (its nodes must be 3-D)."""
@@ -380,8 +471,56 @@ class Bridge:
         if run is not None and thread is not None and thread.is_alive():
             run.cancel()
             thread.join(timeout=5.0)
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._control.shutdown(wait=False, cancel_futures=True)
         for entity in (*self._queryables, self._estop_sub, self._status_pub, self._token):
             with contextlib.suppress(Exception):
                 entity.undeclare()
         self.driver.close()
+
+
+class _Reply:
+    """One planning query, answered once: by its planning thread or by the timeout timer."""
+
+    def __init__(self, query: zenoh.Query) -> None:
+        self.query = query
+        self.model: RobotModel | None = None
+        self._lock = threading.Lock()
+        self._owner: int | None = None  # the thread that claimed the answer
+
+    def take_model(self, model: RobotModel) -> bool:
+        """Record the model this query plans with; False when it was already answered."""
+        with self._lock:
+            if self._owner is not None:
+                return False
+            self.model = model
+            return True
+
+    def claim(self) -> bool:
+        """True for the first thread that asks (and again for that thread): it alone answers."""
+        me = threading.get_ident()
+        with self._lock:
+            if self._owner is None:
+                self._owner = me
+            return self._owner == me
+
+    def send(self, outcome: BaseModel | ProblemDocument) -> None:
+        """Reply with a model, or reply_err with a problem document, then close the query."""
+        with self.query:
+            if isinstance(outcome, ProblemDocument):
+                _reply_err(self.query, outcome)
+            else:
+                self.query.reply(
+                    self.query.key_expr,
+                    outcome.model_dump_json(),
+                    encoding=zenoh.Encoding.APPLICATION_JSON,
+                )
+
+
+def _reply_err(query: zenoh.Query, doc: ProblemDocument) -> None:
+    query.reply_err(doc.model_dump_json(exclude_none=True), encoding=PROBLEM_JSON)
+
+
+def _internal(exc: Exception) -> ProblemDocument:
+    return ProblemDocument(
+        type=TYPE_BASE + "internal", title="Internal error", status=500, detail=repr(exc)
+    )
