@@ -41,16 +41,15 @@ def still_since(stack, t: float) -> bool:
     return not any(moving(s) for s in states) and float(np.ptp(q, axis=0).max()) == 0.0
 
 
-def rest_time(stack, since: float, timeout: float = 10.0) -> float:
-    """Monotonic time of the first joint state after `since` from which the arm stays at rest."""
+def rest_stamp(stack, since: float, timeout: float = 10.0) -> float:
+    """The robot's stamp of its first joint state (arrived after monotonic `since`) from which
+    it stays at rest: the robot's clock, not this (possibly busy) process's arrival times."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        with stack.recorder.lock:
-            states = [(t, m) for t, m in stack.recorder.messages["joint_state"] if t >= since]
-        moving_at = [t for t, m in states if moving(m)]
-        last_move = moving_at[-1] if moving_at else since
-        after = [t for t, _ in states if t > last_move]
+        states = stack.recorder.get("joint_state", since)
+        moving_at = [i for i, m in enumerate(states) if moving(m)]
+        after = states[moving_at[-1] + 1 :] if moving_at else states
         if len(after) >= 20:  # 0.2 s of states at rest
-            return after[0]
+            return float(after[0]["stamp"])
         time.sleep(0.05)
     raise AssertionError("the arm did not come to rest")
