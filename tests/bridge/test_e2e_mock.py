@@ -198,8 +198,20 @@ def test_emergency_stop_halts_within_one_period_and_latches(stack) -> None:
     wait_moving(stack, since)
 
 
+def at_rest(stack) -> float:
+    """Wait until the arm reports rest (the end of an earlier test's ramp may still be in
+    flight: its last states trail the final status); the monotonic time from then on."""
+    start = time.monotonic()
+    wait_for(
+        lambda: (r := stack.recorder.get("joint_state", start)) and not moving(r[-1]),
+        10,
+        "the arm at rest",
+    )
+    return time.monotonic()
+
+
 def test_out_of_limit_command_is_refused_by_the_mock_robot(stack) -> None:
-    since = time.monotonic()
+    since = at_rest(stack)
     q = current_q(stack)
     bad = {
         "stamp": time.time(),

@@ -346,7 +346,9 @@ class Execution:
                 f"settle timeout: tool {error * 1e3:.1f} mm from the last node after "
                 f"{opts.settle_timeout:g} s (tolerance {opts.settle_tolerance * 1e3:g} mm)"
             )
-            return self._arm_stop(state, message)
+            # the arm follows (the following-error bound watches that) but has not arrived:
+            # ramp down from the last command, continuous in acceleration
+            return self._start_stop(state.position, self._v_prev, "fault", message)
         return None
 
     def _arm_stop(self, state: StateSample, message: str) -> Stop:
