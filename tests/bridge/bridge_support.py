@@ -297,3 +297,14 @@ def assert_states_within_limits(states: list[dict]) -> None:
     v = np.array([s["velocity"] for s in states])
     assert np.all(q >= lim.lower) and np.all(q <= lim.upper), "a joint left its position limits"
     assert np.all(np.abs(v) <= lim.velocity * (1 + 1e-9)), "a joint exceeded its velocity limit"
+
+
+@pytest.fixture(scope="module")
+def module_stacks(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., Stack]]:
+    """Like `start_stack`, shared by the tests of one module (started once, cleaned up after);
+    a fixture for the conftests that import it (tests/bridge, tests/reliability)."""
+    start, cleanup = start_stack_factory(tmp_path_factory.mktemp("stack"))
+    try:
+        yield start
+    finally:
+        cleanup()

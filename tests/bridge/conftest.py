@@ -25,6 +25,7 @@ from bridge_support import (
     read_recording,
     start_stack_factory,
 )
+from bridge_support import module_stacks as module_stacks  # the shared fixture
 
 
 @pytest.fixture(scope="session")
@@ -55,16 +56,6 @@ def box_opening(recordings: list[Recording]) -> tuple[np.ndarray, np.ndarray]:
 
     rec = recordings[0]
     return rec.positions[douglas_peucker(rec.positions, 50)], rec.joints[0]
-
-
-@pytest.fixture(scope="module")
-def module_stacks(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., Stack]]:
-    """Like `start_stack`, shared by the tests of one module (started once, cleaned up after)."""
-    start, cleanup = start_stack_factory(tmp_path_factory.mktemp("stack"))
-    try:
-        yield start
-    finally:
-        cleanup()
 
 
 @pytest.fixture

@@ -7,22 +7,9 @@ every zenoh session is a peer with multicast scouting off and explicit loopback 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Iterator
 from pathlib import Path
-
-import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bridge"))
 sys.path.insert(0, str(Path(__file__).parent))
 
-from bridge_support import Stack, start_stack_factory
-
-
-@pytest.fixture(scope="module")
-def module_stacks(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[..., Stack]]:
-    """Factory of stacks shared by the tests of one module (cleaned up after the module)."""
-    start, cleanup = start_stack_factory(tmp_path_factory.mktemp("stack"))
-    try:
-        yield start
-    finally:
-        cleanup()
+from bridge_support import module_stacks as module_stacks  # the shared fixture

@@ -154,7 +154,6 @@ class JointPath:
     max_deviation: float
     max_rotation: float | None
     max_ik_residual: float
-    control_arc: np.ndarray
 
 
 def sample_arc(poly: Polyline, tolerance: float, opts: PathOptions) -> np.ndarray:
@@ -258,7 +257,7 @@ def build_joint_path(
         breaks = np.array([0.0, 1e-9])
         knots, arc = greville(breaks)
         spline = BSpline(knots, np.repeat(q_start[None], len(arc), axis=0), 3, extrapolate=False)
-        return JointPath(spline, poly, rotation_at, 0.0, 0.0 if rotation_at else None, 0.0, arc)
+        return JointPath(spline, poly, rotation_at, 0.0, 0.0 if rotation_at else None, 0.0)
     ik_opts = IKOptions(
         position_tol=opts.ik_position_tol,
         rotation_tol=opts.ik_rotation_tol,
@@ -293,7 +292,6 @@ def build_joint_path(
                 float(dev.max()),
                 None if rot is None else float(rot.max()),
                 residual,
-                arc,
             )
         refined = _refine(robot, poly, rotation_at, spline, breaks, grid[bad], ik_opts, opts, ahead)
         if refined is None:

@@ -157,7 +157,7 @@ def plan_execution(
     parts.append(main)
     traj = JointTrajectory([m for _, m in parts])
     check = _certify(traj, parts, fk, tol, rtol)
-    node_t = _node_times(traj, main, check)
+    node_t = _node_times(main[0], check)
     q_nodes, _, _, _ = traj.evaluate(node_t)
     pos_nodes, rot_nodes = fk(q_nodes)
     node_err = np.linalg.norm(pos_nodes - points, axis=1)
@@ -320,12 +320,9 @@ def _certify(
     return Certificate(ts, s_main, v, worst_d, worst_r)
 
 
-def _node_times(
-    traj: JointTrajectory, main: tuple[JointPath, PathMotion], check: Certificate
-) -> np.ndarray:
+def _node_times(path: JointPath, check: Certificate) -> np.ndarray:
     """When the main part passes each node: the tool's nearest path point first reaches the
     node's arc length (interpolated between the 1 kHz samples)."""
-    path, _ = main
     mask = check.s >= 0
     t, s = check.t[mask], np.maximum.accumulate(check.s[mask])
     return np.interp(path.polyline.arc, s, t, left=t[0], right=t[-1])
