@@ -11,9 +11,20 @@ from springline.bridge.model import RobotModel
 MODEL = RobotModel("jaco2")
 
 
-def arm_q(stack) -> np.ndarray:
-    """The arm's configuration in its latest joint state."""
-    return np.array(stack.recorder.get("joint_state")[-1]["position"])
+def arm_q(stack, timeout: float = 5.0) -> np.ndarray:
+    """The arm's configuration once at rest: its last 10 joint states (0.1 s) still and equal.
+
+    A previous motion's final status may arrive before its last joint states: the latest state
+    alone can be a pose the arm is still leaving (by ~1e-5 rad after a settle)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        states = stack.recorder.get("joint_state")[-10:]
+        q = np.array([s["position"] for s in states])
+        if len(states) == 10 and not any(moving(s) for s in states) and np.ptp(q, 0).max() == 0:
+            return q[-1]
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the arm is not at rest after {timeout} s")
+        time.sleep(0.02)
 
 
 def line(q: np.ndarray, dz: float = 0.06, n: int = 20) -> list[list[float]]:

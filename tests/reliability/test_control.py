@@ -41,8 +41,9 @@ def raw_query(stack, name: str, body, timeout: float = 60.0):
 
 
 def cancel_and_stop(stack, load: bool) -> tuple[float, float]:
-    """Run a motion, cancel it (under `load`: three maximum-size plans); (cancel latency, time
-    to rest beyond the stopping time from the velocity the arm had)."""
+    """Run a motion, cancel it (under `load`: ten maximum-size plan queries, as in the issue:
+    one planned, two queued, the rest refused as busy); (cancel latency, time to rest beyond the
+    stopping time from the velocity the arm had)."""
     q = arm_q(stack)
     since = time.monotonic()
     plan, err = stack.query("execute", {"reproduction": line(q, 0.12, 30), "speed_scale": SPEED})
@@ -51,7 +52,7 @@ def cancel_and_stop(stack, load: bool) -> tuple[float, float]:
     workers = []
     if load:
         body = json.dumps({"reproduction": heavy_path(q)})  # serialised once, here
-        for _ in range(3):
+        for _ in range(10):
             t = threading.Thread(target=raw_query, args=(stack, "plan", body))
             t.start()
             workers.append(t)
@@ -97,12 +98,9 @@ def test_cancel_answered_within_100_ms_and_the_arm_stops_in_time_under_planning_
         f"{late_loaded * 1e3:+.0f} ms (loaded) after the stopping time"
     )
     assert latency < 0.1
-    # The issue's target is the stopping time as without load plus 50 ms. Either run, idle or
-    # loaded, now and then comes to rest ~0.3 s past Ruckig's computed stopping time (an open
-    # defect, under investigation: seen with and without planning load), so both are bounded
-    # by that for now rather than by 50 ms.
-    assert late_idle <= 0.4
-    assert late_loaded <= max(late_idle, 0.0) + 0.4
+    # The issue's target: at rest within the stopping time as without load plus 50 ms.
+    assert late_idle <= 0.05
+    assert late_loaded <= max(late_idle, 0.0) + 0.05
 
 
 def test_a_full_planning_queue_is_refused_at_once_as_busy(stack) -> None:

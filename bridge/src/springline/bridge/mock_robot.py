@@ -109,6 +109,7 @@ class MockRobot:
         self.dropped = 0
         self._estop = False
         self._announced: tuple[str, str] | None = None  # (execution, bridge session id)
+        self._ended: tuple[str, str] | None = None  # the last announced one, once it ended
         # commands not (yet) announced: (command, source zid, received, why refused)
         self._early: deque[tuple[JointCommand, str | None, float, str]] = deque()
         self._stop = threading.Event()
@@ -143,8 +144,15 @@ class MockRobot:
         if foreign is None:
             self._accept(cmd, now)
             return
-        if not any(cmd.velocity):  # a zero command moves nothing: the bridge's last one after
-            return  # its final status (another publisher), nothing to follow or to refuse
+        if not any(cmd.velocity):
+            # A zero command moves nothing. The bridge's last one may arrive after its final
+            # status (another publisher): it still stops the arm at once, rather than the last
+            # velocity being held until the command timeout. Any other is dropped unrefused.
+            with self._lock:
+                ended = self._ended
+            if ended is not None and (cmd.execution, zid) == ended:
+                self._accept(cmd, now)
+            return
         # Not (yet) announced: the status that announces it may still be on its way. Held, never
         # executed, for EARLY_S; then refused (see `_expire_early`).
         with self._lock:
@@ -203,6 +211,7 @@ class MockRobot:
             elif self._announced is not None and (
                 status.state == "idle" or status.execution == self._announced[0]
             ):
+                self._ended = self._announced
                 self._announced = None  # the execution ended (or the bridge went idle)
         for cmd, received in early:  # they came before their announcement: follow them now
             self._accept(cmd, received)
