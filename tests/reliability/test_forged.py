@@ -3,6 +3,7 @@ states and estop resets on the robot's keys moves nothing and poisons nothing.""
 
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
@@ -156,5 +157,30 @@ def test_a_reset_right_after_an_estop_never_lets_the_arm_move_on(stack, third) -
         "the reset accepted once the arm is at rest",
     )
     plan, err = stack.query("execute", {**body, "reproduction": line(arm_q(stack), 0.01, 5)})
+    assert err is None, err
+    assert stack.wait_done(plan["execution"], timeout=60)["state"] == "done"
+
+
+def test_the_estop_cli_latches_and_resets_on_the_reset_key(stack) -> None:
+    import subprocess
+
+    from bridge_support import endpoint, springline
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        cmd = springline("estop", *args, "--connect", endpoint(stack.bridge_port))
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+    arm_q(stack)  # at rest: a reset is not refused for motion
+    latched = run("--source", "test")
+    assert latched.returncode == 0, latched.stderr
+    assert json.loads(latched.stdout)["estop"] is True
+    q = arm_q(stack)
+    _, err = stack.query("execute", {"reproduction": line(q, 0.01, 5)})
+    assert err is not None and err["status"] == 409 and "estop/reset" in err["detail"], err
+    reset = run("--reset")
+    assert reset.returncode == 0, reset.stderr
+    status = json.loads(reset.stdout)
+    assert status["estop"] is False and status["message"] == "emergency stop reset"
+    plan, err = stack.query("execute", {"reproduction": line(q, 0.01, 5), "speed_scale": 0.5})
     assert err is None, err
     assert stack.wait_done(plan["execution"], timeout=60)["state"] == "done"

@@ -527,6 +527,14 @@ ZenohConfigOpt = Annotated[
         "given explicitly override its values.",
     ),
 ]
+ResetKeyOnlyOpt = Annotated[
+    bool,
+    typer.Option(
+        "--estop-reset-key-only",
+        help='Take estop resets only on .../estop/reset (refuse {"reset": true} on .../estop): '
+        "with an access-control policy that keeps that key to operators (docs/security.md).",
+    ),
+]
 FileModeOpt = Annotated[
     str | None,
     typer.Option(
@@ -574,6 +582,7 @@ def bridge(
         float,
         typer.Option(min=0.01, help="Planning time limit (s); longer: 503 plan-timeout."),
     ] = 10.0,
+    estop_reset_key_only: ResetKeyOnlyOpt = False,
 ) -> None:
     """Serve springline/v1/robots/<robot>/{execute,plan,cancel} and stream to the arm."""
     import os
@@ -606,7 +615,12 @@ def bridge(
     except Exception as exc:
         session.close()
         _refuse("driver", f"cannot start the {driver} driver: {exc}", code=1)
-    options = BridgeOptions(stream=stream, max_nodes=max_nodes, plan_timeout=plan_timeout)
+    options = BridgeOptions(
+        stream=stream,
+        max_nodes=max_nodes,
+        plan_timeout=plan_timeout,
+        estop_reset_key_only=estop_reset_key_only,
+    )
     server = Bridge(session, robot, drv, options)
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -679,6 +693,7 @@ def mock_robot(
         float, typer.Option(help="Fault: fraction of commands ignored, at random (0..1).")
     ] = 0.0,
     seed: Annotated[int | None, typer.Option(help="Seed of --drop-rate's choices.")] = None,
+    estop_reset_key_only: ResetKeyOnlyOpt = False,
 ) -> None:
     """Run a mock robot: integrate joint commands under the limits, publish joint_state.
 
@@ -699,6 +714,7 @@ def mock_robot(
             lag=lag,
             drop_rate=drop_rate,
             seed=seed,
+            estop_reset_key_only=estop_reset_key_only,
         )
     except ValueError as exc:
         _refuse("invalid-input", str(exc))

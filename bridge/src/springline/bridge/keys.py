@@ -23,3 +23,4 @@ def skill_reproduction_key(skill: str, reproduction_id: str) -> str:
 EXECUTE, PLAN, CANCEL = "execute", "plan", "cancel"
 JOINT_COMMAND, JOINT_STATE, STATUS, ESTOP = "joint_command", "joint_state", "status", "estop"
 REFUSALS = "refusals"
+ESTOP_RESET = "estop/reset"  # resets only: access control can keep it to operators

@@ -4,15 +4,16 @@ It integrates the latest joint command's velocity at a fixed rate, within the mo
 a command that breaks a limit (velocity beyond the limit, a step out of the joint range,
 non-finite, wrong joints) is refused, reported on `.../refusals` and not executed (the arm
 stops instead). It stops when commands stop for longer than `command_timeout`, halts at once
-on `.../estop` (latched until `{"reset": true}`), publishes `joint_state` at its own fixed
-rate, and declares the liveliness token `springline/v1/alive/robot/<robot>`.
+on `.../estop` (latched until `{"reset": true}` there or any sample on `.../estop/reset`: see
+`estop.py`), publishes `joint_state` at its own fixed rate, and declares the liveliness token
+`springline/v1/alive/robot/<robot>`.
 
 It follows only the execution the bridge announced: a `status` in state planned or running
 names the execution and, in its zenoh source info, the bridge's session id; a command is
 executed only when it belongs to that execution and carries source info from that same
 session. Anything else (an idle robot, another execution, another publisher) is refused and
 reported. Without access control a determined publisher can still copy both; TLS and an
-access-control policy (docs/bridge.md) are what make the bridge the only possible source.
+access-control policy (docs/security.md) are what make the bridge the only possible source.
 An estop reset is refused while the announced execution runs or the arm still moves.
 
 Fault injection, for testing the bridge's supervision: `freeze_after` (the arm stops moving
@@ -25,7 +26,6 @@ the commands that much later) and `drop_rate` (a random fraction of commands is 
 from __future__ import annotations
 
 import contextlib
-import json
 import signal
 import sys
 import threading
@@ -38,7 +38,17 @@ import zenoh
 
 from springline.schemas.robot import CommandRefusal, JointCommand, JointState, Status
 
-from .keys import ESTOP, JOINT_COMMAND, JOINT_STATE, REFUSALS, STATUS, alive_key, robot_key
+from .estop import RESET_KEY_ONLY_REFUSAL, estop_intent
+from .keys import (
+    ESTOP,
+    ESTOP_RESET,
+    JOINT_COMMAND,
+    JOINT_STATE,
+    REFUSALS,
+    STATUS,
+    alive_key,
+    robot_key,
+)
 from .model import RobotModel
 from .safety import check_command
 from .stream import raise_priority, wait_until
@@ -72,6 +82,7 @@ class MockOptions:
     lag: float = 0.0
     drop_rate: float = 0.0
     seed: int | None = None
+    estop_reset_key_only: bool = False
 
     def __post_init__(self) -> None:
         """Refuse fault parameters that mean nothing (negative times, a rate outside [0, 1])."""
@@ -125,7 +136,10 @@ class MockRobot:
         )
         self._subs = [
             session.declare_subscriber(robot_key(robot_name, JOINT_COMMAND), self._on_command),
-            session.declare_subscriber(robot_key(robot_name, ESTOP), self._on_estop),
+            session.declare_subscriber(robot_key(robot_name, ESTOP), self._estop_handler(False)),
+            session.declare_subscriber(
+                robot_key(robot_name, ESTOP_RESET), self._estop_handler(True)
+            ),
             session.declare_subscriber(robot_key(robot_name, STATUS), self._on_status),
         ]
         self._token = session.liveliness().declare_token(alive_key("robot", robot_name))
@@ -224,13 +238,26 @@ class MockRobot:
         for cmd, _, _, reason in expired:
             self._refuse(cmd.seq, cmd.execution, reason)
 
-    def _on_estop(self, sample: zenoh.Sample) -> None:
-        reset = False
-        try:
-            body = json.loads(sample.payload.to_bytes() or b"{}")
-            reset = isinstance(body, dict) and body.get("reset") is True
-        except ValueError:
-            pass
+    def _estop_handler(self, on_reset_key: bool):
+        """The subscriber callback of `.../estop` or (`on_reset_key`) `.../estop/reset`."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            self._on_estop(sample, on_reset_key)
+
+        return on_sample
+
+    def _on_estop(self, sample: zenoh.Sample, on_reset_key: bool = False) -> None:
+        intent = estop_intent(
+            on_reset_key, sample.payload.to_bytes(), self.opts.estop_reset_key_only
+        )
+        if intent == "refused-reset":
+            with self._lock:
+                latched = self._estop
+            if latched:
+                running = self._announced[0] if self._announced else ""
+                self._refuse(0, running, RESET_KEY_ONLY_REFUSAL)
+            return
+        reset = intent == "reset"
         if reset:
             why = self._reset_refused()
             if why is not None:

@@ -44,7 +44,8 @@ from springline.schemas.robot import (
 )
 
 from .drivers.base import Driver
-from .keys import CANCEL, ESTOP, EXECUTE, PLAN, STATUS, alive_key, robot_key
+from .estop import RESET_KEY_ONLY_REFUSAL, estop_intent
+from .keys import CANCEL, ESTOP, ESTOP_RESET, EXECUTE, PLAN, STATUS, alive_key, robot_key
 from .keys import skill_reproduction_key as _skill_key
 from .model import RobotModel
 from .planner import PLANNING_TITLES, PlannedExecution, PlanningError, plan_execution
@@ -93,6 +94,7 @@ class BridgeOptions:
     plan_timeout: float = 10.0
     plan_workers: int = 1
     plan_queue: int = 2
+    estop_reset_key_only: bool = False
 
 
 class Bridge:
@@ -139,7 +141,10 @@ class Bridge:
             session.declare_queryable(robot_key(robot, name), self._dispatch(name), complete=True)
             for name in (EXECUTE, PLAN, CANCEL)
         ]
-        self._estop_sub = session.declare_subscriber(robot_key(robot, ESTOP), self._on_estop)
+        self._estop_subs = [
+            session.declare_subscriber(robot_key(robot, ESTOP), self._estop_handler(False)),
+            session.declare_subscriber(robot_key(robot, ESTOP_RESET), self._estop_handler(True)),
+        ]
         self._token = session.liveliness().declare_token(alive_key("bridge", robot))
         self.publish_status(Status(robot=robot, state="idle", message="bridge ready"))
 
@@ -239,16 +244,25 @@ class Bridge:
         source = zenoh.SourceInfo(self._status_pub.id, seq)
         self._status_pub.put(status.model_dump_json(), source_info=source)
 
-    def _on_estop(self, sample: zenoh.Sample) -> None:
+    def _estop_handler(self, on_reset_key: bool):
+        """The subscriber callback of `.../estop` or (`on_reset_key`) `.../estop/reset`."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            self._on_estop(sample, on_reset_key)
+
+        return on_sample
+
+    def _on_estop(self, sample: zenoh.Sample, on_reset_key: bool = False) -> None:
         received = time.time()  # the status below is stamped with the moment of receipt
-        reset = False
-        try:
-            body = json.loads(sample.payload.to_bytes() or b"{}")
-            reset = isinstance(body, dict) and body.get("reset") is True
-        except ValueError:
-            pass
-        if reset:
+        intent = estop_intent(
+            on_reset_key, sample.payload.to_bytes(), self.opts.estop_reset_key_only
+        )
+        if intent == "reset":
             self._reset_estop(received)
+            return
+        if intent == "refused-reset":
+            if self.estop.is_set():  # said on status; a reset of nothing latched is ignored
+                self._publish_estop_state(received, RESET_KEY_ONLY_REFUSAL)
             return
         self.estop.set()
         self.driver.halt()
@@ -267,15 +281,26 @@ class Bridge:
         why = self._reset_refused()
         if why is None:
             self.estop.clear()
+        self._publish_estop_state(received, why)
+
+    def _publish_estop_state(self, received: float, refused: str | None) -> None:
+        """The status after a reset: idle when it cleared the latch, else why it did not."""
         self.publish_status(
             Status(
                 stamp=received,
                 robot=self.robot_name,
-                state="idle" if why is None else "stopped",
+                state="idle" if refused is None else "stopped",
                 estop=self.estop.is_set(),
-                message="emergency stop reset" if why is None else why,
+                message="emergency stop reset" if refused is None else refused,
             )
         )
+
+    def _reset_hint(self) -> str:
+        """How this bridge is told to clear the latch (`springline estop --reset` does it)."""
+        key = robot_key(self.robot_name, ESTOP_RESET)
+        if self.opts.estop_reset_key_only:
+            return f"an operator clears it on {key} (springline estop --reset)"
+        return f'publish {{"reset": true}} on estop, or anything on {key} (springline estop)'
 
     def _reset_refused(self) -> str | None:
         """Why an estop reset is refused now, or None: a running execution, a moving arm."""
@@ -343,9 +368,7 @@ class Bridge:
                 f"on {self.robot_name}; one execution at a time",
             )
         if self.estop.is_set():
-            raise problem(
-                "estop", "Emergency stop latched", 409, 'publish {"reset": true} on estop'
-            )
+            raise problem("estop", "Emergency stop latched", 409, self._reset_hint())
         if not self.driver.alive():
             raise problem("no-robot", "No robot", 503, f"no {self.robot_name} robot is alive")
         rate = getattr(self.driver, "required_rate_hz", None)
@@ -472,7 +495,7 @@ class Bridge:
             run.cancel()
             thread.join(timeout=5.0)
         self._control.shutdown(wait=False, cancel_futures=True)
-        for entity in (*self._queryables, self._estop_sub, self._status_pub, self._token):
+        for entity in (*self._queryables, *self._estop_subs, self._status_pub, self._token):
             with contextlib.suppress(Exception):
                 entity.undeclare()
         self.driver.close()
