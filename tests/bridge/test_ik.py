@@ -179,6 +179,7 @@ def test_unreachable_waypoint_is_refused_with_its_index(model) -> None:
     with pytest.raises(IKError) as info:
         solve_path(model, path, model.rest)
     assert info.value.index == 3 and "unreachable" in str(info.value)
+    assert info.value.kind == "unreachable"
 
 
 def test_branch_flip_between_close_nodes_is_refused(model) -> None:
@@ -191,6 +192,22 @@ def test_branch_flip_between_close_nodes_is_refused(model) -> None:
     with pytest.raises(IKError) as info:
         solve_path(model, path, q, rotations, TIGHT)
     assert info.value.index == 1 and info.value.reason.startswith("joint jump")
+    assert info.value.kind == "joint-jump"
+
+
+def test_a_plan_through_a_branch_flip_is_refused_as_a_joint_jump(model) -> None:
+    """The planner's refusal keeps the IK's kind (it once named every IK failure unreachable)."""
+    from springline.bridge.planner import PLANNING_TITLES, PlanningError, plan_execution
+    from springline.schemas.robot import ExecuteRequest
+
+    q = np.array([1.912, 0.8253, -1.9541, 2.6977, 3.1543, 4.6844, 6.2793])
+    p = model.fk_position(q)
+    points = np.array([p, p + np.array([-0.00251, 0.00061, -0.00428])])
+    request = ExecuteRequest(reproduction=points.tolist(), orientation="hold")
+    with pytest.raises(PlanningError) as info:
+        plan_execution(model, request, points, q, "test")
+    assert info.value.kind == "joint-jump" and info.value.node == 1
+    assert "joint jump" in str(info.value) and "joint-jump" in PLANNING_TITLES
 
 
 def test_jump_bound_grows_with_node_spacing(model) -> None:

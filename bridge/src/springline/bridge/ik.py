@@ -32,13 +32,21 @@ from .model import RobotModel
 
 
 class IKError(ValueError):
-    """A waypoint the IK refuses, with its index and the reason (unreachable, joint jump)."""
+    """A waypoint the IK refuses, with its index, the reason and its kind: `unreachable` (no
+    solution within the residual bounds) or `joint-jump` (a solution too far from the last)."""
 
-    def __init__(self, index: int, reason: str, residual: float | None = None) -> None:
+    def __init__(
+        self,
+        index: int,
+        reason: str,
+        residual: float | None = None,
+        kind: str = "unreachable",
+    ) -> None:
         super().__init__(f"waypoint {index}: {reason}")
         self.index = index
         self.reason = reason
         self.residual = residual
+        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -145,7 +153,7 @@ def solve_path(
     try:
         return _track(robot, targets, q_start, rotations, opts)
     except IKError as exc:
-        if opts.posture_gain <= 0.0 or not exc.reason.startswith("joint jump"):
+        if opts.posture_gain <= 0.0 or exc.kind != "joint-jump":
             raise
         try:
             return _track(robot, targets, q_start, rotations, replace(opts, posture_gain=0.0))
@@ -219,6 +227,7 @@ def _track(
                 i,
                 f"joint jump of {jump:.3f} rad exceeds the bound {bound:.3f} rad "
                 f"for a node {spacing[i - 1] * 1000:.1f} mm from the previous one",
+                kind="joint-jump",
             )
         path[i], pos_res[i], rot_res[i], iters[i] = q_new, ep, er, k
         q = q_new

@@ -35,7 +35,8 @@ RotationAt = Callable[[np.ndarray], np.ndarray]
 
 
 class PathError(ValueError):
-    """A path that cannot be followed: `kind` (`unreachable`, `path-tolerance`), the node."""
+    """A path that cannot be followed: `kind` (`unreachable`, `joint-jump`, `path-tolerance`),
+    the node."""
 
     def __init__(self, kind: str, node: int, detail: str) -> None:
         super().__init__(detail)
@@ -273,7 +274,7 @@ def build_joint_path(
         s = float(arc[exc.index + 1])
         node = ahead(s)
         raise PathError(
-            "unreachable", node, f"node {node}: {exc.reason} (at {s:.4f} m along the path)"
+            exc.kind, node, f"node {node}: {exc.reason} (at {s:.4f} m along the path)"
         ) from exc
     control = np.vstack([q_start, ik.joint_path])
     residual = ik.max_residual
@@ -385,7 +386,7 @@ def _refine(
             )
         except IKError as exc:
             node = name(float(arc[k]))
-            raise PathError("unreachable", node, f"node {node}: {exc.reason}") from exc
+            raise PathError(exc.kind, node, f"node {node}: {exc.reason}") from exc
         control[k] = one.joint_path[0]
         residual = max(residual, one.max_residual)
     return breaks, knots, arc, control, residual
