@@ -28,7 +28,7 @@ import numpy as np
 
 from springline.engine.examples import find_data_dir
 
-DATA = find_data_dir()  # $SPRINGLINE_DATA, else ../shared/data beside the checkout
+DATA = find_data_dir()  # the repository's data/ (or $SPRINGLINE_DATA)
 TARGETS = {
     "fk_mean_mm": 1.0,
     "fk_max_mm": 2.0,

@@ -1,6 +1,6 @@
 """03: the paper's 2-D obstacle experiment: critical set, exact pruning, confidence levels.
 
-Reads ../shared/data/box2.h5 (or $SPRINGLINE_DATA); skips with a message when absent.
+Reads box2.h5 from the repository's data/ (or $SPRINGLINE_DATA).
 Run: uv run python examples/03_obstacle_pruning.py
 """
 
@@ -17,8 +17,8 @@ def main() -> int:
     try:
         paper = obstacle_problem(segment_clearance=False)
     except DataMissing as exc:
-        print(f"skipped: {exc}")
-        return 0
+        print(exc, file=sys.stderr)
+        return 1
     levels = [0.0, 0.1, 0.4, 0.7, 1.0]
     for name, problem in [
         ("nodes only (the paper)", paper),

@@ -10,7 +10,8 @@ stretch = bend = 1, un-normalised, x and y of every node in an L1 ball of radius
 (1 - sigma) * 0.05), or the demonstration's 50 nodes themselves if the engine refuses.
 
 Usage: `uv run python examples/04_execute_on_mock_robot.py [--limit N] [--sigma 0.5]`.
-Reads ../shared/data/jaco_box_pushing.h5 (or $SPRINGLINE_DATA); says so and exits otherwise.
+Reads jaco_box_pushing.h5 from the repository's data/, or from $SPRINGLINE_DATA when set
+(the bridge and the mock robot it starts inherit the environment).
 """
 
 from __future__ import annotations
@@ -62,8 +63,8 @@ def main(limit: int | None, sigma: float, speed_scale: float) -> int:
     try:
         q0 = start_configuration()
     except DataMissing as exc:
-        print(f"skipped: {exc}")
-        return 0
+        print(exc, file=sys.stderr)
+        return 1
     from springline.bridge.model import RobotModel
     from springline.bridge.processes import stop as stop_process
     from springline.bridge.zenoh_config import open_session

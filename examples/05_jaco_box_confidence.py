@@ -1,7 +1,7 @@
 """05: the paper's real-world experiment: the Jaco2 box-opening demonstration held in
 L1 balls of radius (1 - sigma) 0.05 m in x and y, for sigma = 1, 0.5, 0.
 
-Reads ../shared/data/jaco_box_pushing.h5 (or $SPRINGLINE_DATA); skips when absent.
+Reads jaco_box_pushing.h5 from the repository's data/ (or $SPRINGLINE_DATA).
 Run: uv run python examples/05_jaco_box_confidence.py
 """
 
@@ -19,8 +19,8 @@ def main() -> int:
     try:
         problems = [(s, jaco_box_problem(confidence=s)) for s in (1.0, 0.5, 0.0)]
     except DataMissing as exc:
-        print(f"skipped: {exc}")
-        return 0
+        print(exc, file=sys.stderr)
+        return 1
     for sigma, problem in problems:
         rep = engine.solve(problem.model_copy(update={"confidence": False}))
         demo = np.asarray(problem.demonstrations[0].points)

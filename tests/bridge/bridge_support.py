@@ -20,11 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from springline.engine.examples import find_data_dir
-
 REPO = Path(__file__).resolve().parents[2]
-DATA = find_data_dir()
-"""The recordings folder, or None when it is absent (tests that need it skip)."""
 RECORDINGS = ("jaco_box_pushing.h5", "jaco_box_reaching.h5")
 STARTUP_TIMEOUT = 90.0
 """Seconds allowed for a process to come up (imports on a loaded 2-core machine)."""

@@ -18,7 +18,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 
 from bridge_support import (
-    DATA,
     RECORDINGS,
     Recording,
     Stack,
@@ -30,14 +29,11 @@ from bridge_support import module_stacks as module_stacks  # the shared fixture
 
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
-    """The recordings folder (`$SPRINGLINE_DATA`, else `../shared/data` beside the repository:
-    `springline.engine.examples.data_dir`); tests that need it skip when it is absent."""
-    if DATA is None or not all((DATA / name).is_file() for name in RECORDINGS):
-        pytest.skip(
-            f"Jaco2 recordings not found (in {DATA or 'no data folder'}: set SPRINGLINE_DATA "
-            "or put ../shared/data beside the checkout); these tests need the real recordings"
-        )
-    return DATA
+    """The recordings folder (the repository's `data/`, or `$SPRINGLINE_DATA`:
+    `springline.engine.examples.data_dir`); they ship with the project, so nothing skips."""
+    from springline.engine.examples import data_dir as find
+
+    return find()
 
 
 @pytest.fixture(scope="session")

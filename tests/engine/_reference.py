@@ -19,8 +19,8 @@ What it computes (docs/engine.md, section by section):
   distances (signed distance along the segment, minimised exactly or by a convex
   line search).
 
-Also the loaders of the paper's reference experiments (`reference/` of the recordings
-folder that `springline.engine.examples.find_data_dir` finds: the only engine import here).
+Also the loaders of the paper's reference experiments (`reference/`, found by
+`springline.engine.examples.find_reference_dir`: the only engine import here).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ import numpy as np
 from hypothesis import assume
 from hypothesis import strategies as st
 
-from springline.engine.examples import find_data_dir
+from springline.engine.examples import find_reference_dir
 from springline.schemas import (
     BoxObstacle,
     Demonstration,
@@ -45,9 +45,9 @@ from springline.schemas import (
     SphereObstacle,
 )
 
-DATA_DIR = find_data_dir()
-"""The recordings folder ($SPRINGLINE_DATA, else ../shared/data), or None when absent."""
-REFERENCE_DIR = (DATA_DIR or Path("$SPRINGLINE_DATA")) / "reference"
+REFERENCE_DIR = find_reference_dir() or Path("../shared/data/reference")
+"""The paper's reference answers ($SPRINGLINE_DATA/reference, else ../shared/data/reference):
+never in the repository, so the checks against them skip, saying so, when it is absent."""
 
 CLARABEL_TIGHT = {
     "tol_gap_abs": 1e-12,
@@ -664,6 +664,14 @@ def dual_at(
 
 
 # --------------------------------------------------------------------------- paper data
+
+
+def absent(name: str) -> str:
+    """Why a check against the paper's reference answers skips (they stay out of the repo)."""
+    return (
+        f"the paper's reference answers are not in the repository and {REFERENCE_DIR / name} "
+        "is absent: put ../shared/data beside the checkout (or set SPRINGLINE_DATA to it)"
+    )
 
 
 def load_reference(name: str) -> dict[str, Any] | None:

@@ -1,5 +1,6 @@
 """springline-engine is its own distribution: installed alone (with springline-schemas) into
-a fresh virtual environment it brings none of the service's stack, and it solves there.
+a fresh virtual environment it brings none of the service's stack, solves there and finds the
+recordings its wheel carries.
 The engine functions leave process-wide state (the garbage collector) alone."""
 
 from __future__ import annotations
@@ -22,12 +23,13 @@ UV = shutil.which("uv")
 _PROBE = """
 import importlib.metadata as md, json
 import springline.engine
-from springline.engine.examples import via_point_problem
+from springline.engine.examples import find_data_dir, via_point_problem
 springline.engine.solve
 rep = springline.engine.solve(via_point_problem())
 print(json.dumps({
     "installed": sorted({d.metadata["Name"].lower() for d in md.distributions()}),
     "via_dual": next(c.dual for c in rep.constraints if c.id == "via"),
+    "data": str(find_data_dir()),
 }))
 """
 
@@ -41,7 +43,11 @@ def _uv(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
 
 @pytest.mark.skipif(UV is None, reason="needs uv on PATH to build a fresh virtual environment")
 def test_engine_installs_alone_without_the_service_stack(tmp_path: Path) -> None:
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("UV_", "VIRTUAL_ENV"))}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith(("UV_", "VIRTUAL_ENV")) and k != "SPRINGLINE_DATA"
+    }
     env["UV_PYTHON_DOWNLOADS"] = "never"
     venv = tmp_path / "venv"
     made = _uv("venv", "--quiet", "--python", sys.executable, str(venv), env=env)
@@ -76,6 +82,11 @@ def test_engine_installs_alone_without_the_service_stack(tmp_path: Path) -> None
     assert "threadpoolctl" not in installed  # process policy is the service's
     assert "h5py" not in installed  # the `data` extra only
     assert found["via_dual"] > 0
+    # the wheel carries the recordings (engine/hatch_build.py): found with no checkout beside it
+    data = Path(found["data"])
+    assert data.is_relative_to(venv.resolve()) and data.name == "recordings", found["data"]
+    for name in ("box2.h5", "jaco_box_pushing.h5", "jaco_box_reaching.h5"):
+        assert (data / name).read_bytes() == (REPO / "data" / name).read_bytes()
 
 
 def test_engine_calls_leave_the_garbage_collector_alone(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -22,7 +22,6 @@ import _reference as ref
 
 from springline.engine import family, sensitivity, solve
 from springline.engine.examples import (
-    DataMissing,
     douglas_peucker,
     jaco_box_problem,
     obstacle_problem,
@@ -37,7 +36,7 @@ NAMES = ["via_point_1d.json", "obstacle_box2.json", "jaco_box_pushing.json"]
 def data(name: str) -> dict:
     d = ref.load_reference(name)
     if d is None:
-        pytest.skip(f"reference data absent: {ref.REFERENCE_DIR / name} (needs ../shared/data)")
+        pytest.skip(ref.absent(name))
     return d
 
 
@@ -268,10 +267,7 @@ def test_paper_path_simplification_is_the_authors() -> None:
     experiment's 50 of 248 samples and the obstacle experiment's 100 of 1000."""
     jaco = data("jaco_box_pushing.json")
     obstacle = data("obstacle_box2.json")
-    try:
-        pushing = recording("jaco_box_pushing.h5")
-    except DataMissing as exc:
-        pytest.skip(str(exc))
+    pushing = recording("jaco_box_pushing.h5")  # in the repository: never skips
     import h5py
 
     with h5py.File(pushing, "r") as f:

@@ -31,7 +31,7 @@ NAMES = ["via_point_1d.json", "obstacle_box2.json", "jaco_box_pushing.json"]
 def _data(name: str) -> dict:
     data = ref.load_reference(name)
     if data is None:
-        pytest.skip(f"reference data absent: {ref.REFERENCE_DIR / name} (needs ../shared/data)")
+        pytest.skip(ref.absent(name))
     return data
 
 

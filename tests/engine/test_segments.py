@@ -63,7 +63,7 @@ def check_clear(problem: Problem, rep) -> list[str]:
 def test_paper_obstacle_problem_segments_clear() -> None:
     d = ref.load_reference("obstacle_box2.json")
     if d is None:
-        pytest.skip(f"reference data absent: {ref.REFERENCE_DIR} (needs ../shared/data)")
+        pytest.skip(ref.absent("obstacle_box2.json"))
     full = next(p for p in d["problems"] if p["id"] == "obstacle_full")
     off = ref.box_obstacle_problem(d, 0.0)
     on = ref.box_obstacle_problem(d, 0.0, segment_clearance=True)

@@ -2,12 +2,12 @@
 
 The 1-D via-point experiment is generated from its formula; the 2-D obstacle and the
 Jaco2 box-opening experiments read the authors' recordings (h5py, the `data` extra of
-springline-engine, imported only when a recording is read) from the one folder that
-`data_dir()` finds (`$SPRINGLINE_DATA`, else `../shared/data` beside the checkout; see
-`springline.engine.examples.data`). `douglas_peucker` is the paper's path simplification.
+springline-engine, imported only when a recording is read), which ship with the project
+(the repository's `data/`, carried inside a wheel) unless `$SPRINGLINE_DATA` names another
+folder; see `springline.engine.examples.data`. `douglas_peucker` is the paper's path simplification.
 """
 
-from .data import DataMissing, data_dir, find_data_dir, recording
+from .data import DataMissing, data_dir, find_data_dir, find_reference_dir, recording
 from .paper import (
     douglas_peucker,
     jaco_box_problem,
@@ -20,6 +20,7 @@ __all__ = [
     "data_dir",
     "douglas_peucker",
     "find_data_dir",
+    "find_reference_dir",
     "jaco_box_problem",
     "obstacle_problem",
     "recording",

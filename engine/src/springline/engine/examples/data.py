@@ -1,16 +1,21 @@
 """Where the authors' recordings are: one lookup, for the examples, the CLI, tests and benches.
 
-The recordings (`box2.h5`, `jaco_box_pushing.h5`, `jaco_box_reaching.h5` and the
-`reference/` results; see the folder's README) are never copied into the repository. The
-folder is the first of these that holds `box2.h5`:
+The recordings (`box2.h5`, `jaco_box_pushing.h5`, `jaco_box_reaching.h5`; see `data/README.md`)
+ship with the project. A recording is read from the first of these folders that holds it:
 
-1. `$SPRINGLINE_DATA`, when set;
-2. `shared/data` beside the repository checkout this package is installed from (an
-   editable install, as `uv sync` makes: `<checkout>/../shared/data`, where CI puts it);
-3. `shared/data` beside the current directory (`../shared/data`), for a checkout whose
-   package is installed elsewhere, run from the checkout's root.
+1. `$SPRINGLINE_DATA`, when set: then the only folder looked in (a file it lacks is missing,
+   not silently taken from elsewhere);
+2. `data/` of the repository checkout this package is installed from (an editable install,
+   as `uv sync` makes: `<checkout>/data`);
+3. `recordings/` beside this module: the copy a wheel of springline-engine carries
+   (`engine/hatch_build.py`), so an installed engine needs no checkout;
+4. `shared/data` beside the checkout (`<checkout>/../shared/data`), then beside the current
+   directory (`../shared/data`): the project's shared reference folder.
 
-`find_data_dir()` answers None when none does; `data_dir()` raises `DataMissing`.
+The paper's reference answers (`reference/`) are not in the repository: `find_reference_dir()`
+looks for them in `$SPRINGLINE_DATA/reference` and then in the two `shared/data` folders.
+`find_data_dir()` answers None when no folder holds every recording; `data_dir()` and
+`recording()` raise `DataMissing` naming where they looked.
 """
 
 from __future__ import annotations
@@ -19,12 +24,14 @@ import os
 from pathlib import Path
 
 ENV = "SPRINGLINE_DATA"
-MARKER = "box2.h5"
-"""A file every data folder holds; the lookup takes the first folder that has it."""
+RECORDINGS = ("box2.h5", "jaco_box_pushing.h5", "jaco_box_reaching.h5")
+"""The files of a complete recordings folder."""
+PACKAGED = Path(__file__).resolve().parent / "recordings"
+"""Where a wheel install carries the recordings."""
 
 
 class DataMissing(FileNotFoundError):
-    """The recordings folder (`shared/data`) is not where it is looked for."""
+    """A recording (or the recordings folder) is not where it is looked for."""
 
 
 def _checkout() -> Path | None:
@@ -35,36 +42,49 @@ def _checkout() -> Path | None:
     return root if package.is_dir() and package.resolve() == here.parents[1] else None
 
 
-def candidates() -> list[Path]:
-    """The folders looked in, in order (see the module's docstring)."""
-    out = [Path(os.environ[ENV])] if os.environ.get(ENV) else []
+def _shared() -> list[Path]:
+    """The shared folders beside the checkout and beside the current directory."""
     root = _checkout()
-    if root is not None:
-        out.append(root.parent / "shared" / "data")
-    out.append(Path.cwd().parent / "shared" / "data")
-    return out
+    out = [root.parent / "shared" / "data"] if root is not None else []
+    return [*out, Path.cwd().parent / "shared" / "data"]
+
+
+def candidates() -> list[Path]:
+    """The folders looked in for a recording, in order (see the module's docstring)."""
+    if os.environ.get(ENV):
+        return [Path(os.environ[ENV])]
+    root = _checkout()
+    return [*([root / "data"] if root is not None else []), PACKAGED, *_shared()]
+
+
+def _looked() -> str:
+    where = ", ".join(str(c) for c in candidates())
+    hint = f"{ENV} is set" if os.environ.get(ENV) else f"set {ENV} to a folder holding them"
+    return f"looked in {where}; {hint}"
 
 
 def find_data_dir() -> Path | None:
-    """The recordings folder, or None when no candidate holds them."""
-    return next((c for c in candidates() if (c / MARKER).is_file()), None)
+    """The first folder holding every recording, or None."""
+    return next((c for c in candidates() if all((c / n).is_file() for n in RECORDINGS)), None)
 
 
 def data_dir() -> Path:
-    """The recordings folder; `DataMissing` (naming where it looked) when it is not found."""
+    """The recordings folder; `DataMissing` (naming where it looked) when none is complete."""
     found = find_data_dir()
     if found is None:
-        looked = ", ".join(str(c) for c in candidates())
-        raise DataMissing(
-            f"the recordings are not found (looked in {looked}): set {ENV} to the folder "
-            "holding box2.h5 and jaco_box_pushing.h5 (in CI: ../shared/data beside the checkout)"
-        )
+        raise DataMissing(f"the recordings {', '.join(RECORDINGS)} are not found ({_looked()})")
     return found
 
 
 def recording(name: str) -> Path:
-    """The path of one file of the recordings folder; `DataMissing` when it is absent."""
-    path = data_dir() / name
-    if not path.exists():
-        raise DataMissing(f"{path} is missing")
-    return path
+    """The path of one recording: the first folder holding it; `DataMissing` when none does."""
+    found = next((c / name for c in candidates() if (c / name).is_file()), None)
+    if found is None:
+        raise DataMissing(f"the recording {name} is not found ({_looked()})")
+    return found
+
+
+def find_reference_dir() -> Path | None:
+    """The paper's reference answers (`reference/`, never in the repository), or None."""
+    env = [Path(os.environ[ENV])] if os.environ.get(ENV) else []
+    return next((c / "reference" for c in [*env, *_shared()] if (c / "reference").is_dir()), None)
