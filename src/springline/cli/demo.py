@@ -24,6 +24,8 @@ import typer
 if TYPE_CHECKING:
     import numpy as np
 
+    from .demo_report import DemoRun
+
 
 def register(app: typer.Typer) -> None:
     """Add `demo` to `app`."""
@@ -70,16 +72,16 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
     import numpy as np
 
     from springline.bridge.processes import stop as stop_process
-    from springline.engine.examples import DataMissing, data_dir
+    from springline.engine.examples import DataMissing, recording
 
     try:
-        recording = data_dir() / "jaco_box_pushing.h5"
+        pushing = recording("jaco_box_pushing.h5")
     except DataMissing as exc:
-        typer.echo(f"the demo needs the Jaco2 recordings: {exc}", err=True)
+        typer.echo(f"the demo needs the Jaco2 recording (data/ of the repository): {exc}", err=True)
         return 2
     import h5py
 
-    with h5py.File(recording, "r") as f:
+    with h5py.File(pushing, "r") as f:
         recorded = np.asarray(f["cartesian_info/positions"], dtype=float)
         q0 = np.asarray(f["joint_state_info/joint_positions"][0], dtype=float)
     output.mkdir(parents=True, exist_ok=True)
@@ -186,10 +188,11 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
             )
             constraints = [c.model_dump(exclude_none=True) for c in paper.constraints]
             stored = client.reproduce_skill(skill.id, {"constraints": constraints})
-        path = np.asarray(stored.result.reproduction, dtype=float)
+        overall = stored.result.confidence
         typer.echo(
             f"reproduction {stored.id} stored with skill {skill.id}: p* = "
-            f"{stored.result.objective:.6g}, confidence {stored.result.confidence}"
+            f"{stored.result.objective:.4f}, confidence "
+            f"{'-' if overall is None else f'{overall:.3f}'}"
         )
         request = {
             "reproduction": {"skill": skill.id, "reproduction_id": stored.id},
@@ -208,8 +211,16 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
             f"executing {execution}: {len(plan['joint_path'])} waypoints, {plan['duration']:.1f} s"
         )
         final = _follow(statuses, execution, timeout + plan["duration"], procs)
-    report = _report(output, recorded, nodes, path, plan, states, final, sigma)
-    typer.echo(json.dumps(report, indent=2))
+    from .demo_report import DemoRun, summary
+
+    run = DemoRun(
+        skill.id, skill.name, sigma, recorded, nodes, stored, plan, states, statuses, final
+    )
+    centers = np.array([c.center for c in paper.constraints], dtype=float)
+    report = _report(output, run, centers)
+    for line in summary(report):
+        typer.echo(line)
+    typer.echo(f"wrote {output / 'report.json'} and {output / 'report.png'}")
     return 0 if final.get("state") == "done" else 1
 
 
@@ -226,7 +237,7 @@ def _follow(
             last = mine[-1]["progress"]
             typer.echo(
                 f"  progress {last:.0%}, tracking error "
-                f"{1000 * mine[-1].get('tracking_error', 0.0):.2f} mm"
+                f"{1000 * (mine[-1].get('tracking_error') or 0.0):.2f} mm"
             )
         for name, proc in procs.items():
             if proc.poll() is not None:
@@ -235,59 +246,25 @@ def _follow(
     return {"state": "fault", "message": "timed out"}
 
 
-def _report(
-    output: Path,
-    recorded: np.ndarray,
-    nodes: np.ndarray,
-    path: np.ndarray,
-    plan: dict,
-    states: list[dict],
-    final: dict,
-    sigma: float,
-) -> dict:
-    """Write report.json and report.png: Cartesian paths and joint positions with limits."""
-    import matplotlib
+def _report(output: Path, run: DemoRun, centers: np.ndarray) -> dict:
+    """Write report.json (full precision) and report.png (`plotting.plot_demo`)."""
     import numpy as np
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     from springline.bridge.model import RobotModel
 
-    model = RobotModel("jaco2")
-    q = np.array([s["position"] for s in states], dtype=float)
-    t = np.array([s["stamp"] for s in states], dtype=float)
-    tool = np.array([model.fk_position(row) for row in q[:: max(1, len(q) // 600)]])
-    end = np.asarray(model.fk_position(q[-1]))
-    lo, hi = model.limits.lower, model.limits.upper
-    report = {
-        "state": final.get("state"),
-        "message": final.get("message", ""),
-        "sigma": sigma,
-        "duration_s": plan["duration"],
-        "waypoints": len(plan["joint_path"]),
-        "max_ik_residual_m": plan.get("max_ik_residual"),
-        "final_tool_error_m": float(np.linalg.norm(end - path[-1])),
-        "joint_states": len(q),
-        "joint_limit_violations": int(np.sum((q < lo - 1e-9) | (q > hi + 1e-9))),
-    }
-    (output / "report.json").write_text(json.dumps(report, indent=2))
-    fig = plt.figure(figsize=(13, 5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    ax.plot(*recorded.T, color="0.6", lw=1, label="recorded demonstration")
-    ax.plot(*nodes.T, "k--", lw=1, label="demonstration, 50 nodes")
-    ax.plot(*path.T, "C3", lw=2, label=f"reproduction (sigma = {sigma})")
-    ax.plot(*tool.T, "C0", lw=1, label="executed (FK of the mock robot's states)")
-    ax.set_title("Box opening: tool paths (m)")
-    ax.legend(fontsize=7)
-    ax2 = fig.add_subplot(1, 2, 2)
-    for j in range(q.shape[1]):
-        ax2.plot(t - t[0], q[:, j], lw=1.2, label=f"joint {j + 1}")
-    ax2.set_xlabel("time (s)")
-    ax2.set_ylabel("joint position (rad)")
-    ax2.set_title(f"Joint positions ({report['joint_limit_violations']} limit violations)")
-    ax2.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(output / "report.png", dpi=120)
-    plt.close(fig)
+    from .demo_report import build_report, write_report
+    from .plotting import plot_demo
+
+    report, tool = build_report(run, RobotModel("jaco2"))
+    write_report(output, report)
+    plot_demo(
+        output / "report.png",
+        report,
+        recorded=run.recorded,
+        path=np.asarray(run.stored.result.reproduction, dtype=float),
+        tool=tool,
+        centers=centers,
+        q=np.array([s["position"] for s in run.states], dtype=float),
+        t=np.array([s["stamp"] for s in run.states], dtype=float),
+    )
     return report

@@ -175,3 +175,143 @@ def plot(
     fig.savefig(output, dpi=130)
     plt.close(fig)
     return output
+
+
+def plot_demo(
+    output: Path,
+    report: dict,
+    *,
+    recorded: np.ndarray,
+    path: np.ndarray,
+    tool: np.ndarray,
+    centers: np.ndarray,
+    q: np.ndarray,
+    t: np.ndarray,
+) -> Path:
+    """The demo's report.png: the tool paths in 3-D and from above (demonstration, the
+    reproduction coloured by confidence, the executed path, start, goal and the constraints
+    that shape it, with their x-y L1 balls), each constraint's dual and confidence, and the
+    joint positions over time. `centers` holds each constraint's centre, in report order."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Polygon
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    rep = report["reproduction"]
+    rows = rep["constraints"]
+    n = len(path)
+    conf = np.zeros(n)
+    for c in rows:
+        conf[c["node"]] = max(conf[c["node"]], c["confidence"] or 0.0)
+    seg_conf = np.maximum(conf[:-1], conf[1:])
+    shaping = [i for i, c in enumerate(rows) if c["active"] and c["dual"] > 0]
+    cmap, norm = plt.get_cmap("viridis"), Normalize(0.0, 1.0)
+
+    fig = plt.figure(figsize=(14, 10.5), layout="constrained")
+    grid = fig.add_gridspec(2, 2, height_ratios=[1.25, 1])
+    ax3 = fig.add_subplot(grid[0, 0], projection="3d", computed_zorder=False)
+    top = fig.add_subplot(grid[0, 1])
+    duals = fig.add_subplot(grid[1, 0])
+    joints = fig.add_subplot(grid[1, 1])
+
+    # 3-D tool paths
+    ax3.plot(*recorded.T, color="0.5", ls="--", lw=1.2)
+    segments = np.stack([path[:-1], path[1:]], axis=1)
+    ax3.add_collection3d(Line3DCollection(segments, colors=cmap(norm(seg_conf)), linewidths=5))
+    ax3.plot(*tool.T, color="crimson", lw=0.9)
+    marks = {"depthshade": False, "edgecolor": "k", "zorder": 5}
+    ax3.scatter(*path[0], s=90, marker="o", color="limegreen", **marks)
+    ax3.scatter(*path[-1], s=180, marker="*", color="gold", **marks)
+    via = centers[shaping]
+    ax3.scatter(*via.T, s=28, marker="D", facecolor="white", **marks)
+    span = np.ptp(np.vstack([recorded, path]), axis=0)
+    ax3.set_box_aspect(np.maximum(span, 0.05 * span.max()))
+    ax3.set_xlabel("x (m)", labelpad=8)
+    ax3.set_ylabel("y (m)", labelpad=8)
+    ax3.set_zlabel("z (m)", labelpad=8)
+    ax3.set_title("Tool paths in the robot's base frame")
+
+    # top view: the x-y constraints the paper puts on every node
+    top.plot(*recorded[:, :2].T, color="0.5", ls="--", lw=1.2)
+    for i in shaping:
+        cx, cy = centers[i][:2]
+        r = rows[i]["radius"]
+        diamond = [(cx - r, cy), (cx, cy + r), (cx + r, cy), (cx, cy - r)]
+        top.add_patch(Polygon(diamond, closed=True, fill=False, ec="0.35", lw=0.8, ls=":"))
+    top.add_collection(
+        LineCollection(segments[:, :, :2], colors=cmap(norm(seg_conf)), linewidths=5)
+    )
+    top.plot(*tool[:, :2].T, color="crimson", lw=0.9)
+    top.plot(*path[0, :2], marker="o", ms=10, color="limegreen", mec="k", ls="none")
+    top.plot(*path[-1, :2], marker="*", ms=15, color="gold", mec="k", ls="none")
+    top.plot(*via[:, :2].T, marker="D", ms=5, mfc="white", mec="k", ls="none")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_title("Seen from above: x and y held in L1 balls of radius (1 - σ) 0.05 m")
+    fig.colorbar(
+        ScalarMappable(norm, cmap),
+        ax=top,
+        shrink=0.85,
+        label="confidence σ_c of the node's constraint (0: it does not shape the path)",
+    )
+
+    # every constraint's dual and confidence
+    nodes = np.array([c["node"] for c in rows])
+    dual = np.array([c["dual"] for c in rows])
+    duals.bar(nodes, dual, color=["C0" if c["active"] else "0.75" for c in rows], width=0.8)
+    duals.set_xlabel("node (constraint xy_<node>)")
+    duals.set_ylabel("dual λ (how much p* leans on it)")
+    duals.set_xlim(-1, n)
+    right = duals.twinx()
+    right.plot(nodes, conf[nodes], ls="none", marker="o", ms=4, color="C1")
+    right.set_ylim(0, 1.05)
+    right.set_ylabel("confidence σ_c", color="C1")
+    overall = rep["confidence"]
+    duals.set_title(
+        f"Constraints: {len(shaping)} of {len(rows)} shape it; confidence "
+        f"{'-' if overall is None else f'{overall:.2g}'} (the least of those)"
+    )
+
+    # joint positions
+    ex = report["execution"]
+    t0 = t - t[0]
+    for j in range(q.shape[1]):
+        (line,) = joints.plot(t0, q[:, j], lw=1.2)
+        joints.annotate(
+            f"j{j + 1}", (t0[-1], q[-1, j]), xytext=(4, 0), textcoords="offset points",
+            va="center", fontsize=8, color=line.get_color(),
+        )  # fmt: skip
+    joints.set_xlim(0, t0[-1] * 1.06)
+    joints.set_xlabel("time (s)")
+    joints.set_ylabel("joint position (rad)")
+    joints.set_title(
+        f"Joints: {ex['joint_limit_violations']} limit violations in {ex['joint_states']} states"
+    )
+
+    handles = [
+        Line2D([], [], color="0.5", ls="--", lw=1.2, label="demonstration (recorded)"),
+        Line2D([], [], color=cmap(0.6), lw=5, label=f"reproduction, σ = {rep['sigma']:g}"),
+        Line2D([], [], color="crimson", lw=0.9, label="executed (FK of joint states)"),
+        Line2D([], [], color="limegreen", mec="k", ls="none", marker="o", ms=9, label="start"),
+        Line2D([], [], color="gold", mec="k", ls="none", marker="*", ms=13, label="goal"),
+        Line2D([], [], mfc="white", mec="k", ls="none", marker="D", ms=6, label="via: shaping"),
+        Line2D([], [], color="C0", lw=6, label="dual λ"),
+        Line2D([], [], color="C1", ls="none", marker="o", ms=5, label="confidence σ_c"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=9)
+    fig.suptitle(
+        f"Box opening on the Jaco2: skill {report['skill']['id']}, reproduction {rep['id']}, "
+        f"execution {ex['id']} ({ex['state']})",
+        fontsize=11,
+    )
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=110)
+    plt.close(fig)
+    return output
