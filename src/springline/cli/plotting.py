@@ -177,8 +177,18 @@ def plot(
     return output
 
 
-def plot_demo(
-    output: Path,
+def plot_demo(output: Path, report: dict, **arrays: np.ndarray) -> Path:
+    """Write the demo's figure (`demo_figure`) to `output` (PNG) and return the path."""
+    import matplotlib.pyplot as plt
+
+    fig = demo_figure(report, **arrays)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=110)
+    plt.close(fig)
+    return output
+
+
+def demo_figure(
     report: dict,
     *,
     recorded: np.ndarray,
@@ -187,8 +197,8 @@ def plot_demo(
     centers: np.ndarray,
     q: np.ndarray,
     t: np.ndarray,
-) -> Path:
-    """The demo's report.png: the tool paths in 3-D and from above (demonstration, the
+):
+    """The demo's report figure: the tool paths in 3-D and from above (demonstration, the
     reproduction coloured by confidence, the executed path, start, goal and the constraints
     that shape it, with their x-y L1 balls), each constraint's dual and confidence, and the
     joint positions over time. `centers` holds each constraint's centre, in report order."""
@@ -311,7 +321,4 @@ def plot_demo(
         f"execution {ex['id']} ({ex['state']})",
         fontsize=11,
     )
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=110)
-    plt.close(fig)
-    return output
+    return fig
