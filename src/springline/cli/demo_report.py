@@ -165,4 +165,6 @@ def summary(report: dict[str, Any]) -> list[str]:
         f"{_ms(ex['period_p50_s'])}, p99 {_ms(ex['period_p99_s'])}, "
         f"{ex['joint_limit_violations']} joint limit violations in {ex['joint_states']} states",
     ]
+    if report["message"]:
+        lines.append(f"the bridge says: {report['message']}")
     return lines
