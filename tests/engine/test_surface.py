@@ -14,8 +14,8 @@ import springline.engine.qp as qp
 REPO = Path(__file__).resolve().parents[2]
 
 EXPECTED = {
-    "EngineError", "InfeasibleError", "InvalidProblemError", "SolverFailedError",
-    "SolverTimeoutError", "family", "sensitivity", "solve",
+    "EngineError", "IllConditionedError", "InfeasibleError", "InvalidProblemError",
+    "SolverFailedError", "SolverTimeoutError", "family", "sensitivity", "solve",
 }  # fmt: skip
 EXPECTED_QP = {
     "INF", "KKT_TOL", "QP", "ActiveSet", "FlatBlocks", "L1Block", "NodeLayout", "QPResult",

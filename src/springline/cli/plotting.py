@@ -18,6 +18,10 @@ from springline.schemas import (
 )
 
 
+class LevelsError(ValueError):
+    """`--levels` is not a comma-separated list of numbers."""
+
+
 def render_request(
     payload: bytes, output: Path, *, constraint: str | None = None, levels: str = ""
 ) -> Path:
@@ -38,7 +42,12 @@ def render_request(
     if isinstance(data, dict) and "levels" in data:
         lv = FamilyRequest.model_validate(data).levels
     elif levels:
-        lv = [float(v) for v in levels.split(",")]
+        try:
+            lv = [float(v) for v in levels.split(",")]
+        except ValueError:
+            raise LevelsError(
+                f"--levels takes numbers separated by commas, got {levels!r}"
+            ) from None
     else:
         lv = [problem.obstacle_confidence]
     fam = engine.family(FamilyRequest(problem=problem, levels=lv))

@@ -2,8 +2,8 @@
 
 Each reads one JSON request from a file or standard input, writes the result JSON to
 standard output and, on refusal, the problem document to standard error with exit code
-2 (invalid input), 3 (infeasible), 4 (time limit) or 1 (solver failure)
-(`springline.schemas.errors.exit_code`).
+2 (invalid input), 3 (infeasible), 4 (time limit), 5 (ill-conditioned) or 1 (any other)
+(`springline.schemas.errors.exit_code`); never a traceback.
 
 Nothing heavy at module level: the schemas, the service's application layer and the engine
 are imported when a command runs (`springline --help` imports none of them).
@@ -48,6 +48,14 @@ def _refuse(document: dict, code: int) -> None:
     raise typer.Exit(code)
 
 
+def _quiet() -> None:
+    """The service's log of an unexpected error (its traceback) stays out of the terminal:
+    the problem document on standard error says what went wrong."""
+    import logging
+
+    logging.getLogger("springline.service").addHandler(logging.NullHandler())
+
+
 def run(operation: str, payload: bytes, time_limit: float | None = None) -> str:
     """Validate, run and serialise one operation exactly as REST and zenoh do (the service's
     application layer); a refusal exits with its problem document and exit code."""
@@ -55,11 +63,35 @@ def run(operation: str, payload: bytes, time_limit: float | None = None) -> str:
     from springline.schemas.errors import exit_code
     from springline.service.app.operations import answer
 
+    _quiet()
     out = answer(operation, payload, time_limit=time_limit)  # type: ignore[arg-type]
     if not out.ok:
         doc = ProblemDocument.model_validate_json(out.body)
         _refuse(doc.model_dump(exclude_none=True), exit_code(doc))
     return out.body.decode()
+
+
+def _problem_of(exc: Exception):
+    """The problem document of a failed plot: malformed JSON or a bad `--levels` is
+    invalid input, everything else maps as on every transport."""
+    import json as json_module
+
+    from springline.cli.plotting import LevelsError
+    from springline.schemas.errors import problem_document
+    from springline.service.app.problems import problem_for
+
+    _quiet()
+    if isinstance(exc, json_module.JSONDecodeError):
+        return problem_document("invalid-input", f"malformed JSON: {exc}", ["body"])
+    if isinstance(exc, LevelsError):
+        return problem_document("invalid-input", str(exc), ["levels"])
+    return problem_for(exc)
+
+
+def _exit_code(doc) -> int:
+    from springline.schemas.errors import exit_code
+
+    return exit_code(doc)
 
 
 def register(app: typer.Typer) -> None:
@@ -100,7 +132,13 @@ def register(app: typer.Typer) -> None:
         """Solve a Problem (or a Sensitivity/Family request) and render it as a PNG."""
         from springline.cli.plotting import render_request
 
-        path = render_request(_read(file), output, constraint=constraint, levels=levels)
+        payload = _read(file)
+        try:
+            path = render_request(payload, output, constraint=constraint, levels=levels)
+        except Exception as exc:  # every refusal (and any failure) as its problem document
+            doc = _problem_of(exc)
+            _refuse(doc.model_dump(exclude_none=True), _exit_code(doc))
+            raise  # unreachable
         typer.echo(str(path))
 
     @app.command()

@@ -13,6 +13,7 @@ The public API takes and returns the schema models:
 from .api import family, sensitivity, solve
 from .errors import (
     EngineError,
+    IllConditionedError,
     InfeasibleError,
     InvalidProblemError,
     SolverFailedError,
@@ -21,6 +22,7 @@ from .errors import (
 
 __all__ = [
     "EngineError",
+    "IllConditionedError",
     "InfeasibleError",
     "InvalidProblemError",
     "SolverFailedError",

@@ -24,8 +24,10 @@ from .assembly import (
     nearest_association,
     objectives,
 )
+from .conditioning import certified
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
+from .scaling import Scaling
 
 
 def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:
@@ -137,6 +139,7 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     clearance = None
     if c.shapes:
         clearance = max(0.0, geometry.polyline_clearance(c.shapes, x[:, c.odims]))
+    _finite(x, sum(en.values()), *(r["dual"] for r in results))
     qp = sol.qp
     return Reproduction.model_validate(
         {
@@ -170,16 +173,36 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     )
 
 
+def _finite(x: np.ndarray, *values: float) -> None:
+    """Refuse a result that is not finite (it would leave as JSON nulls)."""
+    if not (np.isfinite(x).all() and np.isfinite(values).all()):
+        raise FloatingPointError("the result is not finite")
+
+
 def solve(problem: Problem, *, time_limit: float | None = None) -> Reproduction:
-    """Solve one problem: reproduction, every dual, confidence, clearance."""
-    rep = compile_problem(problem, _deadline(time_limit))
-    return reproduction(rep, rep.reproduce(), with_confidence=problem.confidence)
+    """Solve one problem: reproduction, every dual, confidence, clearance (in unit size:
+    `scaling`; an answer that cannot be certified is refused as ill-conditioned)."""
+    scaling = Scaling.of(problem)
+    with certified(problem):
+        inner = scaling.problem(problem)
+        rep = compile_problem(inner, _deadline(time_limit))
+        out = reproduction(rep, rep.reproduce(), with_confidence=inner.confidence)
+    return scaling.reproduction(out)
 
 
 def sensitivity(
     request: SensitivityRequest, *, time_limit: float | None = None
 ) -> SensitivityResult:
-    """Sweep the perturbation of one point constraint (set up once, warm-started)."""
+    """Sweep the perturbation of one point constraint (set up once, warm-started; in unit
+    size, refused as ill-conditioned when it cannot be certified)."""
+    ends = [abs(u) for u in (request.u_min, request.u_max) if isinstance(u, float)]
+    scaling = Scaling.of(request.problem, ends)
+    with certified(request.problem):
+        out = _sensitivity(scaling.sensitivity_request(request), time_limit)
+    return scaling.sensitivity(out)
+
+
+def _sensitivity(request: SensitivityRequest, time_limit: float | None) -> SensitivityResult:
     problem = request.problem
     rep = compile_problem(problem, _deadline(time_limit))
     c = rep.c
@@ -217,6 +240,7 @@ def sensitivity(
                 reproduction=x,
             )
         )
+    _finite(xs, *us.tolist(), *objs, *(d for _, d in path), objective0, dual0)
     return SensitivityResult.model_construct(
         constraint=con.id,
         radius=float(con.radius),
@@ -230,11 +254,14 @@ def sensitivity(
 
 
 def family(request: FamilyRequest, *, time_limit: float | None = None) -> FamilyResult:
-    """Reproductions at several obstacle confidence levels (set up once, warm-started)."""
-    problem = request.problem
-    rep = compile_problem(problem, _deadline(time_limit))
-    out = [
-        reproduction(rep, rep.reproduce(sigma=level), with_confidence=problem.confidence)
-        for level in request.levels
-    ]
-    return FamilyResult(levels=list(request.levels), reproductions=out)
+    """Reproductions at several obstacle confidence levels (set up once, warm-started; in
+    unit size, refused as ill-conditioned when they cannot be certified)."""
+    scaling = Scaling.of(request.problem)
+    with certified(request.problem):
+        problem = scaling.problem(request.problem)
+        rep = compile_problem(problem, _deadline(time_limit))
+        out = [
+            reproduction(rep, rep.reproduce(sigma=level), with_confidence=problem.confidence)
+            for level in request.levels
+        ]
+    return scaling.family(FamilyResult(levels=list(request.levels), reproductions=out))

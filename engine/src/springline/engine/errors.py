@@ -30,3 +30,15 @@ class SolverTimeoutError(EngineError):
 
 class SolverFailedError(EngineError):
     """No answer passed the KKT check, from the PIQP start or the Clarabel fallback (500)."""
+
+
+class IllConditionedError(EngineError):
+    """A problem within the wire's ranges whose answer double precision cannot certify
+    (422, type ending in `ill-conditioned`), located at the inputs that cause it."""
+
+    def __init__(
+        self, detail: str, errors: list[tuple[tuple[str | int, ...], str]] | None = None
+    ) -> None:
+        self.detail = detail
+        self.errors = errors or []
+        super().__init__(detail)

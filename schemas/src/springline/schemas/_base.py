@@ -11,6 +11,30 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 """A float that is neither NaN nor infinite (JSON has no such numbers; Python does)."""
 
+COORDINATE_MAX = 1e6
+"""Largest magnitude of a coordinate, radius or perturbation of a Problem (in the units of the
+demonstrations, metres for a robot: 1,000 km). The engine rescales every accepted problem to
+unit size internally, so this bounds the spread of the data, not its precision."""
+WEIGHT_MIN = 1e-6
+"""Smallest weight of a demonstration."""
+WEIGHT_MAX = 1e6
+"""Largest weight of a demonstration, and largest `stretch` and `bend`: twelve orders of
+magnitude between the terms of the objective, which double precision still resolves."""
+TIME_MAX = 1e12
+"""Largest magnitude of a demonstration timestamp (seconds: about 31,700 years, so Unix
+times fit)."""
+
+Coordinate = Annotated[float, Field(ge=-COORDINATE_MAX, le=COORDINATE_MAX, allow_inf_nan=False)]
+"""A coordinate (or a perturbation): finite, |x| <= COORDINATE_MAX."""
+Length = Annotated[float, Field(ge=0, le=COORDINATE_MAX, allow_inf_nan=False)]
+"""A radius: 0 <= r <= COORDINATE_MAX."""
+Weight = Annotated[float, Field(ge=WEIGHT_MIN, le=WEIGHT_MAX, allow_inf_nan=False)]
+"""A demonstration's weight: WEIGHT_MIN <= w <= WEIGHT_MAX."""
+Stiffness = Annotated[float, Field(ge=0, le=WEIGHT_MAX, allow_inf_nan=False)]
+"""`stretch` or `bend`: 0 <= alpha <= WEIGHT_MAX."""
+Time = Annotated[float, Field(ge=-TIME_MAX, le=TIME_MAX, allow_inf_nan=False)]
+"""A timestamp of a demonstration sample (s): |t| <= TIME_MAX."""
+
 Loc = tuple[str | int, ...]
 
 

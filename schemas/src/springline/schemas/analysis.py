@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from ._base import FiniteFloat, LocatedErrors, Model, OpenModel
+from ._base import Coordinate, LocatedErrors, Model, OpenModel
 from .problem import Problem
 from .results import Reproduction
 
@@ -16,9 +16,9 @@ class SensitivityRequest(Model):
 
     problem: Problem
     constraint: str = Field(description="Id of the point constraint to perturb.")
-    u_min: FiniteFloat | None = Field(default=None, description="Default: -radius.")
-    u_max: FiniteFloat | Literal["auto"] = Field(
-        default="auto", description="A number, or `auto`: just past u_upper."
+    u_min: Coordinate | None = Field(default=None, description="Default: -radius (|u| <= 1e6).")
+    u_max: Coordinate | Literal["auto"] = Field(
+        default="auto", description="A number (|u| <= 1e6), or `auto`: just past u_upper."
     )
     samples: int = Field(default=50, ge=2, le=1000)
     reproductions: bool = Field(default=True, description="Include each sample's reproduction.")

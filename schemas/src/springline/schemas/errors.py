@@ -14,6 +14,7 @@ TYPE_BASE = "https://springline.dev/problems/"
 INVALID = TYPE_BASE + "invalid-input"
 INFEASIBLE = TYPE_BASE + "infeasible"
 TIMEOUT = TYPE_BASE + "timeout"
+ILL_CONDITIONED = TYPE_BASE + "ill-conditioned"
 NOT_FOUND = TYPE_BASE + "not-found"
 INTERNAL = TYPE_BASE + "internal"
 
@@ -25,6 +26,8 @@ EXIT_INFEASIBLE = 3
 """CLI exit code of an infeasible problem."""
 EXIT_TIMEOUT = 4
 """CLI exit code of a solver time limit."""
+EXIT_ILL_CONDITIONED = 5
+"""CLI exit code of a problem too ill-conditioned to certify in double precision."""
 
 
 class ErrorItem(OpenModel):
@@ -73,9 +76,12 @@ def problem_document(
 
 
 def exit_code(problem: ProblemDocument) -> int:
-    """The CLI exit status for a refusal: 2 invalid input, 3 infeasible, 4 timeout, 1 other."""
+    """The CLI exit status for a refusal: 2 invalid input, 3 infeasible, 4 timeout,
+    5 ill-conditioned, 1 other."""
     if problem.type.endswith("infeasible"):
         return EXIT_INFEASIBLE
+    if problem.type.endswith("ill-conditioned"):
+        return EXIT_ILL_CONDITIONED
     if problem.type.endswith("timeout"):
         return EXIT_TIMEOUT
     if problem.status in (400, 413, 422):

@@ -6,19 +6,33 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
-from ._base import FiniteFloat, LocatedErrors, Model, matrix_errors
+from ._base import (
+    Coordinate,
+    FiniteFloat,
+    Length,
+    LocatedErrors,
+    Model,
+    Stiffness,
+    Time,
+    Weight,
+    matrix_errors,
+)
 
-Point = list[FiniteFloat]
+Point = list[Coordinate]
+"""d coordinates, each |x| <= 1e6 (`COORDINATE_MAX`)."""
 
 
 class Demonstration(Model):
     """One demonstration: M_k x d points, optional strictly increasing times, a weight."""
 
-    points: list[Point] = Field(description="M x d samples, one row per sample (metres).")
-    times: list[FiniteFloat] | None = Field(
-        default=None, description="Optional strictly increasing timestamps, one per sample (s)."
+    points: list[Point] = Field(
+        description="M x d samples, one row per sample (metres; |x| <= 1e6)."
     )
-    weight: FiniteFloat = Field(default=1.0, gt=0, description="Weight of every sample (> 0).")
+    times: list[Time] | None = Field(
+        default=None,
+        description="Optional strictly increasing timestamps, one per sample (s; |t| <= 1e12).",
+    )
+    weight: Weight = Field(default=1.0, description="Weight of every sample (1e-6 to 1e6).")
 
     @model_validator(mode="after")
     def _check(self) -> Demonstration:
@@ -48,11 +62,15 @@ class PointConstraint(Model):
 
     id: str = Field(default="", description="Unique id; defaults to c<index>.")
     node: int = Field(description="Node index; negative counts from the end, Python style.")
-    center: Point = Field(description="The point y (d entries; those outside dims are ignored).")
-    radius: FiniteFloat = Field(default=0.0, ge=0, description="Radius r >= 0 of the ball.")
+    center: Point = Field(
+        description="The point y (d entries, |x| <= 1e6; those outside dims are ignored)."
+    )
+    radius: Length = Field(default=0.0, description="Radius r of the ball (0 to 1e6).")
     dims: list[int] | None = Field(default=None, description="Dimensions constrained (all).")
     norm: Literal["l1", "linf"] = Field(default="l1", description="Norm of the ball.")
-    perturbation: FiniteFloat = Field(default=0.0, description="Perturbation u >= -radius.")
+    perturbation: Coordinate = Field(
+        default=0.0, description="Perturbation u >= -radius (|u| <= 1e6)."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> PointConstraint:
@@ -72,8 +90,8 @@ class BoxObstacle(Model):
 
     kind: Literal["box"] = "box"
     id: str = Field(default="", description="Unique id; defaults to o<index>.")
-    min: Point = Field(description="Lower corner (d entries).")
-    max: Point = Field(description="Upper corner (d entries).")
+    min: Point = Field(description="Lower corner (d entries, |x| <= 1e6).")
+    max: Point = Field(description="Upper corner (d entries, |x| <= 1e6).")
 
 
 class SphereObstacle(Model):
@@ -81,8 +99,8 @@ class SphereObstacle(Model):
 
     kind: Literal["sphere"] = "sphere"
     id: str = Field(default="", description="Unique id; defaults to o<index>.")
-    center: Point = Field(description="Centre (d entries).")
-    radius: FiniteFloat = Field(ge=0, description="Radius >= 0.")
+    center: Point = Field(description="Centre (d entries, |x| <= 1e6).")
+    radius: Length = Field(description="Radius (0 to 1e6).")
 
 
 Obstacle = Annotated[BoxObstacle | SphereObstacle, Field(discriminator="kind")]
@@ -97,8 +115,8 @@ class Problem(Model):
     association_rounds: int = Field(
         default=10, ge=1, le=100, description="Rounds of nearest-node association (nearest only)."
     )
-    stretch: FiniteFloat = Field(default=1.0, ge=0, description="alpha: weight of stretching.")
-    bend: FiniteFloat = Field(default=1.0, ge=0, description="beta: weight of bending.")
+    stretch: Stiffness = Field(default=1.0, description="alpha: weight of stretching (0 to 1e6).")
+    bend: Stiffness = Field(default=1.0, description="beta: weight of bending (0 to 1e6).")
     normalize: bool = Field(default=True, description="gamma = 1/sum(w) (false: gamma = 1).")
     constraints: list[PointConstraint] = Field(default_factory=list)
     obstacles: list[Obstacle] = Field(default_factory=list)

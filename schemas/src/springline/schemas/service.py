@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
-from ._base import FiniteFloat, LocatedErrors, Model, OpenModel
+from ._base import FiniteFloat, LocatedErrors, Model, OpenModel, Stiffness
 from .problem import (
     Demonstration,
     Obstacle,
@@ -30,8 +30,8 @@ class ProblemParameters(Model):
     nodes: int | None = Field(default=None, description="N >= 3.")
     association: Literal["time", "nearest"] | None = None
     association_rounds: int | None = Field(default=None, ge=1, le=100)
-    stretch: FiniteFloat | None = Field(default=None, ge=0)
-    bend: FiniteFloat | None = Field(default=None, ge=0)
+    stretch: Stiffness | None = Field(default=None, description="0 to 1e6.")
+    bend: Stiffness | None = Field(default=None, description="0 to 1e6.")
     normalize: bool | None = None
     constraints: list[PointConstraint] | None = None
     obstacles: list[Obstacle] | None = None

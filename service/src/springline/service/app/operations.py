@@ -93,6 +93,12 @@ def run_operation(
         raise engine.InvalidProblemError(
             [(("problem", *loc), msg) for loc, msg in exc.errors]
         ) from None
+    except engine.IllConditionedError as exc:
+        if name == "reproduce":
+            raise
+        raise engine.IllConditionedError(
+            exc.detail, [(("problem", *loc), msg) for loc, msg in exc.errors]
+        ) from None
     return serialize(result)
 
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pydantic import ValidationError
 
 from springline.engine import (
+    IllConditionedError,
     InfeasibleError,
     InvalidProblemError,
     SolverFailedError,
@@ -15,6 +16,7 @@ from springline.engine import (
 )
 from springline.schemas import ErrorItem, ProblemDocument, validation_problem
 from springline.schemas.errors import (
+    ILL_CONDITIONED,
     INFEASIBLE,
     INTERNAL,
     INVALID,
@@ -103,6 +105,14 @@ def problem_for(exc: BaseException) -> ProblemDocument:
             status=422,
             detail=exc.detail,
             constraints=list(exc.constraints),
+        )
+    if isinstance(exc, IllConditionedError):
+        return ProblemDocument(
+            type=ILL_CONDITIONED,
+            title="Ill-conditioned problem",
+            status=422,
+            detail=exc.detail,
+            errors=[ErrorItem(loc=list(loc), msg=msg) for loc, msg in exc.errors],
         )
     if isinstance(exc, SolverTimeoutError):
         return ProblemDocument(
