@@ -101,3 +101,86 @@ def test_every_operation_has_a_command() -> None:
     from springline.schemas.operations import OPERATION_NAMES
 
     assert sorted(COMMANDS.values()) == sorted(OPERATION_NAMES)
+
+
+README_EXAMPLE = {
+    "demonstrations": [{"points": [[0.0, 0.0], [0.5, 0.4], [1.0, 0.5], [1.5, 0.4], [2.0, 0.0]]}],
+    "nodes": 40,
+    "stretch": 0.1,
+    "bend": 0.1,
+    "constraints": [
+        {"id": "start", "node": 0, "center": [0.0, 0.0]},
+        {"id": "via", "node": 20, "center": [1.0, 0.3], "radius": 0.02},
+        {"id": "goal", "node": -1, "center": [2.0, 0.0]},
+    ],
+    "obstacles": [{"id": "ball", "kind": "sphere", "center": [1.5, 0.1], "radius": 0.15}],
+    "obstacle_confidence": 0.5,
+}
+
+
+@pytest.mark.parametrize(
+    ("path", "value"),
+    [
+        (("constraints", 1, "center", 0), 1e50),
+        (("demonstrations", 0, "points", 2, 0), 1e308),
+        (("stretch",), 1e20),
+        (("obstacles", 0, "radius"), 1e155),
+    ],
+)
+def test_extreme_values_exit_2_naming_the_field_without_a_traceback(
+    path: tuple[str | int, ...], value: float
+) -> None:
+    bad = json.loads(json.dumps(README_EXAMPLE))
+    target = bad
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    done = springline("solve", "-", stdin=json.dumps(bad))
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    doc = json.loads(done.stderr)
+    assert list(path) in [e["loc"] for e in doc["errors"]]
+
+
+def test_ill_conditioned_exits_5() -> None:
+    """A solve the engine cannot certify (forced here: every QP solve fails) exits 5 with
+    the ill-conditioned problem document, not 1 with a traceback."""
+    script = (
+        "from springline.engine import SolverFailedError\n"
+        "from springline.engine.qp import QP\n"
+        "def fails(*a, **k):\n"
+        "    raise SolverFailedError('no solver met the KKT check (piqp: 1.0e-02)')\n"
+        "QP.solve = fails\n"
+        "from springline.cli.main import app\n"
+        "app(prog_name='springline', args=['solve', '-'])\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        input=json.dumps(README_EXAMPLE),
+        capture_output=True,
+        text=True,
+        timeout=240,
+        cwd=ROOT,
+    )
+    assert done.returncode == 5, done.stderr
+    assert "Traceback" not in done.stderr
+    doc = json.loads(done.stderr)
+    assert doc["type"].endswith("ill-conditioned") and doc["status"] == 422
+    assert doc["errors"][0]["loc"]
+
+
+@pytest.mark.parametrize(
+    ("stdin", "args", "loc"),
+    [
+        ("{not json", (), ["body"]),
+        (json.dumps({**README_EXAMPLE, "bend": -1.0}), (), ["bend"]),
+        (json.dumps(README_EXAMPLE), ("--levels", "0.5,x"), ["levels"]),
+    ],
+)
+def test_plot_refusals_are_problem_documents(
+    tmp_path: Path, stdin: str, args: tuple[str, ...], loc: list
+) -> None:
+    done = springline("plot", "-", "-o", str(tmp_path / "fig.png"), *args, stdin=stdin)
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert loc in [e["loc"] for e in json.loads(done.stderr)["errors"]]

@@ -8,13 +8,20 @@ import pytest
 from service_support import sample_problem
 
 from springline.engine import (
+    IllConditionedError,
     InfeasibleError,
     InvalidProblemError,
     SolverFailedError,
     SolverTimeoutError,
 )
 from springline.schemas import Reproduction
-from springline.schemas.errors import INFEASIBLE, INVALID, TIMEOUT
+from springline.schemas.errors import (
+    EXIT_ILL_CONDITIONED,
+    ILL_CONDITIONED,
+    INFEASIBLE,
+    INVALID,
+    TIMEOUT,
+)
 from springline.service.app import OperationError, answer, exit_code, problem_for, run_operation
 from springline.service.settings import Settings
 
@@ -93,6 +100,32 @@ def test_error_mapping_in_one_place() -> None:
     assert doc.status == 500 and "secret" not in doc.detail
     assert exit_code(problem_for(InfeasibleError("x"))) == 3
     assert exit_code(problem_for(InvalidProblemError([((), "x")]))) == 2
+    doc = problem_for(IllConditionedError("too far apart", [(("stretch",), "1e6 is ...")]))
+    assert (doc.status, doc.type, doc.errors[0].loc) == (422, ILL_CONDITIONED, ["stretch"])
+    assert exit_code(doc) == EXIT_ILL_CONDITIONED == 5
+
+
+def test_an_ill_conditioned_refusal_names_the_field_on_every_operation(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A solve that cannot be certified is a 422 naming its cause, under `problem` in the
+    requests that hold one (never the 500 of a solver failure)."""
+    from springline.engine.qp import QP
+
+    def fails(*args: object, **kwargs: object) -> None:
+        raise SolverFailedError("no solver met the KKT check (clarabel: 1.0e+00)")
+
+    monkeypatch.setattr(QP, "solve", fails)
+    p = {**sample_problem(20), "stretch": 1e6}
+    for name, body, loc in (
+        ("reproduce", p, ["stretch"]),
+        ("sensitivity", {"problem": p, "constraint": "via"}, ["problem", "stretch"]),
+        ("family", {"problem": p}, ["problem", "stretch"]),
+    ):
+        outcome = answer(name, body)
+        doc = json.loads(outcome.body)
+        assert (outcome.status, doc["type"]) == (422, ILL_CONDITIONED), doc
+        assert doc["errors"][0]["loc"] == loc
 
 
 def test_operation_error_carries_its_document() -> None:
