@@ -11,6 +11,7 @@ import pytest
 
 from springline import engine
 from springline.engine.api import compile_problem, reproduction
+from springline.engine.conditioning import free_ball_conflict
 from springline.engine.qp import QP
 from springline.engine.scaling import Scaling
 from springline.schemas import FamilyRequest, Problem, Reproduction, SensitivityRequest
@@ -182,7 +183,13 @@ class _Fails:
         ({"stretch": 1e6, "normalize": False}, ["stretch"]),
         ({"bend": 1e6}, ["bend"]),
         (
-            {"constraints": [*base()["constraints"], {"id": "far", "node": 9, "center": [9e5, 0]}]},
+            {
+                "constraints": [
+                    *base()["constraints"],
+                    {"id": "far", "node": 9, "center": [9e5, 0]},
+                ],
+                "obstacles": [],  # with the ball, its free ball would prove it infeasible
+            },
             ["constraints", 3, "center"],
         ),
     ],
@@ -210,3 +217,23 @@ def test_overflow_inside_the_engine_is_ill_conditioned(monkeypatch: pytest.Monke
     monkeypatch.setattr(QP, "solve", overflow)
     with pytest.raises(engine.IllConditionedError):
         engine.solve(Problem.model_validate(base()))
+
+
+def test_a_constraint_outside_its_free_ball_is_infeasible_not_ill_conditioned() -> None:
+    """One demonstration sample 1e6 out (an outlier) puts node 20's anchor there, so its
+    free ball (L1 radius: the anchor's distance to the obstacle) cannot reach the via
+    point by 0.5 in 1e6: the solvers cannot tell (no certified answer, no certificate),
+    the free-ball argument can, and the refusal says infeasible with the ids involved."""
+    p = base()
+    p["demonstrations"] = [
+        {"points": [[0.0, 0.0], [0.5, 0.4], [999999.9999999999, 0.5], [1.5, 0.4], [2.0, 0.0]]}
+    ]
+    problem = Problem.model_validate(p)
+    for call in (
+        lambda: engine.solve(problem),
+        lambda: engine.family(FamilyRequest(problem=problem, levels=[0.0, 1.0])),
+    ):
+        with pytest.raises(engine.InfeasibleError) as info:
+            call()
+        assert info.value.constraints == ["via", "obstacle:ball:20"], info.value.detail
+    assert free_ball_conflict(Problem.model_validate(base())) is None

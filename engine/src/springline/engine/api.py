@@ -18,6 +18,7 @@ from springline.schemas import (
 
 from . import geometry, objective
 from .assembly import (
+    Demos,
     demos_of,
     elastic,
     energies,
@@ -30,9 +31,12 @@ from .reproduce import Reproducer, State, confidence
 from .scaling import Scaling
 
 
-def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:
-    """Assemble the problem once; with `nearest` association, iterate it to a fixed point."""
-    demos = demos_of(problem)
+def compile_problem(
+    problem: Problem, deadline: float | None = None, demos: Demos | None = None
+) -> Reproducer:
+    """Assemble the problem once; with `nearest` association, iterate it to a fixed point
+    (`demos`: the problem's demonstrations as arrays, when made already)."""
+    demos = demos_of(problem) if demos is None else demos
     obj = objective.for_time_association(problem, demos)
     rep = Reproducer(Compiled(problem, demos, obj), deadline)
     if problem.association == "nearest":
@@ -179,14 +183,23 @@ def _finite(x: np.ndarray, *values: float) -> None:
         raise FloatingPointError("the result is not finite")
 
 
+def _in_unit_size(
+    problem: Problem, deadline: float | None, lengths: list[float] | None = None
+) -> tuple[Scaling, Reproducer]:
+    """The problem's scaling (`scaling.py`) and the problem compiled in unit size (its
+    demonstrations' arrays reused when it is solved as given)."""
+    demos = demos_of(problem)
+    scaling = Scaling.of(problem, lengths or (), demos.samples)
+    inner = scaling.problem(problem)
+    return scaling, compile_problem(inner, deadline, demos if scaling.identity else None)
+
+
 def solve(problem: Problem, *, time_limit: float | None = None) -> Reproduction:
     """Solve one problem: reproduction, every dual, confidence, clearance (in unit size:
     `scaling`; an answer that cannot be certified is refused as ill-conditioned)."""
-    scaling = Scaling.of(problem)
     with certified(problem):
-        inner = scaling.problem(problem)
-        rep = compile_problem(inner, _deadline(time_limit))
-        out = reproduction(rep, rep.reproduce(), with_confidence=inner.confidence)
+        scaling, rep = _in_unit_size(problem, _deadline(time_limit))
+        out = reproduction(rep, rep.reproduce(), with_confidence=problem.confidence)
     return scaling.reproduction(out)
 
 
@@ -196,15 +209,14 @@ def sensitivity(
     """Sweep the perturbation of one point constraint (set up once, warm-started; in unit
     size, refused as ill-conditioned when it cannot be certified)."""
     ends = [abs(u) for u in (request.u_min, request.u_max) if isinstance(u, float)]
-    scaling = Scaling.of(request.problem, ends)
     with certified(request.problem):
-        out = _sensitivity(scaling.sensitivity_request(request), time_limit)
+        scaling, rep = _in_unit_size(request.problem, _deadline(time_limit), ends)
+        out = _sensitivity(scaling.sensitivity_request(request, rep.c.problem), rep)
     return scaling.sensitivity(out)
 
 
-def _sensitivity(request: SensitivityRequest, time_limit: float | None) -> SensitivityResult:
+def _sensitivity(request: SensitivityRequest, rep: Reproducer) -> SensitivityResult:
     problem = request.problem
-    rep = compile_problem(problem, _deadline(time_limit))
     c = rep.c
     k = next(i for i, con in enumerate(problem.constraints) if con.id == request.constraint)
     con = problem.constraints[k]
@@ -256,10 +268,9 @@ def _sensitivity(request: SensitivityRequest, time_limit: float | None) -> Sensi
 def family(request: FamilyRequest, *, time_limit: float | None = None) -> FamilyResult:
     """Reproductions at several obstacle confidence levels (set up once, warm-started; in
     unit size, refused as ill-conditioned when they cannot be certified)."""
-    scaling = Scaling.of(request.problem)
-    with certified(request.problem):
-        problem = scaling.problem(request.problem)
-        rep = compile_problem(problem, _deadline(time_limit))
+    problem = request.problem
+    with certified(problem):
+        scaling, rep = _in_unit_size(problem, _deadline(time_limit))
         out = [
             reproduction(rep, rep.reproduce(sigma=level), with_confidence=problem.confidence)
             for level in request.levels

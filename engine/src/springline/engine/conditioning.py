@@ -17,7 +17,9 @@ import numpy as np
 
 from springline.schemas import BoxObstacle, Problem
 
-from .errors import IllConditionedError, SolverFailedError
+from . import geometry
+from .assembly import demos_of
+from .errors import IllConditionedError, InfeasibleError, SolverFailedError
 from .scaling import data_weight, extents
 
 Loc = tuple[str | int, ...]
@@ -71,13 +73,57 @@ def causes(problem: Problem) -> list[tuple[Loc, str]]:
     return [(("demonstrations",), "the demonstrations cannot be resolved in double precision")]
 
 
+def free_ball_conflict(problem: Problem) -> InfeasibleError | None:
+    """A point constraint that no node in its obstacle free ball can meet, as the refusal
+    it proves (None when there is none): every node stays within L1 distance D_j of its
+    anchor over the obstacle dims (phase 1, docs/engine.md), so when the anchor lies
+    farther than D_j + b' from the constraint's centre over the dims they share (b' its
+    radius plus perturbation, times their count for `linf`), the problem is infeasible.
+    Solvers can miss it where the margin is a tiny fraction of the problem's extent."""
+    if not problem.obstacles:
+        return None
+    anchors = demos_of(problem).anchors
+    odims = np.asarray(problem.obstacle_dim_list, dtype=np.int64)
+    shapes = [
+        geometry.Box(np.asarray(o.min, float)[odims], np.asarray(o.max, float)[odims])
+        if isinstance(o, BoxObstacle)
+        else geometry.Sphere(np.asarray(o.center, float)[odims], float(o.radius))
+        for o in problem.obstacles
+    ]
+    for c in problem.constraints:
+        j = problem.node_index(c.node)
+        dims = set(c.dims if c.dims is not None else range(problem.dim))
+        shared = [k for k, d in enumerate(odims.tolist()) if d in dims]
+        if not shared:
+            continue
+        b = c.radius + c.perturbation
+        reach = b if c.norm == "l1" else b * len(shared)
+        a = anchors[j, odims]
+        gap = float(np.abs(a[shared] - np.asarray(c.center, dtype=float)[odims][shared]).sum())
+        for o, shape in zip(problem.obstacles, shapes, strict=True):
+            D = float(geometry.l1_distance(shape, a[None, :])[0])
+            if gap > (D + reach) * (1.0 + 1e-9) + 1e-300:
+                return InfeasibleError(
+                    f"no reproduction satisfies the constraints: {c.id} (its centre lies "
+                    f"{gap:.10g} from node {j}'s demonstration point, which keeps within "
+                    f"{D:.10g} of it for obstacle {o.id!r})",
+                    [c.id, f"obstacle:{o.id}:{j}"],
+                )
+    return None
+
+
 @contextmanager
 def certified(problem: Problem) -> Iterator[None]:
     """Turn a solver that cannot certify its answer, an overflow or a broken-down
-    factorization inside the block into an IllConditionedError naming the cause."""
+    factorization inside the block into the refusal it stands for: infeasible when a
+    constraint provably leaves its node's free ball, else an IllConditionedError naming
+    the cause."""
     try:
         yield
     except (SolverFailedError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        conflict = free_ball_conflict(problem)
+        if conflict is not None:
+            raise conflict from exc
         found = causes(problem)
         raise IllConditionedError(
             f"the problem is too ill-conditioned to solve in double precision ({exc}); "

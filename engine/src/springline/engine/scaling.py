@@ -26,7 +26,6 @@ import numpy as np
 
 from springline.schemas import (
     BoxObstacle,
-    FamilyRequest,
     FamilyResult,
     Problem,
     Reproduction,
@@ -44,29 +43,36 @@ def _power_of_two(value: float) -> float:
     return 1.0 if abs(exponent) <= BAND else math.ldexp(1.0, exponent)
 
 
-def extents(problem: Problem, lengths: Iterable[float] = ()) -> tuple[float, float]:
+def extents(
+    problem: Problem, lengths: Iterable[float] = (), samples: np.ndarray | None = None
+) -> tuple[float, float]:
     """(E, S): the demonstrations' extent (their largest range over one dimension; their
     largest magnitude when they are one point, 1 when that is 0) and the extent of the whole
-    problem: demonstrations, constraints' balls, obstacles and `lengths` (at least E)."""
-    samples = np.vstack([np.asarray(d.points, dtype=float) for d in problem.demonstrations])
-    demo = float(np.ptp(samples, axis=0).max())
+    problem: demonstrations, constraints' balls, obstacles and `lengths` (at least E).
+    `samples`: the demonstrations' points stacked, when the caller has them already."""
+    if samples is None:
+        samples = np.vstack([np.asarray(d.points, dtype=float) for d in problem.demonstrations])
+    low, high = samples.min(axis=0), samples.max(axis=0)
+    demo = float((high - low).max())
     if demo == 0.0:
         demo = float(np.abs(samples).max()) or 1.0
-    lo, hi = samples.min(axis=0), samples.max(axis=0)
+    lo, hi = low.tolist(), high.tolist()  # a handful of constraints: plain floats
+
+    def cover(a: Iterable[float], b: Iterable[float]) -> None:
+        for j, (x, y) in enumerate(zip(a, b, strict=True)):
+            lo[j], hi[j] = min(lo[j], x), max(hi[j], y)
+
     reach = [float(x) for x in lengths]
     for c in problem.constraints:
         ball = c.radius + max(c.perturbation, 0.0)
-        centre = np.asarray(c.center, dtype=float)
-        lo, hi = np.minimum(lo, centre - ball), np.maximum(hi, centre + ball)
+        cover((x - ball for x in c.center), (x + ball for x in c.center))
         reach.append(ball)
     for o in problem.obstacles:
         if isinstance(o, BoxObstacle):
-            a, b = np.asarray(o.min, dtype=float), np.asarray(o.max, dtype=float)
+            cover(o.min, o.max)
         else:
-            centre = np.asarray(o.center, dtype=float)
-            a, b = centre - o.radius, centre + o.radius
-        lo, hi = np.minimum(lo, a), np.maximum(hi, b)
-    return demo, max(float((hi - lo).max()), *reach, demo)
+            cover((x - o.radius for x in o.center), (x + o.radius for x in o.center))
+    return demo, max(*(b - a for a, b in zip(lo, hi, strict=True)), *reach, demo)
 
 
 def data_weight(problem: Problem) -> tuple[float, float]:
@@ -87,13 +93,15 @@ class Scaling:
     weight: float = 1.0
 
     @classmethod
-    def of(cls, problem: Problem, lengths: Iterable[float] = ()) -> Scaling:
+    def of(
+        cls, problem: Problem, lengths: Iterable[float] = (), samples: np.ndarray | None = None
+    ) -> Scaling:
         """The scaling that brings `problem` (and `lengths`, such as a sweep's ends) to
         unit size: L from the whole problem's extent (its largest bound is then near 1,
         where the certificate is relative: a far constraint keeps every bound well below the
         QP's infinity and the start's tolerances), s from the largest weight of the
         objective."""
-        _, spread = extents(problem, lengths)
+        _, spread = extents(problem, lengths, samples)
         length = _power_of_two(spread)
         mean, _ = data_weight(problem)
         weight = 1.0 / _power_of_two(max(problem.stretch, problem.bend, mean))
@@ -151,24 +159,21 @@ class Scaling:
         ]
         return problem.model_copy(update=update)
 
-    def sensitivity_request(self, request: SensitivityRequest) -> SensitivityRequest:
-        """The request with its problem and its u range in the scaled units."""
+    def sensitivity_request(
+        self, request: SensitivityRequest, problem: Problem
+    ) -> SensitivityRequest:
+        """The request with its u range in the scaled units, on `problem` (its problem
+        already scaled)."""
         if self.identity:
             return request
         k = 1.0 / self.length
         return request.model_copy(
             update={
-                "problem": self.problem(request.problem),
+                "problem": problem,
                 "u_min": None if request.u_min is None else request.u_min * k,
                 "u_max": request.u_max if isinstance(request.u_max, str) else request.u_max * k,
             }
         )
-
-    def family_request(self, request: FamilyRequest) -> FamilyRequest:
-        """The request with its problem in the scaled units."""
-        if self.identity:
-            return request
-        return request.model_copy(update={"problem": self.problem(request.problem)})
 
     # ----------------------------------------------------------------- back to the caller's
 
