@@ -294,3 +294,64 @@ def test_models_are_immutable() -> None:
     with pytest.raises(ValidationError):
         problem.nodes = 7  # type: ignore[misc]
     assert isinstance(problem, BaseModel)
+
+
+BOUNDED = [
+    (("demonstrations", 0, "points", 1, 0), 1e6, 1.0000000001e6),
+    (("demonstrations", 0, "points", 1, 2), -1e6, -1.0000000001e6),
+    (("demonstrations", 1, "weight"), 1e6, 1.0000001e6),
+    (("demonstrations", 1, "weight"), 1e-6, 9.99e-7),
+    (("demonstrations", 0, "times", 3), 1e12, 1.0000001e12),
+    (("constraints", 1, "center", 0), -1e6, -1e7),
+    (("constraints", 1, "radius"), 1e6, 1e155),
+    (("constraints", 1, "perturbation"), 1e6, 1e308),
+    (("obstacles", 0, "max", 2), 1e6, 1e50),
+    (("obstacles", 0, "min", 2), -1e6, -1e50),
+    (("obstacles", 1, "center", 2), 1e6, 1e160),
+    (("obstacles", 1, "radius"), 1e-300, 1e155),
+    (("stretch",), 1e6, 1e20),
+    (("bend",), 0.0, 1e300),
+]
+
+
+@pytest.mark.parametrize(("path", "edge", "past"), BOUNDED)
+def test_magnitudes_are_bounded_at_a_documented_edge(path: tuple, edge: float, past: float) -> None:
+    """Coordinates, radii, perturbations 1e6; weights 1e-6..1e6; stretch, bend 0..1e6; times
+    1e12: the edge is accepted, past it is refused at its location, and the JSON Schema
+    says the same (`minimum`, `maximum`)."""
+    ok = base_problem()
+    setter(path, edge)(ok)
+    Problem.model_validate(ok)
+    bad = base_problem()
+    setter(path, past)(bad)
+    with pytest.raises(ValidationError) as info:
+        Problem.model_validate(bad)
+    assert path in locs(info.value)
+
+
+def test_the_bounds_are_in_the_json_schema_and_the_descriptions() -> None:
+    schema = json.dumps(Problem.model_json_schema())
+    for text in ('"maximum": 1000000.0', '"minimum": -1000000.0', '"minimum": 1e-06'):
+        assert text in schema
+    fields = Problem.model_fields
+    assert "1e6" in (fields["stretch"].description or "")
+    assert "1e6" in (fields["bend"].description or "")
+
+
+@pytest.mark.parametrize(
+    ("fields", "loc"), [({"u_min": -1e7}, ("u_min",)), ({"u_max": 1e308}, ("u_max",))]
+)
+def test_sensitivity_range_is_bounded(fields: dict, loc: tuple) -> None:
+    with pytest.raises(ValidationError) as info:
+        SensitivityRequest.model_validate(
+            {"problem": base_problem(), "constraint": "via", **fields}
+        )
+    assert loc in [found[: len(loc)] for found in locs(info.value)]
+
+
+def test_skill_defaults_are_bounded() -> None:
+    from springline.schemas.service import ProblemParameters
+
+    with pytest.raises(ValidationError) as info:
+        ProblemParameters.model_validate({"stretch": 1e20, "bend": -1.0})
+    assert {("stretch",), ("bend",)} <= set(locs(info.value))
