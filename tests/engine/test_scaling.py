@@ -237,3 +237,22 @@ def test_a_constraint_outside_its_free_ball_is_infeasible_not_ill_conditioned() 
             call()
         assert info.value.constraints == ["via", "obstacle:ball:20"], info.value.detail
     assert free_ball_conflict(Problem.model_validate(base())) is None
+
+
+def test_subnormal_extents_are_solved() -> None:
+    """Demonstrations 3e-320 wide (subnormal numbers): L is a subnormal power of two, and
+    lengths are divided by it (1/L would overflow to infinity)."""
+    pts = [[0.0, 0.0], [1e-320, 1e-321], [2e-320, 0.0], [3e-320, 1e-320]]
+    problem = Problem.model_validate(
+        {
+            "demonstrations": [{"points": pts}],
+            "nodes": 10,
+            "constraints": [{"node": 0, "center": pts[0]}, {"node": -1, "center": pts[-1]}],
+        }
+    )
+    assert Scaling.of(problem).length < 1e-300
+    rep = engine.solve(problem)
+    assert rep.solver.kkt_residual <= KKT
+    x = np.asarray(rep.reproduction)
+    assert np.isfinite(x).all() and np.abs(x).max() <= 4e-320
+    assert rep.reproduction[0] == [0.0, 0.0] and rep.reproduction[-1] == pts[-1]

@@ -125,36 +125,37 @@ class Scaling:
     # ----------------------------------------------------------------- into unit size
 
     def problem(self, problem: Problem) -> Problem:
-        """`problem` in the scaled units (the same problem: validators are not re-run)."""
+        """`problem` in the scaled units (the same problem: validators are not re-run).
+        Lengths are divided by L, never multiplied by 1/L, which overflows for the
+        subnormal L of demonstrations 1e-320 wide."""
         if self.identity:
             return problem
-        k = 1.0 / self.length
-        s = self.weight
+        L, s = self.length, self.weight
         update: dict = {"stretch": problem.stretch * s, "bend": problem.bend * s}
-        if self.weight != 1.0 and problem.normalize:
+        if s != 1.0 and problem.normalize:
             # gamma = 1 / sum(w) moves into the weights, so that s can scale the data term
             total = sum(d.weight * len(d.points) for d in problem.demonstrations)
-            factor, update["normalize"] = self.weight / total, False
+            factor, update["normalize"] = s / total, False
         else:
-            factor = self.weight
+            factor = s
         update["demonstrations"] = [
-            d.model_copy(update={"points": _scaled(d.points, k), "weight": d.weight * factor})
+            d.model_copy(update={"points": _divided(d.points, L), "weight": d.weight * factor})
             for d in problem.demonstrations
         ]
         update["constraints"] = [
             c.model_copy(
                 update={
-                    "center": [x * k for x in c.center],
-                    "radius": c.radius * k,
-                    "perturbation": c.perturbation * k,
+                    "center": [x / L for x in c.center],
+                    "radius": c.radius / L,
+                    "perturbation": c.perturbation / L,
                 }
             )
             for c in problem.constraints
         ]
         update["obstacles"] = [
-            o.model_copy(update={"min": [x * k for x in o.min], "max": [x * k for x in o.max]})
+            o.model_copy(update={"min": [x / L for x in o.min], "max": [x / L for x in o.max]})
             if isinstance(o, BoxObstacle)
-            else o.model_copy(update={"center": [x * k for x in o.center], "radius": o.radius * k})
+            else o.model_copy(update={"center": [x / L for x in o.center], "radius": o.radius / L})
             for o in problem.obstacles
         ]
         return problem.model_copy(update=update)
@@ -166,12 +167,12 @@ class Scaling:
         already scaled)."""
         if self.identity:
             return request
-        k = 1.0 / self.length
+        L = self.length
         return request.model_copy(
             update={
                 "problem": problem,
-                "u_min": None if request.u_min is None else request.u_min * k,
-                "u_max": request.u_max if isinstance(request.u_max, str) else request.u_max * k,
+                "u_min": None if request.u_min is None else request.u_min / L,
+                "u_max": request.u_max if isinstance(request.u_max, str) else request.u_max / L,
             }
         )
 
@@ -248,3 +249,7 @@ class Scaling:
 
 def _scaled(rows: list[list[float]], k: float) -> list[list[float]]:
     return (np.asarray(rows, dtype=float) * k).tolist()
+
+
+def _divided(rows: list[list[float]], k: float) -> list[list[float]]:
+    return (np.asarray(rows, dtype=float) / k).tolist()
