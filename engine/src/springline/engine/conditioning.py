@@ -5,7 +5,10 @@ Every answer the engine gives passes the KKT certificate; when no solver meets i
 arithmetic overflows, or a factorization breaks down) on a problem already brought to unit
 size (`scaling`), what is left is the problem's own conditioning: weights of the objective
 many orders of magnitude apart, or constraints and obstacles far beyond the
-demonstrations' extent. The refusal names the larger of the two.
+demonstrations' extent. The refusal names the larger of the two. One case is no matter
+of conditioning and is refused as what it is: a constraint its node's obstacle free ball
+cannot reach (infeasible, proved by the triangle inequality where the solvers could not
+resolve the margin).
 """
 
 from __future__ import annotations
