@@ -18,19 +18,25 @@ from springline.schemas import (
 
 from . import geometry, objective
 from .assembly import (
+    Demos,
     demos_of,
     elastic,
     energies,
     nearest_association,
     objectives,
 )
+from .conditioning import certified
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
+from .scaling import Scaling
 
 
-def compile_problem(problem: Problem, deadline: float | None = None) -> Reproducer:
-    """Assemble the problem once; with `nearest` association, iterate it to a fixed point."""
-    demos = demos_of(problem)
+def compile_problem(
+    problem: Problem, deadline: float | None = None, demos: Demos | None = None
+) -> Reproducer:
+    """Assemble the problem once; with `nearest` association, iterate it to a fixed point
+    (`demos`: the problem's demonstrations as arrays, when made already)."""
+    demos = demos_of(problem) if demos is None else demos
     obj = objective.for_time_association(problem, demos)
     rep = Reproducer(Compiled(problem, demos, obj), deadline)
     if problem.association == "nearest":
@@ -137,6 +143,7 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     clearance = None
     if c.shapes:
         clearance = max(0.0, geometry.polyline_clearance(c.shapes, x[:, c.odims]))
+    _finite(x, sum(en.values()), *(r["dual"] for r in results))
     qp = sol.qp
     return Reproduction.model_validate(
         {
@@ -170,18 +177,46 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
     )
 
 
+def _finite(x: np.ndarray, *values: float) -> None:
+    """Refuse a result that is not finite (it would leave as JSON nulls)."""
+    if not (np.isfinite(x).all() and np.isfinite(values).all()):
+        raise FloatingPointError("the result is not finite")
+
+
+def _in_unit_size(
+    problem: Problem, deadline: float | None, lengths: list[float] | None = None
+) -> tuple[Scaling, Reproducer]:
+    """The problem's scaling (`scaling.py`) and the problem compiled in unit size (its
+    demonstrations' arrays reused when it is solved as given)."""
+    demos = demos_of(problem)
+    scaling = Scaling.of(problem, lengths or (), demos.samples)
+    inner = scaling.problem(problem)
+    return scaling, compile_problem(inner, deadline, demos if scaling.identity else None)
+
+
 def solve(problem: Problem, *, time_limit: float | None = None) -> Reproduction:
-    """Solve one problem: reproduction, every dual, confidence, clearance."""
-    rep = compile_problem(problem, _deadline(time_limit))
-    return reproduction(rep, rep.reproduce(), with_confidence=problem.confidence)
+    """Solve one problem: reproduction, every dual, confidence, clearance (in unit size:
+    `scaling`; an answer that cannot be certified is refused as ill-conditioned)."""
+    with certified(problem):
+        scaling, rep = _in_unit_size(problem, _deadline(time_limit))
+        out = reproduction(rep, rep.reproduce(), with_confidence=problem.confidence)
+    return scaling.reproduction(out)
 
 
 def sensitivity(
     request: SensitivityRequest, *, time_limit: float | None = None
 ) -> SensitivityResult:
-    """Sweep the perturbation of one point constraint (set up once, warm-started)."""
+    """Sweep the perturbation of one point constraint (set up once, warm-started; in unit
+    size, refused as ill-conditioned when it cannot be certified)."""
+    ends = [abs(u) for u in (request.u_min, request.u_max) if isinstance(u, float)]
+    with certified(request.problem):
+        scaling, rep = _in_unit_size(request.problem, _deadline(time_limit), ends)
+        out = _sensitivity(scaling.sensitivity_request(request, rep.c.problem), rep)
+    return scaling.sensitivity(out)
+
+
+def _sensitivity(request: SensitivityRequest, rep: Reproducer) -> SensitivityResult:
     problem = request.problem
-    rep = compile_problem(problem, _deadline(time_limit))
     c = rep.c
     k = next(i for i, con in enumerate(problem.constraints) if con.id == request.constraint)
     con = problem.constraints[k]
@@ -217,6 +252,7 @@ def sensitivity(
                 reproduction=x,
             )
         )
+    _finite(xs, *us.tolist(), *objs, *(d for _, d in path), objective0, dual0)
     return SensitivityResult.model_construct(
         constraint=con.id,
         radius=float(con.radius),
@@ -230,11 +266,13 @@ def sensitivity(
 
 
 def family(request: FamilyRequest, *, time_limit: float | None = None) -> FamilyResult:
-    """Reproductions at several obstacle confidence levels (set up once, warm-started)."""
+    """Reproductions at several obstacle confidence levels (set up once, warm-started; in
+    unit size, refused as ill-conditioned when they cannot be certified)."""
     problem = request.problem
-    rep = compile_problem(problem, _deadline(time_limit))
-    out = [
-        reproduction(rep, rep.reproduce(sigma=level), with_confidence=problem.confidence)
-        for level in request.levels
-    ]
-    return FamilyResult(levels=list(request.levels), reproductions=out)
+    with certified(problem):
+        scaling, rep = _in_unit_size(problem, _deadline(time_limit))
+        out = [
+            reproduction(rep, rep.reproduce(sigma=level), with_confidence=problem.confidence)
+            for level in request.levels
+        ]
+    return scaling.family(FamilyResult(levels=list(request.levels), reproductions=out))
