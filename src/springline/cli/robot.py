@@ -574,6 +574,14 @@ def bridge(
         float,
         typer.Option(min=0.01, help="Planning time limit (s); longer: 503 plan-timeout."),
     ] = 10.0,
+    record: Annotated[
+        Path | None,
+        typer.Option(
+            "--record",
+            help="Record joint_state, joint_command, status and plans into a new MCAP file "
+            "(ROS 2 types) in this folder, written from a queue on its own thread.",
+        ),
+    ] = None,
 ) -> None:
     """Serve springline/v1/robots/<robot>/{execute,plan,cancel} and stream to the arm."""
     import os
@@ -601,9 +609,16 @@ def bridge(
         listen = [DEFAULT_BRIDGE_LISTEN]
     favour_process()  # before zenoh starts its threads, so they inherit it
     session = _open_robot_session(listen, connect, mode, zenoh_config)
+    recorder = None
+    if record is not None:  # before the bridge, so its first status is in the file
+        from springline.recording.recorder import Recorder, default_path
+
+        recorder = Recorder(session, robot, default_path(record, robot))
     try:
         drv = _make_driver(driver, session, robot, kinova_lib, state_rate)
     except Exception as exc:
+        if recorder is not None:
+            recorder.close()
         session.close()
         _refuse("driver", f"cannot start the {driver} driver: {exc}", code=1)
     options = BridgeOptions(stream=stream, max_nodes=max_nodes, plan_timeout=plan_timeout)
@@ -617,6 +632,8 @@ def bridge(
         done.wait()
     finally:
         server.close()
+        if recorder is not None:
+            typer.echo(json.dumps(recorder.close()), err=True)
         session.close()
 
 

@@ -23,3 +23,6 @@ def skill_reproduction_key(skill: str, reproduction_id: str) -> str:
 EXECUTE, PLAN, CANCEL = "execute", "plan", "cancel"
 JOINT_COMMAND, JOINT_STATE, STATUS, ESTOP = "joint_command", "joint_state", "status", "estop"
 REFUSALS = "refusals"
+PLANS = "plans"
+"""bridge -> everyone: `{"plan": Plan, "reproduction": [[x, y, z], ...]}` of each execution
+it starts (recorders and live viewers draw the planned path from it)."""

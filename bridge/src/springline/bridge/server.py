@@ -44,7 +44,7 @@ from springline.schemas.robot import (
 )
 
 from .drivers.base import Driver
-from .keys import CANCEL, ESTOP, EXECUTE, PLAN, STATUS, alive_key, robot_key
+from .keys import CANCEL, ESTOP, EXECUTE, PLAN, PLANS, STATUS, alive_key, robot_key
 from .keys import skill_reproduction_key as _skill_key
 from .model import RobotModel
 from .planner import PLANNING_TITLES, PlannedExecution, PlanningError, plan_execution
@@ -134,6 +134,9 @@ class Bridge:
             encoding=zenoh.Encoding.APPLICATION_JSON,
             priority=zenoh.Priority.REAL_TIME,
             express=True,
+        )
+        self._plans_pub = session.declare_publisher(
+            robot_key(robot, PLANS), encoding=zenoh.Encoding.APPLICATION_JSON
         )
         self._queryables = [
             session.declare_queryable(robot_key(robot, name), self._dispatch(name), complete=True)
@@ -325,12 +328,19 @@ class Bridge:
                 self._command_seq,
             )
             self._current = run
+            self._announce(planned)
             self._thread = threading.Thread(target=run.run, name="bridge-stream", daemon=True)
             self.publish_status(
                 Status(robot=self.robot_name, execution=run.execution, state="planned")
             )
             self._thread.start()
         return planned.plan
+
+    def _announce(self, planned: PlannedExecution) -> None:
+        """Publish the plan and tool path of an execution about to start on `.../plans`."""
+        body = planned.plan.model_dump_json()
+        reproduction = json.dumps(planned.targets.tolist())
+        self._plans_pub.put(f'{{"plan": {body}, "reproduction": {reproduction}}}')
 
     def _check_can_move(self, request: ExecuteRequest) -> None:
         """Refuse motion now (call under `_lock`): busy, estop, no robot, a wrong stream rate."""
@@ -472,7 +482,8 @@ class Bridge:
             run.cancel()
             thread.join(timeout=5.0)
         self._control.shutdown(wait=False, cancel_futures=True)
-        for entity in (*self._queryables, self._estop_sub, self._status_pub, self._token):
+        pubs = (self._status_pub, self._plans_pub)
+        for entity in (*self._queryables, self._estop_sub, *pubs, self._token):
             with contextlib.suppress(Exception):
                 entity.undeclare()
         self.driver.close()
