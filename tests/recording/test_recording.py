@@ -163,7 +163,8 @@ def test_record_reports_what_it_wrote(recorded) -> None:
 
 def test_a_burst_is_recorded_whole_and_in_order(tmp_path: Path) -> None:
     """Every sample a recorder receives is written: 3,000 joint states and 300 statuses put
-    as fast as one session can, delivered in-process (no transport that could drop)."""
+    as fast as one session can, delivered in-process (no transport that could drop; zenoh
+    may call the callbacks a little after the puts return, hence the wait)."""
     from springline.bridge.zenoh_config import open_session
     from springline.recording.recorder import Recorder
 
@@ -178,6 +179,7 @@ def test_a_burst_is_recorded_whole_and_in_order(tmp_path: Path) -> None:
                 status = {"seq": i // 10, "state": "running", "progress": i / 3000}
                 session.put("springline/v1/robots/arm-1/status", json.dumps(status))
         session.put("springline/v1/robots/arm-1/status", "{not json")
+        wait_for(lambda: recorder.received == 3301, 30, "every sample to arrive")
         summary = recorder.close()
     finally:
         session.close()

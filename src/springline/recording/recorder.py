@@ -34,6 +34,8 @@ from . import ros2
 
 NICE = 19
 """The writer thread's nice value: the lowest priority (the bridge's threads run at -10)."""
+LINGER = 0.2
+"""Seconds `close()` keeps listening: samples published just before it still arrive."""
 KEYS = ("joint_state", "joint_command", "status", "plans", "refusals")
 """The robot keys recorded (springline/v1/robots/<robot>/<key>)."""
 
@@ -92,6 +94,8 @@ class Recorder:
         self.prefix = topic_prefix(robot)
         self.written: Counter[str] = Counter()
         self.skipped = 0
+        self._received = 0
+        self._count_lock = threading.Lock()
         self._queue: queue.SimpleQueue[tuple[str, int, bytes] | None] = queue.SimpleQueue()
         path.parent.mkdir(parents=True, exist_ok=True)
         self._file = path.open("wb")
@@ -112,8 +116,16 @@ class Recorder:
 
         def on_sample(sample: Any) -> None:
             put((key, time.time_ns(), sample.payload.to_bytes()))
+            with self._count_lock:
+                self._received += 1
 
         return on_sample
+
+    @property
+    def received(self) -> int:
+        """Samples received so far (all keys)."""
+        with self._count_lock:
+            return self._received
 
     def _drain(self) -> None:
         """The writer thread: convert and write until the end marker, at a low priority, giving
@@ -150,10 +162,13 @@ class Recorder:
             )
             self.written[topic] += 1
 
-    def close(self) -> dict[str, Any]:
-        """Stop recording, write what is queued, finish the file; a summary of what was written."""
+    def close(self, linger: float = LINGER) -> dict[str, Any]:
+        """Stop recording after `linger` s (zenoh may still be delivering what was published
+        before this call), write what is queued, finish the file; a summary of what was
+        written."""
         if not self._closed:
             self._closed = True
+            time.sleep(linger)
             for sub in self._subs:
                 with contextlib.suppress(Exception):  # already gone with the session
                     sub.undeclare()

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import re
 import threading
-import time
-from pathlib import Path
 
 import numpy as np
 import viser
@@ -38,7 +36,7 @@ from .geometry import (
     polyline_segments,
     scene_scale,
 )
-from .load import Scene, load
+from .load import Scene
 
 DEMO_COLOUR = (90, 90, 90)
 OBSTACLE_COLOUR = (150, 150, 160)
@@ -442,24 +440,3 @@ class Viewer:
             conf = "–" if c.confidence is None else f"{c.confidence:.3f}"
             rows.append(f"| {c.id} | {c.node} | {c.dual:.4g} | {upper} | {conf} |")
         return "\n".join(rows)
-
-
-def serve_forever(
-    path: Path, *, host: str, port: int, levels: list[float], robot: str | None = None
-) -> None:
-    """Load `path`, serve the view on host:port until Ctrl-C (with the arm `robot`)."""
-    scene = load(path)
-    server = viser.ViserServer(host=host, port=port, label="Springline", verbose=False)
-    Viewer(server, scene, levels, title=Path(path).name)
-    if robot is not None:
-        from .robot import draw_robot
-
-        draw_robot(server, robot)
-    print(f"springline view: http://{host}:{server.get_port()}/ (Ctrl-C to stop)", flush=True)
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.stop()

@@ -1,0 +1,90 @@
+"""Serve `springline view` until Ctrl-C: a Problem scene (file or service), a replay, a live
+robot, or a Problem with an arm beside it, on one viser server."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import viser
+
+
+@dataclass(frozen=True)
+class ViewOptions:
+    """What to show and where; at most one motion source (replay or live)."""
+
+    file: Path | None = None
+    service: str | None = None
+    skill: str | None = None
+    reproduction: str | None = None
+    replay: Path | None = None
+    live: str | None = None
+    robot: str | None = None
+    connect: list[str] = field(default_factory=list)
+    levels: list[float] = field(default_factory=list)
+    host: str = "127.0.0.1"
+    port: int = 8080
+
+
+def build(server: viser.ViserServer, opts: ViewOptions, session: object = None) -> list[object]:
+    """Put everything `opts` asks for on `server`; the views made (Viewer, ReplayView,
+    LiveView, or the static arm's handles)."""
+    views: list[object] = []
+    scene, title = None, ""
+    if opts.file is not None:
+        from .load import load
+
+        scene, title = load(opts.file), opts.file.name
+    elif opts.service is not None:
+        from .sources import from_service
+
+        scene = from_service(opts.service, opts.skill or "", opts.reproduction or "")
+        title = f"{opts.skill} / {opts.reproduction}"
+    if scene is not None:
+        from .app import Viewer
+
+        views.append(Viewer(server, scene, opts.levels, title=title))
+    if opts.replay is not None:
+        from springline.recording.replay import read
+
+        from .replay import ReplayView
+
+        views.append(ReplayView(server, read(opts.replay), opts.robot))
+    elif opts.live is not None:
+        from .live import LiveView
+
+        views.append(LiveView(server, session, opts.live, opts.robot or "jaco2"))
+    elif opts.robot is not None:
+        from .robot import draw_robot
+
+        views.append(draw_robot(server, opts.robot))
+    return views
+
+
+def serve_forever(opts: ViewOptions) -> None:
+    """Build the view, print its address, serve until Ctrl-C."""
+    session = None
+    if opts.live is not None:
+        from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
+
+        session = open_session([], opts.connect or [DEFAULT_BRIDGE_LISTEN])
+    server = viser.ViserServer(host=opts.host, port=opts.port, label="Springline", verbose=False)
+    try:
+        views = build(server, opts, session)
+        print(
+            f"springline view: http://{opts.host}:{server.get_port()}/ (Ctrl-C to stop)", flush=True
+        )
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
+        for view in views:
+            close = getattr(view, "close", None)
+            if close is not None:
+                close()
+    finally:
+        server.stop()
+        if session is not None:
+            session.close()
