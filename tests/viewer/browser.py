@@ -31,7 +31,9 @@ class Page:
         exe = chromium()
         if exe is None:
             raise RuntimeError("chromium is not installed")
-        self._profile = tempfile.TemporaryDirectory(prefix="springline-chromium-")
+        self._profile = tempfile.TemporaryDirectory(
+            prefix="springline-chromium-", ignore_cleanup_errors=True
+        )
         self._proc = subprocess.Popen(
             [
                 exe,
@@ -122,6 +124,15 @@ class Page:
         res = self.call("Runtime.evaluate", expression=js)
         if not res.get("result", {}).get("value"):
             raise LookupError(f"no button {label!r}")
+
+    def dismiss_notices(self) -> int:
+        """Remove the page's notifications (headless Chromium's "software WebGL" notice), as a
+        person would close them before looking; how many there were."""
+        js = (
+            "(() => { const n = [...document.querySelectorAll('[class*=Notification-root]')];"
+            " n.forEach(e => e.remove()); return n.length; })()"
+        )
+        return int(self.call("Runtime.evaluate", expression=js).get("result", {}).get("value", 0))
 
     def screenshot(self, path: Path) -> Path:
         """Save a PNG of the viewport to `path`."""

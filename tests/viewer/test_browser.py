@@ -79,6 +79,7 @@ def looked_at(view_url: str, tmp_path_factory: pytest.TempPathFactory) -> tuple[
         page.click_text("Compute p*(u)")
         page.wait_for_text("u_upper =")
         time.sleep(3.0)  # the scene's fade-in and the plot image
+        page.dismiss_notices()
         page.screenshot(shot)
     if os.environ.get("SPRINGLINE_UPDATE_SCREENSHOT"):
         shutil.copyfile(shot, ROOT / "docs" / "img" / "viewer.png")

@@ -124,7 +124,8 @@ def test_live_view_follows_joint_state_plans_and_status(server: viser.ViserServe
         wait_for(lambda: np.allclose(path_points(live.arm.executed)[-1], last, atol=1e-6))
         executed = path_points(live.arm.executed)
         assert len(executed) > 10  # one point per mm the tool moved
-        assert np.all(np.linalg.norm(np.diff(executed, axis=0), axis=1) >= 1e-3 - 1e-9)
+        steps = np.linalg.norm(np.diff(executed, axis=0), axis=1)
+        assert np.all(steps[:-1] >= 1e-3 - 1e-9)  # then the tool's own position
         assert live.drawn > 0 and len(live.lags) == live.drawn
     finally:
         live.close()

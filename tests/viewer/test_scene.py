@@ -162,3 +162,21 @@ def test_the_labels_checkbox_hides_and_shows_the_constraint_labels(box_view: Vie
         assert not any(h.visible for h in labels)
     finally:
         box_view.labels_box.value = True
+
+
+def test_a_click_on_a_ball_shows_its_id_dual_and_confidence(box_view: Viewer) -> None:
+    """viser reports clicks on meshes (no hover): every ball listens, and a click puts the
+    constraint's numbers in the panel, shows its label and picks it for p*(u)."""
+    rep = box_view.reproduction
+    results = {c.id: c for c in rep.constraints if c.kind == "point"}
+    for c in box_problem().constraints:
+        assert box_view.handles[f"/constraints/{c.id}"]._impl.click_cb, c.id
+    box_view.labels_box.value = False
+    text = box_view.select("via")
+    assert text == box_view.selected.content
+    assert f"λ = {results['via'].dual:.4g}" in text
+    assert f"σ = {results['via'].confidence:.3f}" in text
+    assert box_view.handles["/constraint_labels/via"].visible
+    assert not box_view.handles["/constraint_labels/goal"].visible
+    assert box_view.dropdown.value == "via"
+    box_view.labels_box.value = True

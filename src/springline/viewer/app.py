@@ -73,6 +73,7 @@ class Viewer:
         self.family = self._family(scene.reproduction, levels or [])
         self.levels = sorted(self.family)
         self.sweep: SensitivityResult | None = None
+        self.selected_id: str | None = None
         self._lock = threading.Lock()
         demo_points = np.vstack(
             [
@@ -190,6 +191,8 @@ class Viewer:
             self._draw_critical(rep)
             self._summary.content = self._summary_text(rep)
             self._table.content = self._table_text(rep)
+            if self.selected_id is not None:  # its dual and confidence at this level
+                self.select(self.selected_id, pick=False)
 
     def node_points(self, rep: Reproduction) -> np.ndarray:
         """Scene positions of the reproduction's nodes (N, 3)."""
@@ -248,19 +251,18 @@ class Viewer:
             conf = res.confidence if res is not None and res.active else None
             colour = figures.confidence_colours(np.array([np.nan if conf is None else conf]))[0]
             name = f"/constraints/{_safe(c.id)}"
-            self._add(
+            mesh = self.server.scene.add_mesh_simple(
                 name,
-                self.server.scene.add_mesh_simple(
-                    name,
-                    vertices,
-                    faces,
-                    color=tuple(int(v) for v in colour),
-                    opacity=0.55,
-                    side="double",
-                    flat_shading=True,
-                    position=tuple(centre),
-                ),
+                vertices,
+                faces,
+                color=tuple(int(v) for v in colour),
+                opacity=0.55,
+                side="double",
+                flat_shading=True,
+                position=tuple(centre),
             )
+            mesh.on_click(lambda _event, cid=c.id: self.select(cid))
+            self._add(name, mesh)
             label = f"/constraint_labels/{_safe(c.id)}"
             self._add(
                 label,
@@ -272,6 +274,27 @@ class Viewer:
                     visible=self.labels_box.value,
                 ),
             )
+
+    def select(self, cid: str, pick: bool = True) -> str:
+        """What a click on constraint `cid`'s ball does (viser has clicks, not hovers): its
+        id, dual, u_upper and confidence in the panel, its label shown, and (`pick`) the
+        p*(u) panel set to it."""
+        c = next(c for c in self.problem.constraints if c.id == cid)
+        res = self._point_results(self.reproduction).get(cid)
+        text = f"**{cid}** (node {c.node}): " + (
+            "no result"
+            if res is None
+            else f"λ = {res.dual:.4g}, u_upper = "
+            f"{'–' if res.u_upper is None else f'{res.u_upper:.4g}'}, σ = "
+            f"{'–' if res.confidence is None else f'{res.confidence:.3f}'}"
+            + ("" if res.active else " (inactive)")
+        )
+        self.selected.content = text
+        self.selected_id = cid
+        self.handles[f"/constraint_labels/{_safe(cid)}"].visible = True
+        if pick and hasattr(self, "dropdown"):
+            self.dropdown.value = cid
+        return text
 
     @staticmethod
     def constraint_text(cid: str, res: ConstraintResult | None, radius: float) -> str:
@@ -313,6 +336,7 @@ class Viewer:
         gui.add_markdown(f"**Springline** {title}  \n_{source}_")
         self._summary = gui.add_markdown("")
         gui.add_image(figures.colour_bar(), label="confidence scale", format="png")
+        self.selected = gui.add_markdown("_click a constraint's ball: its id, dual, confidence_")
         self.labels_box = gui.add_checkbox(
             "constraint labels", initial_value=len(self.problem.constraints) <= LABELS_MAX
         )

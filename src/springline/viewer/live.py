@@ -50,6 +50,7 @@ class LiveView:
         self._status: bytes | None = None
         self._wake = threading.Event()
         self._path_version = 0
+        self._tip: np.ndarray | None = None
         self._stop = threading.Event()
         self._executed: collections.deque[np.ndarray] = collections.deque(maxlen=PATH_MAX)
         server.gui.add_markdown(f"**Springline live** `{robot_key}`")
@@ -74,28 +75,34 @@ class LiveView:
         self._wake.set()
 
     def _run(self) -> None:
-        last_path, shown = 0.0, 0
+        last_path, shown = 0.0, -1
         while not self._stop.is_set():
-            if not self._wake.wait(0.2):
-                continue
-            self._wake.clear()
-            with contextlib.suppress(Exception):  # a malformed message is skipped, not fatal
-                self._draw_plans()
-                self._draw_states()
-                now = time.monotonic()
-                if now - last_path >= 1.0 / PATH_RATE and self._path_version != shown:
-                    shown = self._path_version
-                    last_path = now
-                    self.arm.set_executed(np.array(self._executed))
-                if self._status is not None:
-                    status, self._status = self._status, None
-                    self.status.content = status_text(json.loads(status))
+            if self._wake.wait(1.0 / PATH_RATE):
+                self._wake.clear()
+                with contextlib.suppress(Exception):  # a malformed message is skipped
+                    self._draw_plans()
+                    self._draw_states()
+                    if self._status is not None:
+                        status, self._status = self._status, None
+                        self.status.content = status_text(json.loads(status))
+            now = time.monotonic()
+            if now - last_path >= 1.0 / PATH_RATE and self._path_version != shown:
+                shown, last_path = self._path_version, now
+                self.arm.set_executed(self.executed_path())
+
+    def executed_path(self) -> np.ndarray:
+        """The tool path since the last plan: a point per millimetre, ending at the tool."""
+        points = list(self._executed)
+        if self._tip is not None and (not points or np.any(points[-1] != self._tip)):
+            points.append(self._tip)
+        return np.array(points).reshape(-1, 3)
 
     def _draw_plans(self) -> None:
         while self._plans:
             body = json.loads(self._plans.popleft())
             self.arm.set_plan(np.array(body["plan"]["joint_path"]), body.get("reproduction"))
             self._executed.clear()
+            self._tip = None
             self._path_version += 1
 
     def _draw_states(self) -> None:
@@ -105,6 +112,8 @@ class LiveView:
             tool = self.arm.model.fk_position(np.array(last["position"]))
             if not self._executed or np.linalg.norm(tool - self._executed[-1]) >= PATH_STEP:
                 self._executed.append(tool)
+            if self._tip is None or np.any(tool != self._tip):  # at rest: nothing to re-send
+                self._tip = tool
                 self._path_version += 1
         if last is None:
             return

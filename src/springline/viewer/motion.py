@@ -15,9 +15,9 @@ from springline.bridge.model import RobotModel
 
 from .robot import LINK_COLOUR, joint_points
 
-PLANNED_COLOUR = (40, 120, 230)
+PLANNED_COLOUR = (20, 170, 110)
 EXECUTED_COLOUR = (240, 140, 20)
-TARGET_COLOUR = (30, 30, 30)
+TARGET_COLOUR = (60, 60, 60)
 
 
 def _segments(pts: np.ndarray) -> np.ndarray:
@@ -56,18 +56,18 @@ class ArmView:
             f"{root}/arm/tool", axes_length=0.06, axes_radius=0.004, position=tuple(pts[-1])
         )
         self.planned = scene.add_line_segments(
-            f"{root}/planned", _segments([]), PLANNED_COLOUR, thickness=3.0,
+            f"{root}/planned", _segments([]), PLANNED_COLOUR, thickness=7.0,
             thickness_units="screen", visible=False,
         )  # fmt: skip
         self.executed = scene.add_line_segments(
-            f"{root}/executed", _segments([]), EXECUTED_COLOUR, thickness=4.0,
+            f"{root}/executed", _segments([]), EXECUTED_COLOUR, thickness=3.0,
             thickness_units="screen", visible=False,
         )  # fmt: skip
         self.targets = scene.add_point_cloud(
             f"{root}/targets",
             np.zeros((0, 3), np.float32),
             TARGET_COLOUR,
-            point_size=0.006,
+            point_size=0.0025,
             point_shape="circle",
             precision="float32",
             visible=False,
@@ -113,10 +113,13 @@ class ArmView:
         self.executed.points = _segments(tool_points)
         self.executed.visible = len(tool_points) > 1
 
-    def look_at_arm(self) -> None:
-        """Point the initial camera at the arm from the front right, z up."""
+    def look_at_arm(self, path: np.ndarray | None = None) -> None:
+        """Point the initial camera, z up, at the arm (and halfway to `path`'s middle)."""
+        centre = np.array([0.0, 0.0, 0.4])
+        if path is not None and len(path):
+            centre = (centre + np.mean(np.asarray(path).reshape(-1, 3), axis=0)) / 2
         self.server.scene.set_up_direction("+z")
         cam = self.server.initial_camera
-        cam.position = (1.2, -1.2, 0.9)
-        cam.look_at = (0.0, 0.0, 0.35)
+        cam.position = tuple(centre + np.array([0.5, -0.5, 0.3]))
+        cam.look_at = tuple(centre)
         cam.up = (0.0, 0.0, 1.0)

@@ -38,8 +38,8 @@ class ReplayView:
         self.server = server
         self.replay = replay
         self.arm = ArmView(server, robot or replay.robot)
-        self.arm.look_at_arm()
         self.tool = self.arm.tool_path(replay.q)
+        self.arm.look_at_arm(self.tool)
         self._plan: PlannedRun | None = None
         self._playing = threading.Event()
         gui = server.gui
