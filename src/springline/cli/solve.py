@@ -26,6 +26,34 @@ FileArg = Annotated[str, typer.Argument(help="JSON request file, or - for standa
 TimeLimit = Annotated[
     float | None, typer.Option("--time-limit", help="Solver time limit in seconds.")
 ]
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress on standard error.")]
+
+
+def _work(operation: str, payload: bytes) -> tuple[str, str]:
+    """What a sweep or family request asks for, in words: (while running, when done)."""
+    try:
+        body = json.loads(payload)
+    except ValueError:
+        body = {}
+    body = body if isinstance(body, dict) else {}
+    if operation == "sensitivity":
+        n = body.get("samples", "the")
+        return (
+            f"sweeping p*(u) of {body.get('constraint', '?')!r}: {n} samples",
+            f"{n} samples of {body.get('constraint', '?')!r} in {{seconds:.2f}} s",
+        )
+    levels = body.get("levels")
+    n = len(levels) if isinstance(levels, list) else "the"
+    return f"family: {n} obstacle confidence levels", f"{n} levels in {{seconds:.2f}} s"
+
+
+def _run_reported(operation: str, payload: bytes, time_limit: float | None, quiet: bool) -> str:
+    """`run` with a spinner and the elapsed time on a terminal (silent otherwise)."""
+    from .progress import Reporter
+
+    doing, done = _work(operation, payload)
+    with Reporter(quiet).step(doing, done):
+        return run(operation, payload, time_limit)
 
 
 def _read(path: str) -> bytes:
@@ -71,14 +99,18 @@ def register(app: typer.Typer) -> None:
         typer.echo(run(COMMANDS["solve"], _read(file), time_limit))
 
     @app.command()
-    def sensitivity(file: FileArg, time_limit: TimeLimit = None) -> None:
-        """Perturbation sweep of one constraint (a SensitivityRequest)."""
-        typer.echo(run(COMMANDS["sensitivity"], _read(file), time_limit))
+    def sensitivity(file: FileArg, time_limit: TimeLimit = None, quiet: Quiet = False) -> None:
+        """Perturbation sweep of one constraint (a SensitivityRequest); progress on a
+        terminal's standard error."""
+        payload = _read(file)
+        typer.echo(_run_reported(COMMANDS["sensitivity"], payload, time_limit, quiet))
 
     @app.command()
-    def family(file: FileArg, time_limit: TimeLimit = None) -> None:
-        """Reproductions at several obstacle confidence levels (a FamilyRequest)."""
-        typer.echo(run(COMMANDS["family"], _read(file), time_limit))
+    def family(file: FileArg, time_limit: TimeLimit = None, quiet: Quiet = False) -> None:
+        """Reproductions at several obstacle confidence levels (a FamilyRequest); progress
+        on a terminal's standard error."""
+        payload = _read(file)
+        typer.echo(_run_reported(COMMANDS["family"], payload, time_limit, quiet))
 
     @app.command()
     def plot(

@@ -1,0 +1,76 @@
+"""Progress on long work, drawn with rich on standard error: a spinner with the elapsed time
+for one step, a bar for counted work. Silent when standard error is not a terminal or with
+--quiet, so pipes and logs only ever get the result.
+
+rich is imported only when something is drawn (`springline --help` stays fast).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from collections.abc import Iterator
+from typing import IO, Any
+
+
+class Reporter:
+    """Where a command reports its progress; `enabled` is False when it must stay silent."""
+
+    def __init__(self, quiet: bool = False, stream: IO[str] | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = not quiet and bool(getattr(self.stream, "isatty", lambda: False)())
+        self._console: Any = None
+
+    @property
+    def console(self) -> Any:
+        """The rich Console on the stream (made on first use)."""
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console(file=self.stream)
+        return self._console
+
+    @contextlib.contextmanager
+    def step(self, text: str, done: str = "") -> Iterator[None]:
+        """A spinner with `text` and the elapsed time while the block runs; then one line:
+        `done` (with `{seconds}` filled in), or nothing when `done` is empty."""
+        if not self.enabled:
+            yield
+            return
+        t0 = time.perf_counter()
+        with self.console.status(text, spinner="dots"):
+            yield
+        if done:
+            self.console.print(done.format(seconds=time.perf_counter() - t0))
+
+    @contextlib.contextmanager
+    def bar(self, text: str, total: float, **fields: str) -> Iterator[Any]:
+        """A progress bar: the block gets `update(completed, description=..., **fields)`
+        (a no-op when silent). `fields` name extra columns shown after the bar."""
+        if not self.enabled:
+            yield lambda *_a, **_k: None
+            return
+        from rich.progress import (
+            BarColumn,
+            Progress,
+            TaskProgressColumn,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        extra = [TextColumn(f"{name} {{task.fields[{name}]}}") for name in fields]
+        with Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TaskProgressColumn(),
+            *extra,
+            TimeElapsedColumn(),
+            console=self.console,
+        ) as progress:
+            task = progress.add_task(text, total=total, **fields)
+
+            def update(completed: float, **values: Any) -> None:
+                progress.update(task, completed=completed, **values)
+
+            yield update
