@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     import numpy as np
 
 
@@ -207,14 +209,21 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
         typer.echo(
             f"executing {execution}: {len(plan['joint_path'])} waypoints, {plan['duration']:.1f} s"
         )
-        final = _follow(statuses, execution, timeout + plan["duration"], procs)
+        from .progress import Reporter  # a bar on a terminal's standard error, else silent
+
+        with Reporter().bar(execution, 1.0, error="-") as bar:
+            final = _follow(statuses, execution, timeout + plan["duration"], procs, bar)
     report = _report(output, recorded, nodes, path, plan, states, final, sigma)
     typer.echo(json.dumps(report, indent=2))
     return 0 if final.get("state") == "done" else 1
 
 
 def _follow(
-    statuses: list[dict], execution: str, timeout: float, procs: dict[str, subprocess.Popen]
+    statuses: list[dict],
+    execution: str,
+    timeout: float,
+    procs: dict[str, subprocess.Popen],
+    bar: Callable[..., None] = lambda *_a, **_k: None,
 ) -> dict:
     deadline = time.monotonic() + timeout
     last = 0.0
@@ -222,6 +231,9 @@ def _follow(
         mine = [s for s in statuses if s.get("execution") == execution]
         if mine and mine[-1]["state"] in ("done", "stopped", "fault"):
             return mine[-1]
+        if mine:
+            err = mine[-1].get("tracking_error")
+            bar(mine[-1].get("progress", 0.0), error="-" if err is None else f"{err * 1e3:.2f} mm")
         if mine and mine[-1].get("progress", 0) - last >= 0.1:
             last = mine[-1]["progress"]
             typer.echo(

@@ -71,7 +71,10 @@ def serve_forever(opts: ViewOptions) -> None:
         session = open_session([], opts.connect or [DEFAULT_BRIDGE_LISTEN])
     server = viser.ViserServer(host=opts.host, port=opts.port, label="Springline", verbose=False)
     try:
-        views = build(server, opts, session)
+        from springline.cli.progress import Reporter  # a spinner on a terminal, else silent
+
+        with Reporter().step("solving, computing the family, reading…", "ready in {seconds:.1f} s"):
+            views = build(server, opts, session)
         print(
             f"springline view: http://{opts.host}:{server.get_port()}/ (Ctrl-C to stop)", flush=True
         )
