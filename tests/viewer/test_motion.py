@@ -75,7 +75,8 @@ def test_replay_shows_the_arm_and_both_tool_paths_at_any_time(
         tool = MODEL.fk_position(recorded.q[i])
         np.testing.assert_allclose(arm.tool.position, tool, atol=1e-6)
         executed = path_points(arm.executed)
-        assert len(executed) == i + 1
+        moved = np.sum(np.linalg.norm(np.diff(executed, axis=0), axis=1))
+        assert len(executed) <= min(i + 1, moved * 1e3 + 2)  # at most a point per mm
         np.testing.assert_allclose(executed[-1], tool, atol=1e-6)
         np.testing.assert_allclose(executed[0], MODEL.fk_position(recorded.q[0]), atol=1e-6)
         assert "running" in view.status.content and "0.40 mm" in view.status.content
@@ -92,7 +93,10 @@ def test_play_runs_to_the_end(server: viser.ViserServer, recorded: Recorded) -> 
     wait_for(lambda: view.slider.value >= view.replay.duration and view.play_button.label == "Play")
     np.testing.assert_allclose(view.arm.tool.position, MODEL.fk_position(recorded.q[-1]), atol=1e-6)
     assert "done" in view.status.content
-    assert len(path_points(view.arm.executed)) == len(recorded.q)
+    full = np.array([MODEL.fk_position(q) for q in recorded.q])
+    executed = path_points(view.arm.executed)
+    near = [np.min(np.linalg.norm(executed - p, axis=1)) for p in full]
+    assert max(near) < 1e-3 + 1e-9  # every state's tool position within a millimetre
 
 
 def test_live_view_follows_joint_state_plans_and_status(server: viser.ViserServer) -> None:
@@ -104,7 +108,8 @@ def test_live_view_follows_joint_state_plans_and_status(server: viser.ViserServe
     key = "springline/v1/robots/arm-7"
     live = LiveView(server, viewer_session, "arm-7", "jaco2")
     try:
-        wait_for(lambda: _matched(robot_session, f"{key}/joint_state"))
+        for name in ("joint_state", "plans", "status"):  # the viewer's subscriptions arrived
+            wait_for(lambda name=name: _matched(robot_session, f"{key}/{name}"))
         qs = MODEL.rest + np.outer(np.linspace(0, 0.4, 60), [1, 0.5, 0, -0.5, 0, 0.3, 0])
         plan = {"execution": "e-9", "joint_names": MODEL.joint_names, "joint_path": qs.tolist()}
         robot_session.put(f"{key}/plans", json.dumps({"plan": plan, "reproduction": None}))

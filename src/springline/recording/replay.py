@@ -6,6 +6,7 @@ with these ROS 2 types on `/springline/<robot>/...` topics replays, whoever wrot
 
 from __future__ import annotations
 
+import bisect
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,14 +53,14 @@ class Replay:
         return max(int(np.searchsorted(self.t, t, side="right")) - 1, 0)
 
     def plan_at(self, t: float) -> PlannedRun | None:
-        """The plan announced last at or before `t`."""
-        earlier = [p for p in self.plans if p.t <= t]
-        return earlier[-1] if earlier else None
+        """The plan stamped last at or before `t`."""
+        i = bisect.bisect_right([p.t for p in self.plans], t)
+        return self.plans[i - 1] if i else None
 
     def status_at(self, t: float) -> dict[str, Any] | None:
-        """The status received last at or before `t`."""
-        earlier = [s for ts, s in self.statuses if ts <= t]
-        return earlier[-1] if earlier else None
+        """The status stamped last at or before `t` (statuses are kept in time order)."""
+        i = bisect.bisect_right(self.statuses, t, key=lambda item: item[0])
+        return self.statuses[i - 1][1] if i else None
 
 
 def _seconds(stamp: Any) -> float:
@@ -105,6 +106,8 @@ def read(path: Path) -> Replay:
             )
         elif topic == "status":
             replay.statuses.append((t, json.loads(msg.data)))
+    replay.plans.sort(key=lambda p: p.t)
+    replay.statuses.sort(key=lambda item: item[0])
     if rows:
         order = np.argsort(times, kind="stable")
         replay.t = np.asarray(times)[order]

@@ -15,6 +15,17 @@ from .motion import ArmView
 
 FRAME = 1 / 30
 """Seconds between two frames while playing."""
+PATH_STEP = 1e-3
+"""The executed path keeps a state once the tool moved this far (m) from the last kept."""
+
+
+def _thinned(points: np.ndarray, step: float) -> list[int]:
+    """Indices of `points` (m, 3), each at least `step` from the previous kept one."""
+    kept: list[int] = []
+    for i, p in enumerate(points):
+        if not kept or np.linalg.norm(p - points[kept[-1]]) >= step:
+            kept.append(i)
+    return kept
 
 
 def status_text(status: dict | None) -> str:
@@ -39,6 +50,7 @@ class ReplayView:
         self.replay = replay
         self.arm = ArmView(server, robot or replay.robot)
         self.tool = self.arm.tool_path(replay.q)
+        self.kept = np.array(_thinned(self.tool, PATH_STEP), dtype=int)
         self.arm.look_at_arm(self.tool)
         self._plan: PlannedRun | None = None
         self._playing = threading.Event()
@@ -76,7 +88,9 @@ class ReplayView:
             if plan is not None:
                 self.arm.set_plan(plan.joint_path, plan.reproduction)
         since = 0 if plan is None else int(np.searchsorted(self.replay.t, plan.t))
-        self.arm.set_executed(self.tool[since : i + 1])
+        lo, hi = np.searchsorted(self.kept, [since, i], side="left")
+        shown = [since, *self.kept[lo:hi].tolist(), i] if i >= since else []
+        self.arm.set_executed(self.tool[sorted(set(shown))])
         self.status.content = status_text(self.replay.status_at(t))
 
     def play(self) -> None:
