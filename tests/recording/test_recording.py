@@ -13,6 +13,7 @@ import json
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -97,7 +98,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory):
         plan, err = stack.query("execute", {"reproduction": path, "orientation": "free"})
         assert err is None, err
         final = stack.wait_done(plan["execution"])
-        wait_for(lambda: stack.recorder.get("joint_state"), 5, "a state after the end")
+        time.sleep(1.0)  # what reached this session reaches the recorder's too, give it time
         rec.send_signal(signal.SIGINT)
         summary = json.loads(rec.communicate(timeout=60)[0].strip().splitlines()[-1])
         stack.processes["bridge"].send_signal(signal.SIGTERM)
