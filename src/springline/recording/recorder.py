@@ -110,6 +110,7 @@ class Recorder:
             session.declare_subscriber(robot_key(robot, key), self._callback(key)) for key in keys
         ]
         self._closed = False
+        self._error = ""
 
     def _callback(self, key: str) -> Callable[[Any], None]:
         put = self._queue.put
@@ -165,7 +166,7 @@ class Recorder:
     def close(self, linger: float = LINGER) -> dict[str, Any]:
         """Stop recording after `linger` s (zenoh may still be delivering what was published
         before this call), write what is queued, finish the file; a summary of what was
-        written."""
+        written (with `error` when the file could not be finished: a full disk, say)."""
         if not self._closed:
             self._closed = True
             time.sleep(linger)
@@ -174,6 +175,16 @@ class Recorder:
                     sub.undeclare()
             self._queue.put(None)
             self._thread.join()
-            self._writer.finish()
-            self._file.close()
-        return {"file": str(self.path), "messages": dict(self.written), "skipped": self.skipped}
+            try:
+                self._writer.finish()
+                self._file.close()
+            except OSError as exc:
+                self._error = f"cannot finish {self.path}: {exc.strerror}"
+        summary: dict[str, Any] = {
+            "file": str(self.path),
+            "messages": dict(self.written),
+            "skipped": self.skipped,
+        }
+        if self._error:
+            summary["error"] = self._error
+        return summary
