@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import re
 import threading
-import time
-from pathlib import Path
 
 import numpy as np
 import viser
@@ -38,7 +36,7 @@ from .geometry import (
     polyline_segments,
     scene_scale,
 )
-from .load import Scene, load
+from .load import Scene
 
 DEMO_COLOUR = (90, 90, 90)
 OBSTACLE_COLOUR = (150, 150, 160)
@@ -75,6 +73,7 @@ class Viewer:
         self.family = self._family(scene.reproduction, levels or [])
         self.levels = sorted(self.family)
         self.sweep: SensitivityResult | None = None
+        self.selected_id: str | None = None
         self._lock = threading.Lock()
         demo_points = np.vstack(
             [
@@ -192,6 +191,8 @@ class Viewer:
             self._draw_critical(rep)
             self._summary.content = self._summary_text(rep)
             self._table.content = self._table_text(rep)
+            if self.selected_id is not None:  # its dual and confidence at this level
+                self.select(self.selected_id, pick=False)
 
     def node_points(self, rep: Reproduction) -> np.ndarray:
         """Scene positions of the reproduction's nodes (N, 3)."""
@@ -250,19 +251,18 @@ class Viewer:
             conf = res.confidence if res is not None and res.active else None
             colour = figures.confidence_colours(np.array([np.nan if conf is None else conf]))[0]
             name = f"/constraints/{_safe(c.id)}"
-            self._add(
+            mesh = self.server.scene.add_mesh_simple(
                 name,
-                self.server.scene.add_mesh_simple(
-                    name,
-                    vertices,
-                    faces,
-                    color=tuple(int(v) for v in colour),
-                    opacity=0.55,
-                    side="double",
-                    flat_shading=True,
-                    position=tuple(centre),
-                ),
+                vertices,
+                faces,
+                color=tuple(int(v) for v in colour),
+                opacity=0.55,
+                side="double",
+                flat_shading=True,
+                position=tuple(centre),
             )
+            mesh.on_click(lambda _event, cid=c.id: self.select(cid))
+            self._add(name, mesh)
             label = f"/constraint_labels/{_safe(c.id)}"
             self._add(
                 label,
@@ -274,6 +274,27 @@ class Viewer:
                     visible=self.labels_box.value,
                 ),
             )
+
+    def select(self, cid: str, pick: bool = True) -> str:
+        """What a click on constraint `cid`'s ball does (viser has clicks, not hovers): its
+        id, dual, u_upper and confidence in the panel, its label shown, and (`pick`) the
+        p*(u) panel set to it."""
+        c = next(c for c in self.problem.constraints if c.id == cid)
+        res = self._point_results(self.reproduction).get(cid)
+        text = f"**{cid}** (node {c.node}): " + (
+            "no result"
+            if res is None
+            else f"λ = {res.dual:.4g}, u_upper = "
+            f"{'–' if res.u_upper is None else f'{res.u_upper:.4g}'}, σ = "
+            f"{'–' if res.confidence is None else f'{res.confidence:.3f}'}"
+            + ("" if res.active else " (inactive)")
+        )
+        self.selected.content = text
+        self.selected_id = cid
+        self.handles[f"/constraint_labels/{_safe(cid)}"].visible = True
+        if pick and hasattr(self, "dropdown"):
+            self.dropdown.value = cid
+        return text
 
     @staticmethod
     def constraint_text(cid: str, res: ConstraintResult | None, radius: float) -> str:
@@ -315,6 +336,7 @@ class Viewer:
         gui.add_markdown(f"**Springline** {title}  \n_{source}_")
         self._summary = gui.add_markdown("")
         gui.add_image(figures.colour_bar(), label="confidence scale", format="png")
+        self.selected = gui.add_markdown("_click a constraint's ball: its id, dual, confidence_")
         self.labels_box = gui.add_checkbox(
             "constraint labels", initial_value=len(self.problem.constraints) <= LABELS_MAX
         )
@@ -442,24 +464,3 @@ class Viewer:
             conf = "–" if c.confidence is None else f"{c.confidence:.3f}"
             rows.append(f"| {c.id} | {c.node} | {c.dual:.4g} | {upper} | {conf} |")
         return "\n".join(rows)
-
-
-def serve_forever(
-    path: Path, *, host: str, port: int, levels: list[float], robot: str | None = None
-) -> None:
-    """Load `path`, serve the view on host:port until Ctrl-C (with the arm `robot`)."""
-    scene = load(path)
-    server = viser.ViserServer(host=host, port=port, label="Springline", verbose=False)
-    Viewer(server, scene, levels, title=Path(path).name)
-    if robot is not None:
-        from .robot import draw_robot
-
-        draw_robot(server, robot)
-    print(f"springline view: http://{host}:{server.get_port()}/ (Ctrl-C to stop)", flush=True)
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.stop()

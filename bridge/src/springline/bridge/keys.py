@@ -24,3 +24,6 @@ EXECUTE, PLAN, CANCEL = "execute", "plan", "cancel"
 JOINT_COMMAND, JOINT_STATE, STATUS, ESTOP = "joint_command", "joint_state", "status", "estop"
 REFUSALS = "refusals"
 ESTOP_RESET = "estop/reset"  # resets only: access control can keep it to operators
+PLANS = "plans"
+"""bridge -> everyone: `{"plan": Plan, "reproduction": [[x, y, z], ...]}` of each execution
+it starts (recorders and live viewers draw the planned path from it)."""
