@@ -24,8 +24,11 @@ import importlib.metadata as md, json
 import springline.engine
 from springline.engine.examples import via_point_problem
 springline.engine.solve
+from springline.engine.qp import ipm
 rep = springline.engine.solve(via_point_problem())
+kernel = ipm.kernel()
 print(json.dumps({
+    "kernel": kernel.__file__ if kernel is not None else None,
     "installed": sorted({d.metadata["Name"].lower() for d in md.distributions()}),
     "via_dual": next(c.dual for c in rep.constraints if c.id == "via"),
 }))
@@ -76,6 +79,11 @@ def test_engine_installs_alone_without_the_service_stack(tmp_path: Path) -> None
     assert "threadpoolctl" not in installed  # process policy is the service's
     assert "h5py" not in installed  # the `data` extra only
     assert found["via_dual"] > 0
+    # the interior-point kernel: compiled when the wheel was built, inside the environment
+    if shutil.which("cc") or shutil.which("gcc"):
+        assert found["kernel"] is not None
+    if found["kernel"] is not None:
+        assert Path(found["kernel"]).resolve().is_relative_to(venv.resolve())
 
 
 def test_engine_calls_leave_the_garbage_collector_alone(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -23,7 +23,7 @@ import _reference as ref
 from springline.engine import model as model_mod
 from springline.engine import solve
 from springline.engine.api import compile_problem
-from springline.engine.qp import KKT_TOL, kkt_residual
+from springline.engine.qp import KKT_TOL, QP, ipm, kkt_residual
 from springline.engine.qp import kkt as polish_mod
 from springline.engine.qp.banded import BandedFactor
 from springline.engine.qp.compact import CompactFactor
@@ -145,17 +145,22 @@ def test_piqp_start_is_polished_to_an_exact_answer() -> None:
     assert np.abs(v2[:nz] - v[:nz]).max() <= 1e-5 * (1.0 + np.abs(v2[:nz]).max())
 
 
+@pytest.mark.parametrize("start", ["interior-point", "piqp"])
 @pytest.mark.parametrize(("n", "d"), [(60, 2), (40, 3), (90, 3)])
 def test_many_new_constraints_round_agrees_with_reference(
-    n: int, d: int, monkeypatch: pytest.MonkeyPatch
+    n: int, d: int, start: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A lazy round that adds many obstacle constraints (the PIQP start) gives the
-    reference answer, pruned and unpruned."""
+    """A lazy round that adds many obstacle constraints (a cold start: the structured
+    interior point when its kernel is built, else PIQP) gives the reference answer, pruned
+    and unpruned."""
+    if start == "interior-point" and not ipm.available():
+        pytest.skip("the compiled interior-point kernel is not built")
+    monkeypatch.setattr(QP, "structured", start == "interior-point")
     monkeypatch.setattr(model_mod, "MANY_NEW_ROWS", 0)  # every added round counts as many
     problem = pressed_problem(n, d)
     rep = solve(problem)
     assert len(rep.critical) >= 6, "the fixture should press on many nodes"
-    assert rep.solver.name == "piqp", "the round should start from PIQP"
+    assert rep.solver.name == start, f"the round should start from {start}"
     assert rep.solver.kkt_residual <= 1e-12
     res = ref.solve(problem)
     assert ref.compare(problem, rep, res) == []

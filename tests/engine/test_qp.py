@@ -134,6 +134,7 @@ def test_engine_answers_through_the_fallback(monkeypatch: pytest.MonkeyPatch) ->
     problem = pressed_problem(60)
     expected = solve(problem)
     FailingStart.calls = 0
+    monkeypatch.setattr(QP, "structured", False)  # every cold start from the starter
     monkeypatch.setattr(QP, "starter", FailingStart)
     got = solve(problem)
     assert FailingStart.calls > 0

@@ -7,9 +7,10 @@ One interface for the engine:
     QP.solve_without(l, u, freed, v)       with rows freed, from the last answer's factors
     QP.kkt_check(l, u, v, y) / kkt_residual  the KKT certificate of any answer
 
-Behind it: a start (PIQP, or the previous answer of the same structure; Clarabel when
-PIQP fails), then the exact active-set polish on banded and eliminated KKT
-factorizations, then the certificate, accepted at KKT_TOL.
+Behind it: a start (the previous answer of the same structure; else the structured
+interior point of ipm.py, whose kernel is a compiled extension built with the package;
+else PIQP, and Clarabel when PIQP fails), then the exact active-set polish on banded and
+eliminated KKT factorizations, then the certificate, accepted at KKT_TOL.
 """
 
 from .blocks import FlatBlocks, L1Block

@@ -1,7 +1,8 @@
 """The elastic structure behind a QP: z = x - anchors, P_zz = 2H on every dimension.
 
 The range-space solves of the eliminated KKT systems (compact.py) and the unconstrained
-optimum go through one banded Cholesky of H, shared by every structure of a problem.
+optimum go through one banded Cholesky of H, shared by every structure of a problem; the
+interior-point start (ipm.py) builds on P's band.
 """
 
 from __future__ import annotations
@@ -19,6 +20,22 @@ class NodeLayout:
         self.n_nodes, self.dim = n_nodes, dim
         self.H = sp.csr_matrix(H)
         self._chol: np.ndarray | bool | None = None
+        self._band_P: tuple[int, np.ndarray] | None = None
+
+    @property
+    def band_P(self) -> tuple[int, np.ndarray]:
+        """(k, ab): P = 2H on every dimension in node-major order (index i * d + dim) as a
+        lower band of half-width k (LAPACK storage), the interior point's Newton base."""
+        if self._band_P is None:
+            d, n = self.dim, self.n_nodes * self.dim
+            coo = sp.tril(self.H).tocoo()
+            hb = int(np.max(coo.row - coo.col, initial=0))
+            k = max(d * hb, d - 1)
+            ab = np.zeros((k + 1, n))
+            for dd in range(d):
+                ab[(coo.row - coo.col) * d, coo.col * d + dd] += 2.0 * coo.data
+            self._band_P = (k, ab)
+        return self._band_P
 
     @property
     def chol(self) -> np.ndarray | None:

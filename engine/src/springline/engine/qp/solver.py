@@ -2,13 +2,15 @@
 
 Every answer ends in the exact active-set polish (polish.py) and passes the KKT
 certificate (certificate.py) at KKT_TOL. The start of the polish is the previous answer
-of the same structure when there is one, else PIQP (start.py); Clarabel (fallback.py)
-when PIQP fails. Duals follow one sign convention (OSQP's): y > 0 where the upper bound is
-active, y < 0 at the lower.
+of the same structure when there is one, else the structured interior point (ipm.py, when
+its compiled kernel is installed and the QP has the method's node structure), else PIQP
+(start.py); Clarabel (fallback.py) when PIQP fails. Duals follow one sign convention
+(OSQP's): y > 0 where the upper bound is active, y < 0 at the lower.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,6 +23,7 @@ from .blocks import FlatBlocks, L1Block
 from .certificate import INF, kkt_residual
 from .compact import CompactFactor
 from .fallback import clarabel_solve
+from .ipm import StructuredIPM, available
 from .kkt import KKT, ActiveSet
 from .layout import NodeLayout
 from .polish import polish
@@ -63,6 +66,7 @@ class QP:
     every reduced KKT system banded."""
 
     starter: Callable[[sp.csc_matrix, np.ndarray, sp.csr_matrix], Start] = PiqpStart
+    structured = True  # try the structured interior point before the starter (if built)
 
     def __init__(
         self,
@@ -84,6 +88,7 @@ class QP:
         self.A_csr = A.tocsr()
         self._AT: sp.spmatrix | None = None
         self._start: Start | None = None
+        self._ipm: StructuredIPM | bool | None = None
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
         self.active: tuple[np.ndarray, ActiveSet] | None = None  # last polished v, its set
 
@@ -170,6 +175,16 @@ class QP:
             if kkt <= KKT_TOL:
                 self._warm = (v, y)
                 return QPResult(v, y, "optimal", "active-set", 0, 0.0, solve_ms, kkt)
+        if self.structured and self.layout is not None:
+            t0 = time.perf_counter()
+            z0 = first[0] if first is not None else np.zeros(self.n)
+            got = self._structured_start(l, u, z0)
+            if got is not None:
+                v, y, kkt = self._polish(l, u, got[0], got[1])
+                solve_ms += (time.perf_counter() - t0) * 1e3
+                if kkt <= KKT_TOL:
+                    self._warm = (v, y)
+                    return QPResult(v, y, "optimal", "interior-point", got[2], 0.0, solve_ms, kkt)
         t0 = time.perf_counter()
         name = "piqp"
         try:
@@ -205,6 +220,20 @@ class QP:
             raise SolverFailedError(f"no solver met the KKT check ({name}: {kkt:.1e})")
         self._warm = (v, y)
         return QPResult(v, y, "optimal", name, found.iterations, 0.0, solve_ms, kkt)
+
+    def _structured_start(
+        self, l: np.ndarray, u: np.ndarray, z0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """(v, y, iterations) from the structured interior point, or None (no compiled
+        kernel, a QP without the node structure, no convergence)."""
+        if self._ipm is None:
+            self._ipm = False
+            if available() and self.layout is not None:
+                with contextlib.suppress(ValueError):  # not the node structure: PIQP
+                    self._ipm = StructuredIPM(self.layout, self.A_csr, self.flat, self.q)
+        if self._ipm is False:
+            return None
+        return self._ipm.solve(l, u, z0)
 
     def kkt_check(self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray) -> float:
         """The KKT certificate's residual of (v, y) for this QP under bounds l, u."""

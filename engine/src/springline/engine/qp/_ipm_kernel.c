@@ -1,0 +1,311 @@
+/* springline.engine.qp._ipm_kernel: the structured interior-point iteration of ipm.py,
+ * compiled when the package is built (an optional extension: without it the engine
+ * starts from PIQP).
+ *
+ * Mehrotra predictor-corrector for
+ *     min 1/2 z'Pz + q'z  s.t.  G z <= h,  z_j fixed for j in `fixed`,
+ * with z in node-major order (index node * d + dim), P given by its lower band (k + 1 rows
+ * of length n, element (off, col) = P[col + off, col]), and every row of G touching the
+ * d coordinates of one node. The Newton matrix P + G'DG is banded positive definite and is
+ * factored by a banded Cholesky written out here: LAPACK's pbtrf spends most of its time
+ * in per-column BLAS calls at bandwidths this small.
+ *
+ * iterate() returns the number of iterations (>= 0) on convergence, -1 when the Newton
+ * matrix is not positive definite, -2 when an iterate is not finite (or memory ran out),
+ * -3 when max_iter is reached.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef int64_t idx;
+
+static int band_cholesky(double *ab, idx n, idx k, double *inv) {
+    /* In place: lower band ab (row off holds diagonal -off) becomes L with L L' = A;
+     * inv[j] = 1 / L[j, j] (multiplications instead of divisions in the solves). */
+    for (idx j = 0; j < n; ++j) {
+        double ajj = ab[j];
+        if (!(ajj > 0.0)) return -1;
+        ajj = sqrt(ajj);
+        double r = 1.0 / ajj;
+        ab[j] = ajj;
+        inv[j] = r;
+        idx kn = k < n - 1 - j ? k : n - 1 - j;
+        for (idx i = 1; i <= kn; ++i) ab[i * n + j] *= r;
+        for (idx c = 1; c <= kn; ++c) {
+            double lc = ab[c * n + j];
+            if (lc == 0.0) continue;
+            for (idx r2 = c; r2 <= kn; ++r2) ab[(r2 - c) * n + j + c] -= ab[r2 * n + j] * lc;
+        }
+    }
+    return 0;
+}
+
+static void band_solve(const double *L, const double *inv, idx n, idx k, double *x) {
+    /* x <- (L L')^-1 x */
+    for (idx j = 0; j < n; ++j) {
+        double xj = x[j] * inv[j];
+        x[j] = xj;
+        idx kn = k < n - 1 - j ? k : n - 1 - j;
+        for (idx i = 1; i <= kn; ++i) x[j + i] -= L[i * n + j] * xj;
+    }
+    for (idx j = n - 1; j >= 0; --j) {
+        double acc = x[j];
+        idx kn = k < n - 1 - j ? k : n - 1 - j;
+        for (idx i = 1; i <= kn; ++i) acc -= L[i * n + j] * x[j + i];
+        x[j] = acc * inv[j];
+    }
+}
+
+static void band_matvec(const double *ab, idx n, idx k, const double *x, double *y) {
+    /* y = A x for the symmetric A held by its lower band */
+    for (idx j = 0; j < n; ++j) y[j] = ab[j] * x[j];
+    for (idx off = 1; off <= k; ++off) {
+        const double *band = ab + off * n;
+        for (idx j = 0; j + off < n; ++j) {
+            y[j + off] += band[j] * x[j];
+            y[j] += band[j] * x[j + off];
+        }
+    }
+}
+
+static void g_times(idx R, idx d, const idx *node, const double *coef, const double *z,
+                    double *out) {
+    for (idx r = 0; r < R; ++r) {
+        const double *c = coef + r * d;
+        const double *zz = z + node[r] * d;
+        double acc = 0.0;
+        for (idx a = 0; a < d; ++a) acc += c[a] * zz[a];
+        out[r] = acc;
+    }
+}
+
+static void gt_add(idx R, idx d, const idx *node, const double *coef, const double *w,
+                   double *out) {
+    /* out += G' w */
+    for (idx r = 0; r < R; ++r) {
+        const double *c = coef + r * d;
+        double *o = out + node[r] * d;
+        for (idx a = 0; a < d; ++a) o[a] += c[a] * w[r];
+    }
+}
+
+static double max_step(idx m, const double *x, const double *dx) {
+    double best = INFINITY;
+    for (idx i = 0; i < m; ++i)
+        if (dx[i] < 0.0) {
+            double t = x[i] / -dx[i];
+            if (t < best) best = t;
+        }
+    return best;
+}
+
+static double max_abs(idx m, const double *x) {
+    double best = 0.0;
+    for (idx i = 0; i < m; ++i) {
+        double a = fabs(x[i]);
+        if (a > best) best = a;
+    }
+    return best;
+}
+
+typedef struct {
+    idx n, k, R, d;
+    const idx *node;
+    const double *coef;
+    const unsigned char *fixed;
+    const double *L, *inv;
+    const double *rd, *rp, *w, *s;
+    double *tmp;
+} newton_t;
+
+static void newton_step(const newton_t *nt, const double *rc, double *dz, double *ds,
+                        double *dw) {
+    idx n = nt->n, R = nt->R;
+    double *t = nt->tmp;
+    for (idx r = 0; r < R; ++r) t[r] = -(nt->w[r] * nt->rp[r] - rc[r]) / nt->s[r];
+    for (idx j = 0; j < n; ++j) dz[j] = -nt->rd[j];
+    gt_add(R, nt->d, nt->node, nt->coef, t, dz);
+    for (idx j = 0; j < n; ++j)
+        if (nt->fixed[j]) dz[j] = 0.0;
+    band_solve(nt->L, nt->inv, n, nt->k, dz);
+    g_times(R, nt->d, nt->node, nt->coef, dz, ds);
+    for (idx r = 0; r < R; ++r) {
+        ds[r] = -nt->rp[r] - ds[r];
+        dw[r] = (-rc[r] - nt->w[r] * ds[r]) / nt->s[r];
+    }
+}
+
+static idx ipm_iterate(idx N, idx d, idx k, const double *abP, const double *q, idx R,
+                 const idx *node, const double *coef, const double *h,
+                 const unsigned char *fixed, double *z, double *s, double *w, double tol,
+                 double scale_h, double scale_q, idx max_iter) {
+    idx n = N * d;
+    idx band = (k + 1) * n;
+    double *M = malloc(sizeof(double) * band);
+    double *rd = malloc(sizeof(double) * n);
+    double *dz = malloc(sizeof(double) * n);
+    double *inv = malloc(sizeof(double) * n);
+    double *rp = malloc(sizeof(double) * R);
+    double *rc = malloc(sizeof(double) * R);
+    double *dsa = malloc(sizeof(double) * R);
+    double *dwa = malloc(sizeof(double) * R);
+    double *ds = malloc(sizeof(double) * R);
+    double *dw = malloc(sizeof(double) * R);
+    double *tmp = malloc(sizeof(double) * R);
+    idx status = -3;
+    if (!M || !rd || !dz || !inv || !rp || !rc || !dsa || !dwa || !ds || !dw || !tmp) {
+        status = -2;
+        goto done;
+    }
+    double Rd = R > 0 ? (double)R : 1.0;
+    for (idx it = 0; it < max_iter; ++it) {
+        band_matvec(abP, n, k, z, rd);
+        for (idx j = 0; j < n; ++j) rd[j] += q[j];
+        gt_add(R, d, node, coef, w, rd);
+        for (idx j = 0; j < n; ++j)
+            if (fixed[j]) rd[j] = 0.0;
+        g_times(R, d, node, coef, z, rp);
+        double sw = 0.0;
+        for (idx r = 0; r < R; ++r) {
+            rp[r] += s[r] - h[r];
+            sw += s[r] * w[r];
+        }
+        double mu = sw / Rd;
+        if (max_abs(R, rp) <= tol * scale_h && max_abs(n, rd) <= tol * scale_q &&
+            mu <= tol * tol * scale_h * scale_q) {
+            status = it;
+            break;
+        }
+        /* Newton matrix: P + sum_r D_r g_r g_r', fixed coordinates decoupled */
+        memcpy(M, abP, sizeof(double) * band);
+        for (idx r = 0; r < R; ++r) {
+            double D = w[r] / s[r];
+            const double *c = coef + r * d;
+            idx base = node[r] * d;
+            for (idx a = 0; a < d; ++a) {
+                if (c[a] == 0.0) continue;
+                for (idx b = 0; b <= a; ++b) M[(a - b) * n + base + b] += D * c[a] * c[b];
+            }
+        }
+        for (idx j = 0; j < n; ++j) {
+            if (!fixed[j]) continue;
+            for (idx off = 1; off <= k; ++off) {
+                if (j + off < n) M[off * n + j] = 0.0;
+                if (j - off >= 0) M[off * n + j - off] = 0.0;
+            }
+            M[j] = 1.0;
+        }
+        if (band_cholesky(M, n, k, inv) != 0) {
+            status = -1;
+            break;
+        }
+        newton_t nt = {n, k, R, d, node, coef, fixed, M, inv, rd, rp, w, s, tmp};
+        for (idx r = 0; r < R; ++r) rc[r] = s[r] * w[r];
+        newton_step(&nt, rc, dz, dsa, dwa);
+        double sa = max_step(R, s, dsa), wa = max_step(R, w, dwa);
+        double aa = sa < wa ? sa : wa;
+        double mu_aff = 0.0;
+        for (idx r = 0; r < R; ++r) mu_aff += (s[r] + aa * dsa[r]) * (w[r] + aa * dwa[r]);
+        mu_aff /= Rd;
+        double sigma = mu > 0.0 ? pow(mu_aff / mu, 3.0) : 0.0;
+        for (idx r = 0; r < R; ++r) rc[r] = s[r] * w[r] + dsa[r] * dwa[r] - sigma * mu;
+        newton_step(&nt, rc, dz, ds, dw);
+        double sc = max_step(R, s, ds), wc = max_step(R, w, dw);
+        double alpha = 0.995 * (sc < wc ? sc : wc);
+        if (alpha > 1.0) alpha = 1.0;
+        int finite = 1;
+        for (idx j = 0; j < n; ++j) {
+            z[j] += alpha * dz[j];
+            if (!isfinite(z[j])) finite = 0;
+        }
+        for (idx r = 0; r < R; ++r) {
+            s[r] += alpha * ds[r];
+            w[r] += alpha * dw[r];
+            if (!isfinite(w[r])) finite = 0;
+        }
+        if (!finite) {
+            status = -2;
+            break;
+        }
+    }
+done:
+    free(M);
+    free(rd);
+    free(dz);
+    free(inv);
+    free(rp);
+    free(rc);
+    free(dsa);
+    free(dwa);
+    free(ds);
+    free(dw);
+    free(tmp);
+    return status;
+}
+
+/* ----------------------------------------------------------------- the Python binding */
+
+static int check(Py_buffer *b, Py_ssize_t count, Py_ssize_t item, const char *what) {
+    if (b->len != count * item) {
+        PyErr_Format(PyExc_ValueError, "%s: expected %zd items of %zd bytes", what, count,
+                     item);
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *py_iterate(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_ssize_t N, d, k, max_iter;
+    double tol, scale_h, scale_q;
+    Py_buffer abP, q, node, coef, h, fixed, z, s, w;
+    if (!PyArg_ParseTuple(args, "nnny*y*y*y*y*y*w*w*w*dddn", &N, &d, &k, &abP, &q, &node,
+                          &coef, &h, &fixed, &z, &s, &w, &tol, &scale_h, &scale_q,
+                          &max_iter))
+        return NULL;
+    Py_buffer *all[] = {&abP, &q, &node, &coef, &h, &fixed, &z, &s, &w};
+    PyObject *out = NULL;
+    Py_ssize_t n = N * d, R = h.len / (Py_ssize_t)sizeof(double);
+    if (N < 1 || d < 1 || k < 0 || check(&abP, (k + 1) * n, sizeof(double), "abP") ||
+        check(&q, n, sizeof(double), "q") || check(&node, R, sizeof(int64_t), "node") ||
+        check(&coef, R * d, sizeof(double), "coef") || check(&h, R, sizeof(double), "h") ||
+        check(&fixed, n, 1, "fixed") || check(&z, n, sizeof(double), "z") ||
+        check(&s, R, sizeof(double), "s") || check(&w, R, sizeof(double), "w")) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "bad sizes");
+        goto done;
+    }
+    const int64_t *nodes = node.buf;
+    for (Py_ssize_t r = 0; r < R; ++r)
+        if (nodes[r] < 0 || nodes[r] >= N) {
+            PyErr_SetString(PyExc_ValueError, "node out of range");
+            goto done;
+        }
+    idx status;
+    Py_BEGIN_ALLOW_THREADS
+    status = ipm_iterate(N, d, k, abP.buf, q.buf, R, node.buf, coef.buf, h.buf, fixed.buf,
+                         z.buf, s.buf, w.buf, tol, scale_h, scale_q, max_iter);
+    Py_END_ALLOW_THREADS
+    out = PyLong_FromLongLong((long long)status);
+done:
+    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); ++i) PyBuffer_Release(all[i]);
+    return out;
+}
+
+static PyMethodDef methods[] = {
+    {"iterate", py_iterate, METH_VARARGS,
+     "iterate(N, d, k, abP, q, node, coef, h, fixed, z, s, w, tol, scale_h, scale_q, "
+     "max_iter) -> status: the interior-point iteration in place on z, s, w."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_ipm_kernel",
+    "The structured interior-point iteration, compiled at build time.", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__ipm_kernel(void) { return PyModule_Create(&module); }
