@@ -79,10 +79,9 @@ def walk(
     tiny = 1e-13 * scale
     dropped = [b for b in blocks if not keep[b.t_cols[0]]]
     flat = FlatBlocks(dropped)
+    sign_rows = _sign_rows(flat, m)  # the sign rows of the eliminated balls
     for _ in range(max_events):
-        use = upper | lower
-        for b in dropped:
-            use[b.minus_rows] = use[b.plus_rows] = False
+        use = (upper | lower) & ~sign_rows
         rows = np.flatnonzero(use)
         cols = np.flatnonzero(keep)
         drhs = np.where(upper[rows], du[rows], dl[rows])
@@ -117,9 +116,7 @@ def walk(
             su = np.where(others & upper & (dy < 0), -y / dy, np.inf)
             sl = np.where(others & lower & (dy > 0), -y / dy, np.inf)
             Av, Adv = A @ v, A @ dv
-            inactive = ~use
-            for b in dropped:
-                inactive[b.minus_rows] = inactive[b.plus_rows] = False
+            inactive = ~use & ~sign_rows
             rate_u, rate_l = Adv - du, Adv - dl
             eu = np.where(inactive & (u < 1e29) & (rate_u > 0), (u - Av) / rate_u, np.inf)
             el = np.where(inactive & (l > -1e29) & (rate_l < 0), (l - Av) / rate_l, np.inf)
@@ -165,6 +162,7 @@ def walk(
         elif kind == "activate":
             b = dropped.pop(idx)
             flat = FlatBlocks(dropped)
+            sign_rows = _sign_rows(flat, m)
             keep[b.t_cols] = True
             g = v[b.z_cols] - b.e
             v[b.t_cols] = np.abs(g)
@@ -200,6 +198,14 @@ def u_upper_step(
     except WalkFailed:
         return None
     return None
+
+
+def _sign_rows(flat: FlatBlocks, m: int) -> np.ndarray:
+    """Mask of the sign rows (z - t <= e, z + t >= e) of these balls among m rows."""
+    out = np.zeros(m, dtype=bool)
+    out[flat.minus] = True
+    out[flat.plus] = True
+    return out
 
 
 def _sign_ahead(g: np.ndarray, dg: np.ndarray) -> np.ndarray:

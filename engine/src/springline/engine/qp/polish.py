@@ -26,9 +26,13 @@ def polish(
     *,
     max_rounds: int = 60,
     start: ActiveSet | None = None,
+    patience: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, ActiveSet] | None:
     """Polished (v, y) and its active set from an approximate (v, y) (or from the active
-    set `start`, known to be that of v), or None."""
+    set `start`, known to be that of v), or None. `patience`: rounds without fewer
+    offenders tolerated before giving up (a warm attempt with a cold start behind it:
+    a start that stops improving is far from the answer, and each round is a
+    factorization)."""
     F = blocks if isinstance(blocks, FlatBlocks) else FlatBlocks(blocks)
     A = kkt.A
     m, n = A.shape
@@ -91,6 +95,8 @@ def polish(
             best, stale = offenders, 0
         else:
             stale += 1
+            if patience is not None and stale >= patience:
+                return None
             if stale >= 4:  # no progress: one change per round, and soon give up
                 if careful and stale >= 12:
                     return None

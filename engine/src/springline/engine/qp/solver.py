@@ -32,6 +32,7 @@ from .start import PiqpStart, Started, StartFailed
 KKT_TOL = 1e-12  # an exact (polished) answer; interior-point iterates alone never pass
 KKT_LOOSE = 1e-8  # the last resort: a Clarabel answer that no polish could sharpen
 WARM_ROUNDS = 8  # active-set corrections from a warm start before the cold start
+WARM_PATIENCE = 2  # ... and rounds without fewer offenders before it
 
 
 @dataclass
@@ -170,7 +171,7 @@ class QP:
             t0 = time.perf_counter()
             # with a cold start behind it, a start that needs many corrections is handed
             # over early (each round is a factorization)
-            v, y, kkt = self._polish(l, u, *first, max_rounds=WARM_ROUNDS)
+            v, y, kkt = self._polish(l, u, *first, max_rounds=WARM_ROUNDS, patience=WARM_PATIENCE)
             solve_ms = (time.perf_counter() - t0) * 1e3
             if kkt <= KKT_TOL:
                 self._warm = (v, y)
@@ -297,10 +298,18 @@ class QP:
         return QPResult(v_new, y_new, "optimal", "active-set", 0, 0.0, ms, kkt)
 
     def _polish(
-        self, l: np.ndarray, u: np.ndarray, v: np.ndarray, y: np.ndarray, max_rounds: int = 60
+        self,
+        l: np.ndarray,
+        u: np.ndarray,
+        v: np.ndarray,
+        y: np.ndarray,
+        max_rounds: int = 60,
+        patience: int | None = None,
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """Exact active-set polish of (v, y); returns the better of the two answers."""
-        out = polish(self.kkt, self.q, l, u, v, y, self.flat, max_rounds=max_rounds)
+        out = polish(
+            self.kkt, self.q, l, u, v, y, self.flat, max_rounds=max_rounds, patience=patience
+        )
         if out is not None:
             after = self.kkt_check(l, u, out[0], out[1])
             if after <= KKT_TOL:
