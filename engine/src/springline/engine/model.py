@@ -477,7 +477,9 @@ class Compiled:
         rounds = 0
         iters = 0
         setup_ms = solve_ms = 0.0
-        fresh = 0  # constraints the last round added
+        # constraints the last round added; with no answer yet to start from, the guess is
+        # the unconstrained optimum and every obstacle constraint present is new to it
+        fresh = len(included) if self._last is None else 0
         while True:
             present = points + sorted(included)
             sol = self.solve_once(
