@@ -7,8 +7,12 @@ order of the versions alternating), so both see the same machine load. Every QP 
 either engine hands out is checked: its KKT residual is recorded, and this version's must
 be <= 1e-12. Prints medians per problem and the ratio new / old.
 
+With --piqp the new side runs with its structured interior point off (`QP.structured`),
+every cold start from PIQP: `--base .` then compares PIQP with the compiled kernel in one
+version.
+
 Usage: uv run python bench/compare.py --base /work/wt-qp-base [--rounds 15] [--quick]
-       [--json out.json]
+       [--piqp] [--json out.json]
 """
 
 from __future__ import annotations
@@ -66,9 +70,12 @@ def cases(quick: bool) -> dict[str, Any]:
     return out
 
 
-def worker(quick: bool) -> None:
+def worker(quick: bool, piqp: bool = False) -> None:
     """Answer `run NAME` lines with the time and the largest KKT residual of that run."""
     from springline.engine.qp import QP
+
+    if piqp:
+        QP.structured = False  # every cold start from PIQP
 
     worst = [0.0]
     solve0, without0 = QP.solve, QP.solve_without
@@ -99,11 +106,13 @@ def worker(quick: bool) -> None:
 class Side:
     """One version's worker process."""
 
-    def __init__(self, label: str, root: Path, quick: bool) -> None:
+    def __init__(self, label: str, root: Path, quick: bool, piqp: bool = False) -> None:
         self.label = label
         cmd = ["uv", "run", "--quiet", "--frozen", "python", str(Path(__file__)), "--worker"]
         if quick:
             cmd.append("--quick")
+        if piqp:
+            cmd.append("--piqp")
         self.proc = subprocess.Popen(
             cmd, cwd=root, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
         )
@@ -128,14 +137,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--quick", action="store_true", help="N up to 500")
     ap.add_argument("--json", help="write the figures as JSON here")
+    ap.add_argument("--piqp", action="store_true", help="new side: every cold start from PIQP")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        worker(args.quick)
+        worker(args.quick, args.piqp)
         return 0
     if not args.base:
         ap.error("--base is required")
-    new = Side("new", HERE.parent, args.quick)
+    new = Side("new", HERE.parent, args.quick, args.piqp)
     old = Side("old", Path(args.base).resolve(), args.quick)
     names = new.names
     times: dict[str, dict[str, list[float]]] = {n: {"new": [], "old": []} for n in names}
