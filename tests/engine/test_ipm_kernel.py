@@ -1,7 +1,8 @@
 """The structured interior-point start: its compiled kernel is an extension module of the
 package (built with the wheel, imported from the package's own directory, nothing compiled
-or loaded at run time), its answers polish to the same exact optimum as PIQP's, and
-without the extension the engine answers the same through PIQP."""
+or loaded at run time), its answers polish to the same exact optimum as PIQP's, its KKT
+residual is the numpy one's, and without the extension the engine answers the same
+through PIQP."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from test_linear_algebra import pressed_problem
 
 from springline.engine import qp, solve
 from springline.engine.api import compile_problem
-from springline.engine.qp import KKT_TOL, QP, ipm
+from springline.engine.qp import KKT_TOL, QP, certificate, ipm
 
 needs_kernel = pytest.mark.skipif(not ipm.available(), reason="the kernel is not built")
 
@@ -91,3 +92,32 @@ def test_engine_answers_the_same_without_the_kernel(monkeypatch: pytest.MonkeyPa
     assert np.allclose(got.reproduction, expected.reproduction, atol=1e-9)
     for x, y in zip(got.constraints, expected.constraints, strict=True):
         assert x.id == y.id and abs(x.dual - y.dual) <= 1e-8 * (1 + abs(y.dual))
+
+
+@needs_kernel
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_kkt_residual_agrees_with_numpy(seed: int) -> None:
+    """The certificate in C is the numpy one's arithmetic: on exact answers, on perturbed
+    ones (every kind of violation) and on rows without bounds."""
+    from test_qp import random_qp
+
+    P, q, A, l, u = random_qp(seed, n=15, m=22)
+    P, A = P.tocsr(), A.tocsr()
+    res = QP(P, q, A).solve(l, u)
+    rng = np.random.default_rng(seed)
+    for v, y in [
+        (res.v, res.y),
+        (res.v + 1e-3 * rng.normal(size=len(res.v)), res.y),
+        (res.v, res.y + rng.normal(size=len(res.y))),
+        (rng.normal(size=len(res.v)), rng.normal(size=len(res.y))),
+    ]:
+        c = certificate.kkt_residual(P, q, A, l, u, v, y)
+        ref = certificate.kkt_residual_numpy(P, q, A, l, u, v, y)
+        assert c == pytest.approx(ref, rel=1e-12, abs=1e-300)
+        # not CSR with 32-bit indices: the numpy path, the same number
+        assert certificate.kkt_residual(P.tocsc(), q, A.tocsc(), l, u, v, y) == ref
+    bad = res.v.copy()
+    bad[0] = np.nan
+    assert np.isnan(certificate.kkt_residual(P, q, A, l, u, bad, res.y))
+    with pytest.raises(ValueError):
+        certificate.kkt_residual(P, q, A, l[:-1], u[:-1], res.v, res.y[:-1])

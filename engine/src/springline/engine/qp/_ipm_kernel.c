@@ -1,6 +1,6 @@
-/* springline.engine.qp._ipm_kernel: the structured interior-point iteration of ipm.py,
- * compiled when the package is built (an optional extension: without it the engine
- * starts from PIQP).
+/* springline.engine.qp._ipm_kernel: the structured interior-point iteration of ipm.py
+ * and the KKT residual of certificate.py, compiled when the package is built (an optional
+ * extension: without it the engine starts from PIQP and checks in numpy).
  *
  * Mehrotra predictor-corrector for
  *     min 1/2 z'Pz + q'z  s.t.  G z <= h,  z_j fixed for j in `fixed`,
@@ -248,6 +248,69 @@ done:
     return status;
 }
 
+/* ----------------------------------------------------------------- the KKT residual */
+
+/* certificate.kkt_residual in one pass over A and one over P (CSR, 32-bit indices), the
+ * same arithmetic: the largest of the scaled primal infeasibility, stationarity,
+ * complementarity and multiplier-sign violations of (v, y) for
+ *     min 1/2 v'Pv + q'v  s.t.  l <= Av <= u   (u >= inf/2, l <= -inf/2: no bound).
+ * NaN when any quantity is NaN (every caller compares with <=: a refusal). */
+static double kkt_residual(idx m, idx n, const int32_t *Ap, const int32_t *Ai,
+                           const double *Ax, const int32_t *Pp, const int32_t *Pi,
+                           const double *Px, const double *q, const double *l,
+                           const double *u, const double *v, const double *y, double inf,
+                           double *aty) {
+    int nan_seen = 0;
+    double bmax = 0.0, primal = 0.0, comp = 0.0, sign_bad = 0.0, ymax = 0.0;
+    for (idx j = 0; j < n; ++j) aty[j] = 0.0;
+    for (idx i = 0; i < m; ++i) {
+        double av = 0.0;
+        const double yi = y[i];
+        for (int32_t p = Ap[i]; p < Ap[i + 1]; ++p) {
+            av += Ax[p] * v[Ai[p]];
+            aty[Ai[p]] += Ax[p] * yi;
+        }
+        const double li = l[i], ui = u[i];
+        const int fin_u = ui < inf / 2, fin_l = li > -inf / 2;
+        if (fin_u && fabs(ui) > bmax) bmax = fabs(ui);
+        if (fin_l && fabs(li) > bmax) bmax = fabs(li);
+        double viol = av - ui;
+        if (li - av > viol) viol = li - av;
+        if (isnan(viol) || isnan(yi)) nan_seen = 1;
+        if (viol > primal) primal = viol;
+        const double ypos = yi > 0.0 ? yi : 0.0, yneg = yi < 0.0 ? -yi : 0.0;
+        const double c = ypos * (fin_u ? fabs(ui - av) : 0.0) + yneg * (fin_l ? fabs(av - li) : 0.0);
+        const double bad = (fin_u ? 0.0 : ypos) + (fin_l ? 0.0 : yneg);
+        if (isnan(c)) nan_seen = 1;
+        if (c > comp) comp = c;
+        if (bad > sign_bad) sign_bad = bad;
+        if (fabs(yi) > ymax) ymax = fabs(yi);
+    }
+    double qmax = 0.0, pvmax = 0.0, atymax = 0.0, stat = 0.0;
+    for (idx j = 0; j < n; ++j) {
+        double pv = 0.0;
+        for (int32_t p = Pp[j]; p < Pp[j + 1]; ++p) pv += Px[p] * v[Pi[p]];
+        if (fabs(q[j]) > qmax) qmax = fabs(q[j]);
+        if (fabs(pv) > pvmax) pvmax = fabs(pv);
+        if (fabs(aty[j]) > atymax) atymax = fabs(aty[j]);
+        const double r = fabs(pv + q[j] + aty[j]);
+        if (isnan(r)) nan_seen = 1;
+        if (r > stat) stat = r;
+    }
+    if (nan_seen) return NAN;
+    const double scale_b = 1.0 + bmax;
+    double scale_d = qmax;
+    if (pvmax > scale_d) scale_d = pvmax;
+    if (atymax > scale_d) scale_d = atymax;
+    scale_d += 1.0;
+    ymax += 1.0;
+    double out = primal / scale_b;
+    if (stat / scale_d > out) out = stat / scale_d;
+    if (comp / (scale_b * ymax) > out) out = comp / (scale_b * ymax);
+    if (sign_bad / ymax > out) out = sign_bad / ymax;
+    return out;
+}
+
 /* ----------------------------------------------------------------- the Python binding */
 
 static int check(Py_buffer *b, Py_ssize_t count, Py_ssize_t item, const char *what) {
@@ -296,16 +359,81 @@ done:
     return out;
 }
 
+
+static int csr_ok(Py_buffer *p, Py_buffer *i, Py_buffer *x, Py_ssize_t rows, Py_ssize_t cols,
+                  const char *what) {
+    /* indptr of rows + 1 int32 from 0, non-decreasing; indices int32 in [0, cols) */
+    if (p->len != (rows + 1) * (Py_ssize_t)sizeof(int32_t) || i->len % sizeof(int32_t) ||
+        x->len % sizeof(double)) {
+        PyErr_Format(PyExc_ValueError, "%s: not a CSR matrix of %zd rows", what, rows);
+        return -1;
+    }
+    const int32_t *ptr = p->buf, *ind = i->buf;
+    Py_ssize_t nnz = i->len / (Py_ssize_t)sizeof(int32_t);
+    if (x->len / (Py_ssize_t)sizeof(double) != nnz || ptr[0] != 0 || ptr[rows] != nnz) {
+        PyErr_Format(PyExc_ValueError, "%s: inconsistent CSR arrays", what);
+        return -1;
+    }
+    for (Py_ssize_t r = 0; r < rows; ++r)
+        if (ptr[r + 1] < ptr[r]) {
+            PyErr_Format(PyExc_ValueError, "%s: indptr decreases", what);
+            return -1;
+        }
+    for (Py_ssize_t k = 0; k < nnz; ++k)
+        if (ind[k] < 0 || ind[k] >= cols) {
+            PyErr_Format(PyExc_ValueError, "%s: column index out of range", what);
+            return -1;
+        }
+    return 0;
+}
+
+static PyObject *py_kkt_residual(PyObject *self, PyObject *args) {
+    (void)self;
+    double inf;
+    Py_buffer Ap, Ai, Ax, Pp, Pi, Px, q, l, u, v, y;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*y*y*d", &Ap, &Ai, &Ax, &Pp, &Pi, &Px, &q,
+                          &l, &u, &v, &y, &inf))
+        return NULL;
+    Py_buffer *all[] = {&Ap, &Ai, &Ax, &Pp, &Pi, &Px, &q, &l, &u, &v, &y};
+    PyObject *out = NULL;
+    double *work = NULL;
+    Py_ssize_t n = q.len / (Py_ssize_t)sizeof(double), m = l.len / (Py_ssize_t)sizeof(double);
+    if (check(&q, n, sizeof(double), "q") || check(&l, m, sizeof(double), "l") ||
+        check(&u, m, sizeof(double), "u") || check(&v, n, sizeof(double), "v") ||
+        check(&y, m, sizeof(double), "y") || csr_ok(&Ap, &Ai, &Ax, m, n, "A") ||
+        csr_ok(&Pp, &Pi, &Px, n, n, "P"))
+        goto done;
+    work = malloc(sizeof(double) * (n > 0 ? n : 1));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double r;
+    Py_BEGIN_ALLOW_THREADS
+    r = kkt_residual(m, n, Ap.buf, Ai.buf, Ax.buf, Pp.buf, Pi.buf, Px.buf, q.buf, l.buf, u.buf,
+                     v.buf, y.buf, inf, work);
+    Py_END_ALLOW_THREADS
+    out = PyFloat_FromDouble(r);
+done:
+    free(work);
+    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); ++i) PyBuffer_Release(all[i]);
+    return out;
+}
+
 static PyMethodDef methods[] = {
     {"iterate", py_iterate, METH_VARARGS,
      "iterate(N, d, k, abP, q, node, coef, h, fixed, z, s, w, tol, scale_h, scale_q, "
      "max_iter) -> status: the interior-point iteration in place on z, s, w."},
+    {"kkt_residual", py_kkt_residual, METH_VARARGS,
+     "kkt_residual(Ap, Ai, Ax, Pp, Pi, Px, q, l, u, v, y, inf) -> float: the KKT "
+     "certificate's residual (A, P in CSR with int32 indices)."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_ipm_kernel",
-    "The structured interior-point iteration, compiled at build time.", -1, methods,
+    "The structured interior-point iteration and the KKT residual, compiled at build time.",
+    -1, methods,
 };
 
 PyMODINIT_FUNC PyInit__ipm_kernel(void) { return PyModule_Create(&module); }

@@ -9,12 +9,39 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import ipm
+
 INF = 1e30  # a bound at or beyond 1e30 in size is infinite
 
 
 def kkt_residual(P, q, A, l, u, v: np.ndarray, y: np.ndarray, AT=None) -> float:
     """Largest scaled KKT violation: stationarity, feasibility, complementarity, sign
-    (`AT`: A' when the caller holds it, saving a transpose per check)."""
+    (`AT`: A' when the caller holds it, saving a transpose per check). In the compiled
+    kernel when it is installed and P, A are CSR matrices with 32-bit indices (the same
+    arithmetic in two passes; NaN when anything is NaN), else `kkt_residual_numpy`."""
+    kernel = ipm.kernel()
+    if kernel is not None and _csr32(A) and _csr32(P) and all(map(_f64, (q, l, u, v, y))):
+        return kernel.kkt_residual(
+            A.indptr, A.indices, A.data, P.indptr, P.indices, P.data, q, l, u, v, y, INF
+        )
+    return kkt_residual_numpy(P, q, A, l, u, v, y, AT)
+
+
+def _f64(a) -> bool:
+    return isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
+
+
+def _csr32(M) -> bool:
+    return (
+        getattr(M, "format", None) == "csr"
+        and M.indptr.dtype == np.int32
+        and M.indices.dtype == np.int32
+        and _f64(M.data)
+    )
+
+
+def kkt_residual_numpy(P, q, A, l, u, v: np.ndarray, y: np.ndarray, AT=None) -> float:
+    """kkt_residual in numpy (any sparse format; the reference for the compiled one)."""
     Av = A @ v
     fin_u = u < INF / 2
     fin_l = l > -INF / 2
