@@ -25,8 +25,11 @@ import importlib.metadata as md, json
 import springline.engine
 from springline.engine.examples import find_data_dir, via_point_problem
 springline.engine.solve
+from springline.engine.qp import ipm
 rep = springline.engine.solve(via_point_problem())
+kernel = ipm.kernel()
 print(json.dumps({
+    "kernel": kernel.__file__ if kernel is not None else None,
     "installed": sorted({d.metadata["Name"].lower() for d in md.distributions()}),
     "via_dual": next(c.dual for c in rep.constraints if c.id == "via"),
     "data": str(find_data_dir()),
@@ -82,11 +85,16 @@ def test_engine_installs_alone_without_the_service_stack(tmp_path: Path) -> None
     assert "threadpoolctl" not in installed  # process policy is the service's
     assert "h5py" not in installed  # the `data` extra only
     assert found["via_dual"] > 0
-    # the wheel carries the recordings (engine/hatch_build.py): found with no checkout beside it
+    # the wheel carries the recordings (engine/setup.py): found with no checkout beside it
     data = Path(found["data"])
     assert data.is_relative_to(venv.resolve()) and data.name == "recordings", found["data"]
     for name in ("box2.h5", "jaco_box_pushing.h5", "jaco_box_reaching.h5"):
         assert (data / name).read_bytes() == (REPO / "data" / name).read_bytes()
+    # the interior-point kernel: compiled when the wheel was built, inside the environment
+    if shutil.which("cc") or shutil.which("gcc"):
+        assert found["kernel"] is not None
+    if found["kernel"] is not None:
+        assert Path(found["kernel"]).resolve().is_relative_to(venv.resolve())
 
 
 def test_engine_calls_leave_the_garbage_collector_alone(monkeypatch: pytest.MonkeyPatch) -> None:

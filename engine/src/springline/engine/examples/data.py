@@ -8,7 +8,7 @@ ship with the project. A recording is read from the first of these folders that 
 2. `data/` of the repository checkout this package is installed from (an editable install,
    as `uv sync` makes: `<checkout>/data`);
 3. `recordings/` beside this module: the copy a wheel of springline-engine carries
-   (`engine/hatch_build.py`), so an installed engine needs no checkout;
+   (`engine/setup.py`), so an installed engine needs no checkout;
 4. `shared/data` beside the checkout (`<checkout>/../shared/data`), then beside the current
    directory (`../shared/data`): the project's shared reference folder.
 
