@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 from contextlib import ExitStack
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -36,10 +37,47 @@ def register(app: typer.Typer) -> None:
         sigma: Annotated[float, typer.Option(help="Constraint confidence sigma in [0, 1].")] = 0.5,
         speed: Annotated[float, typer.Option(help="Speed scale in (0, 1].")] = 1.0,
         timeout: Annotated[float, typer.Option(help="Seconds to wait for the motion.")] = 180.0,
+        service_url: Annotated[
+            str | None,
+            typer.Option(
+                "--service-url",
+                help="Run against this running service (e.g. the compose stack's) instead of "
+                "starting one; needs --connect.",
+            ),
+        ] = None,
+        connect: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--connect", help="With --service-url: zenoh endpoint of the stack (its router)."
+            ),
+        ] = None,
+        robot_id: Annotated[
+            str, typer.Option("--robot-id", help="With --service-url: the jaco2 arm to use.")
+        ] = "jaco2",
+        token: Annotated[
+            str | None,
+            typer.Option(envvar="SPRINGLINE_TOKEN", help="With --service-url: REST bearer token."),
+        ] = None,
     ) -> None:
-        """Service + bridge + mock robot on loopback, then the box-opening task end to end."""
-        code = run_demo(output, sigma=sigma, speed=speed, timeout=timeout)
+        """Service + bridge + mock robot on loopback (or a running stack: --service-url and
+        --connect), then the box-opening task end to end."""
+        if (service_url is None) != (not connect):
+            typer.echo("the demo takes --service-url and --connect together", err=True)
+            raise typer.Exit(2)
+        attach = None if service_url is None else Attach(service_url, connect or [], token)
+        code = run_demo(
+            output, sigma=sigma, speed=speed, timeout=timeout, attach=attach, robot_id=robot_id
+        )
         raise typer.Exit(code)
+
+
+@dataclass(frozen=True)
+class Attach:
+    """A running stack to use instead of starting one: its service URL and zenoh endpoints."""
+
+    service_url: str
+    connect: list[str]
+    token: str | None = None
 
 
 def _free_port() -> int:
@@ -64,12 +102,106 @@ def _wait(what: str, ready, timeout: float, procs: dict[str, subprocess.Popen]) 
     raise RuntimeError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
-def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int:
-    """Run the demo; 0 when the task ended `done`, 1 otherwise, 2 without the recordings."""
+def _service_ready(base: str, procs: dict[str, subprocess.Popen]) -> None:
+    """Wait (60 s) until the service at `base` reports ready."""
     import httpx
+
+    def ready() -> bool:
+        try:
+            return httpx.get(f"{base}/readyz", timeout=1.0).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    _wait(f"the service at {base}", ready, 60.0, procs)
+
+
+def _start_stack(
+    stack: ExitStack, output: Path, procs: dict[str, subprocess.Popen], q0: np.ndarray
+) -> tuple[str, Any]:
+    """Start the service, the bridge and the mock robot (at `q0`) on loopback, each its own
+    process stopped by `stack`: the service's URL and a zenoh session reaching all three."""
+    from springline.bridge.processes import stop as stop_process
+    from springline.bridge.zenoh_config import open_session
+
+    http_port, service_z, bridge_z, robot_z, me_z = (_free_port() for _ in range(5))
+    cmd = [sys.executable, "-m", "springline.cli"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+    def spawn(name: str, *args: str) -> None:
+        log = stack.enter_context((output / f"{name}.log").open("w"))
+        proc = subprocess.Popen([*cmd, *args], stdout=log, stderr=subprocess.STDOUT, env=env)
+        procs[name] = proc
+        stack.callback(stop_process, proc)
+
+    spawn(
+        "service",
+        "serve",
+        "--port",
+        str(http_port),
+        "--listen",
+        _endpoint(service_z),
+        "--store",
+        f"sqlite:///{(output / 'skills.db').resolve()}",
+        "--workers",
+        "1",
+    )
+    base = f"http://127.0.0.1:{http_port}"
+    _service_ready(base, procs)
+    # the bridge connects to the service (stored reproductions): start it once the
+    # service listens
+    spawn(
+        "bridge",
+        "bridge",
+        "--robot",
+        "jaco2",
+        "--driver",
+        "mock",
+        "--listen",
+        _endpoint(bridge_z),
+        "--connect",
+        _endpoint(service_z),
+    )
+    spawn(
+        "mock-robot",
+        "mock-robot",
+        "--robot",
+        "jaco2",
+        "--listen",
+        _endpoint(robot_z),
+        "--connect",
+        _endpoint(bridge_z),
+        "--initial",
+        ",".join(f"{v:.12g}" for v in q0),
+    )
+    session = open_session([_endpoint(me_z)], [_endpoint(bridge_z), _endpoint(service_z)])
+    stack.callback(session.close)
+    return base, session
+
+
+def _attach(stack: ExitStack, attach: Attach, procs: dict[str, subprocess.Popen]):
+    """A running stack: wait for its service, open a zenoh session to its endpoints (a client
+    of its router, in mode auto)."""
+    from springline.bridge.zenoh_config import open_session
+
+    base = attach.service_url.rstrip("/")
+    _service_ready(base, procs)
+    session = open_session([], attach.connect)
+    stack.callback(session.close)
+    return base, session
+
+
+def run_demo(
+    output: Path,
+    *,
+    sigma: float,
+    speed: float,
+    timeout: float,
+    attach: Attach | None = None,
+    robot_id: str = "jaco2",
+) -> int:
+    """Run the demo; 0 when the task ended `done`, 1 otherwise, 2 without the recordings."""
     import numpy as np
 
-    from springline.bridge.processes import stop as stop_process
     from springline.engine.examples import DataMissing, data_dir
 
     try:
@@ -83,72 +215,15 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
         recorded = np.asarray(f["cartesian_info/positions"], dtype=float)
         q0 = np.asarray(f["joint_state_info/joint_positions"][0], dtype=float)
     output.mkdir(parents=True, exist_ok=True)
-    http_port, service_z, bridge_z, robot_z, me_z = (_free_port() for _ in range(5))
-    cmd = [sys.executable, "-m", "springline.cli"]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     procs: dict[str, subprocess.Popen] = {}
     with ExitStack() as stack:
-
-        def spawn(name: str, *args: str) -> None:
-            log = stack.enter_context((output / f"{name}.log").open("w"))
-            proc = subprocess.Popen([*cmd, *args], stdout=log, stderr=subprocess.STDOUT, env=env)
-            procs[name] = proc
-            stack.callback(stop_process, proc)
-
-        spawn(
-            "service",
-            "serve",
-            "--port",
-            str(http_port),
-            "--listen",
-            _endpoint(service_z),
-            "--store",
-            f"sqlite:///{(output / 'skills.db').resolve()}",
-            "--workers",
-            "1",
-        )
-        base = f"http://127.0.0.1:{http_port}"
-
-        def service_ready() -> bool:
-            try:
-                return httpx.get(f"{base}/readyz", timeout=1.0).status_code == 200
-            except httpx.HTTPError:
-                return False
-
-        _wait("the service", service_ready, 60.0, procs)
-        # the bridge connects to the service (stored reproductions): start it once the
-        # service listens
-        spawn(
-            "bridge",
-            "bridge",
-            "--robot",
-            "jaco2",
-            "--driver",
-            "mock",
-            "--listen",
-            _endpoint(bridge_z),
-            "--connect",
-            _endpoint(service_z),
-        )
-        spawn(
-            "mock-robot",
-            "mock-robot",
-            "--robot",
-            "jaco2",
-            "--listen",
-            _endpoint(robot_z),
-            "--connect",
-            _endpoint(bridge_z),
-            "--initial",
-            ",".join(f"{v:.12g}" for v in q0),
-        )
-        from springline.bridge.zenoh_config import open_session
-
-        session = open_session([_endpoint(me_z)], [_endpoint(bridge_z), _endpoint(service_z)])
-        stack.callback(session.close)
+        if attach is None:
+            base, session = _start_stack(stack, output, procs, q0)
+        else:
+            base, session = _attach(stack, attach, procs)
         states: list[dict[str, Any]] = []
         statuses: list[dict[str, Any]] = []
-        prefix = "springline/v1/robots/jaco2"
+        prefix = f"springline/v1/robots/{robot_id}"
         subs = [
             session.declare_subscriber(
                 f"{prefix}/joint_state", lambda s: states.append(json.loads(s.payload.to_bytes()))
@@ -166,9 +241,10 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
                 for r in session.liveliness().get("springline/v1/alive/**", timeout=1.0)
                 if r.ok is not None
             }
-            return {"springline/v1/alive/bridge/jaco2", "springline/v1/alive/robot/jaco2"} <= (
-                alive
-            ) and bool(states)
+            return {
+                f"springline/v1/alive/bridge/{robot_id}",
+                f"springline/v1/alive/robot/{robot_id}",
+            } <= alive and bool(states)
 
         _wait("the bridge and the mock robot", robot_ready, 60.0, procs)
         typer.echo(f"service on {base}, bridge and mock robot up; storing the skill")
@@ -177,7 +253,8 @@ def run_demo(output: Path, *, sigma: float, speed: float, timeout: float) -> int
 
         paper = jaco_box_problem(confidence=sigma)  # 50 nodes, the paper's parameters
         nodes = np.asarray(paper.demonstrations[0].points, dtype=float)
-        with Client(base, timeout=120.0) as client:
+        token = attach.token if attach is not None else None
+        with Client(base, timeout=120.0, token=token) as client:
             skill = client.create_skill(
                 "box-opening",
                 [{"points": nodes.tolist()}],

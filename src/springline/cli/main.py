@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from . import demo, robot, serve, solve, view
+from . import demo, robot, serve, solve, topology, view
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -15,7 +15,7 @@ app = typer.Typer(
     help="Springline: confidence-based skill reproduction through perturbation analysis.",
 )
 
-for _module in (solve, serve, robot, demo, view):
+for _module in (solve, serve, robot, demo, view, topology):
     _module.register(app)
 
 

@@ -20,7 +20,14 @@ ListenOpt = Annotated[
 ConnectOpt = Annotated[
     list[str] | None, typer.Option("--connect", help="Zenoh endpoint to connect to (repeatable).")
 ]
-ModeOpt = Annotated[str, typer.Option("--mode", help="Zenoh mode: peer, client or router.")]
+RobotIdOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--robot-id",
+        help="Name of this arm on the network (its keys springline/v1/robots/<id>/...); "
+        "default: the model's name. Two arms of one model need two ids.",
+    ),
+]
 RequestArg = Annotated[
     str, typer.Argument(help="JSON ExecuteRequest file, or - for standard input.")
 ]
@@ -258,7 +265,13 @@ def execute(
         typer.Option("--connect", help="Zenoh endpoint of the bridge (repeatable)."),
     ] = None,
     robot: RobotOpt = "jaco2",
-    mode: Annotated[str, typer.Option("--mode", help="Zenoh mode: peer or client.")] = "peer",
+    robot_id: RobotIdOpt = None,
+    mode: Annotated[
+        str,
+        typer.Option(
+            "--mode", help="Zenoh mode: auto (client, as it only connects), peer or client."
+        ),
+    ] = "auto",
     timeout: Annotated[
         float,
         typer.Option(
@@ -276,7 +289,7 @@ def execute(
 ) -> None:
     """Execute a tool path through a running bridge; print the final status.
 
-    Sends the ExecuteRequest to springline/v1/robots/<robot>/execute, prints
+    Sends the ExecuteRequest to springline/v1/robots/<robot-id>/execute, prints
     the Plan summary on standard error, follows .../status with a progress bar
     (only when standard output is a terminal, and not with --quiet) and prints
     the final Status as JSON on standard output. Ctrl-C cancels the execution
@@ -294,22 +307,27 @@ def execute(
     8 the bridge refused to move now (busy, estop, no robot, not found);
     130 Ctrl-C before the request was sent, or a second Ctrl-C.
     """
-    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
+    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, TopologyError, open_session
 
     request = _read_request(source)
     if dry_run:
         request = request.model_copy(update={"dry_run": True})
-    if mode not in ("peer", "client"):
-        _refuse("invalid-input", f"--mode must be peer or client, got {mode!r}", ["mode"])
+    if mode not in ("auto", "peer", "client"):
+        _refuse("invalid-input", f"--mode must be auto, peer or client, got {mode!r}", ["mode"])
     if not timeout > 0:
         _refuse("invalid-input", "--timeout must be positive", ["timeout"])
     endpoints = connect or [DEFAULT_BRIDGE_LISTEN]
     try:
-        session = open_session([], endpoints, mode)
-    except Exception as exc:  # a malformed endpoint, mostly
+        session = open_session([], endpoints, mode, connect_timeout=timeout)
+    except TopologyError as exc:
+        _refuse("invalid-input", f"cannot open the zenoh session: {exc}", [exc.field])
+    except Exception as exc:  # a malformed endpoint, or (a client) nothing listening there
+        if "Unable to connect" in str(exc):
+            detail = f"nothing answered on {', '.join(endpoints)} within {timeout:g} s"
+            raise typer.Exit(_Follower.no_bridge(detail)) from None
         _refuse("invalid-input", f"cannot open a zenoh session to {endpoints}: {exc}", ["connect"])
     try:
-        code = _Follower(session, robot, request, timeout, quiet, endpoints).run()
+        code = _Follower(session, robot_id or robot, request, timeout, quiet, endpoints).run()
     finally:
         session.close()
     raise typer.Exit(code)
@@ -337,6 +355,11 @@ class _Follower:
         self.interrupts = 0
 
     def _no_bridge(self, detail: str) -> int:
+        """Report on standard error that no bridge answered; the exit code to use."""
+        return self.no_bridge(detail)
+
+    @staticmethod
+    def no_bridge(detail: str) -> int:
         """Report on standard error that no bridge answered; the exit code to use."""
         from springline.schemas.errors import problem_document
 
@@ -530,13 +553,16 @@ ZenohConfigOpt = Annotated[
 FileModeOpt = Annotated[
     str | None,
     typer.Option(
-        "--mode", help="Zenoh mode: peer, client or router (default: peer, or the file's)."
+        "--mode",
+        help="Zenoh mode: auto, peer, client or router (default auto: a client when one "
+        "--connect is given and no --listen, else a peer; with --zenoh-config, the file's).",
     ),
 ]
 
 
 def bridge(
     robot: RobotOpt = "jaco2",
+    robot_id: RobotIdOpt = None,
     driver: Annotated[str, typer.Option("--driver", help="mock or kinova.")] = "mock",
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
@@ -575,7 +601,7 @@ def bridge(
         typer.Option(min=0.01, help="Planning time limit (s); longer: 503 plan-timeout."),
     ] = 10.0,
 ) -> None:
-    """Serve springline/v1/robots/<robot>/{execute,plan,cancel} and stream to the arm."""
+    """Serve springline/v1/robots/<robot-id>/{execute,plan,cancel} and stream to the arm."""
     import os
     import signal
     import threading
@@ -586,7 +612,7 @@ def bridge(
     from springline.bridge.model import RobotModel
     from springline.bridge.server import Bridge, BridgeOptions
     from springline.bridge.stream import StreamOptions, favour_process, parse_following_error
-    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN
+    from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, default_listen
 
     if driver not in ("mock", "kinova"):
         _refuse("invalid-input", f"--driver must be mock or kinova, got {driver!r}", ["driver"])
@@ -597,22 +623,26 @@ def bridge(
         except ValueError as exc:
             _refuse("invalid-input", f"--following-error: {exc}", ["following_error"])
         stream = StreamOptions(watchdog=watchdog, following_error=bounds)
-    if listen is None and zenoh_config is None:
+    if listen is None and zenoh_config is None and default_listen(mode, connect):
         listen = [DEFAULT_BRIDGE_LISTEN]
+    name = robot_id or robot
     favour_process()  # before zenoh starts its threads, so they inherit it
     session = _open_robot_session(listen, connect, mode, zenoh_config)
     try:
-        drv = _make_driver(driver, session, robot, kinova_lib, state_rate)
+        drv = _make_driver(driver, session, robot, kinova_lib, state_rate, name)
     except Exception as exc:
         session.close()
         _refuse("driver", f"cannot start the {driver} driver: {exc}", code=1)
     options = BridgeOptions(stream=stream, max_nodes=max_nodes, plan_timeout=plan_timeout)
-    server = Bridge(session, robot, drv, options)
+    server = Bridge(session, robot, drv, options, robot_id=name)
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
-    where = ", ".join(listen) if listen is not None else f"the endpoints of {zenoh_config}"
-    typer.echo(f"bridge for {robot} ({driver}) on {where or 'no listener'}", err=True)
+    if zenoh_config is not None:
+        where = f"the endpoints of {zenoh_config}"
+    else:
+        where = ", ".join([*(listen or []), *(f"-> {e}" for e in connect or [])])
+    typer.echo(f"bridge for {name} ({robot}, {driver}) on {where or 'no endpoint'}", err=True)
     try:
         done.wait()
     finally:
@@ -624,37 +654,41 @@ def _open_robot_session(
     listen: list[str] | None, connect: list[str] | None, mode: str | None, config: Path | None
 ):
     """The bridge's or mock robot's zenoh session; a bad config file or mode exits 2."""
-    from springline.bridge.zenoh_config import open_session
+    from springline.bridge.zenoh_config import TopologyError, open_session
 
     try:
         return open_session(listen, connect, mode, config)
+    except TopologyError as exc:
+        _refuse("invalid-input", f"cannot open the zenoh session: {exc}", [exc.field])
     except Exception as exc:  # zenoh reports a bad file as ZError
         where = "zenoh_config" if config is not None else "mode"
         _refuse("invalid-input", f"cannot open the zenoh session: {exc}", [where])
 
 
-def _make_driver(kind: str, session, robot: str, lib: str | None, state_rate: float):
-    """The driver for `kind`: zenoh to a mock robot, or the Kinova SDK through ctypes."""
+def _make_driver(kind: str, session, robot: str, lib: str | None, state_rate: float, robot_id: str):
+    """The driver for `kind`: zenoh to a mock robot, or the Kinova SDK through ctypes; its
+    keys are `robot_id`'s, its joints the `robot` model's."""
     from springline.bridge.model import RobotModel
 
     names = RobotModel(robot).joint_names
     if kind == "mock":
         from springline.bridge.drivers.mock import ZenohDriver
 
-        return ZenohDriver(session, robot, names)
+        return ZenohDriver(session, robot_id, names)
     from springline.bridge.drivers.kinova import KinovaDriver, zenoh_state_publisher
 
     return KinovaDriver(
-        robot,
+        robot_id,
         names,
         library=lib,
-        on_state=zenoh_state_publisher(session, robot),
+        on_state=zenoh_state_publisher(session, robot_id),
         state_rate_hz=state_rate,
     )
 
 
 def mock_robot(
     robot: RobotOpt = "jaco2",
+    robot_id: RobotIdOpt = None,
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
     mode: FileModeOpt = None,
@@ -707,7 +741,7 @@ def mock_robot(
     favour_process()  # before zenoh starts its threads, so they inherit it
     session = _open_robot_session(listen, connect, mode, zenoh_config)
     try:
-        serve(session, robot, options)
+        serve(session, robot, options, robot_id=robot_id)
     finally:
         session.close()
 

@@ -47,7 +47,11 @@ def serve(
         typer.Option("--zenoh/--no-zenoh", help="Run the zenoh front end (default: on)."),
     ] = None,
     mode: Annotated[
-        str | None, typer.Option(help="zenoh mode: peer | client (default: peer).")
+        str | None,
+        typer.Option(
+            help="zenoh mode: auto | peer | client (default auto: a client when one --connect "
+            "is given without --listen, else a peer; a peer that reaches a router is refused)."
+        ),
     ] = None,
     connect: Annotated[
         list[str] | None, typer.Option(help="zenoh endpoint to connect to (repeat).")
@@ -96,6 +100,15 @@ def serve(
             where = ".".join(map(str, err["loc"])) or "settings"
             typer.echo(f"springline serve: {where}: {err['msg']}", err=True)
         raise typer.Exit(2) from None
+    if settings.zenoh:
+        from springline.schemas.topology import TopologyError
+        from springline.service.zenoh_front import preflight
+
+        try:
+            preflight(settings)
+        except TopologyError as exc:
+            typer.echo(f"springline serve: zenoh_{exc.field}: {exc}", err=True)
+            raise typer.Exit(2) from None
     from springline.service.__main__ import main
 
     main(settings)

@@ -88,9 +88,16 @@ class MockOptions:
 class MockRobot:
     """The arm's state and its reaction to commands; `run()` is the fixed-rate loop."""
 
-    def __init__(self, session: zenoh.Session, robot_name: str, options: MockOptions) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        robot_name: str,
+        options: MockOptions,
+        robot_id: str | None = None,
+    ) -> None:
         self.model = RobotModel(robot_name)
-        self.robot = robot_name
+        # the model is `robot_name` (jaco2); the keys are `robot_id`'s (default: the model's)
+        self.robot = robot_name = robot_id or robot_name
         self.opts = options
         q0 = options.initial_position or tuple(self.model.rest)
         if len(q0) != self.model.nq:
@@ -339,9 +346,12 @@ class MockRobot:
                 entity.undeclare()
 
 
-def serve(session: zenoh.Session, robot: str, options: MockOptions) -> None:
-    """Run a mock robot on `session` until SIGTERM or SIGINT."""
-    mock = MockRobot(session, robot, options)
+def serve(
+    session: zenoh.Session, robot: str, options: MockOptions, robot_id: str | None = None
+) -> None:
+    """Run a mock robot of model `robot`, named `robot_id`, on `session` until SIGTERM or
+    SIGINT."""
+    mock = MockRobot(session, robot, options, robot_id)
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: mock.stop())
     try:

@@ -104,9 +104,12 @@ class Bridge:
         robot: str,
         driver: Driver,
         options: BridgeOptions | None = None,
+        robot_id: str | None = None,
     ) -> None:
         self.session = session
-        self.robot_name = robot
+        # `robot` is the model (jaco2); `robot_id` the arm's name in the keys (default: robot)
+        self.model_name = robot
+        self.robot_name = robot_id or robot
         # Pinocchio data is not thread-safe: every planning worker (a model from `_models`)
         # and streaming (its own thread) each get their own model.
         self.opts = options or BridgeOptions()
@@ -130,18 +133,22 @@ class Bridge:
         # Real-time priority and express, like the commands: the `planned` status that
         # announces an execution to the mock robot must not be overtaken by its first command.
         self._status_pub = session.declare_publisher(
-            robot_key(robot, STATUS),
+            robot_key(self.robot_name, STATUS),
             encoding=zenoh.Encoding.APPLICATION_JSON,
             priority=zenoh.Priority.REAL_TIME,
             express=True,
         )
         self._queryables = [
-            session.declare_queryable(robot_key(robot, name), self._dispatch(name), complete=True)
+            session.declare_queryable(
+                robot_key(self.robot_name, name), self._dispatch(name), complete=True
+            )
             for name in (EXECUTE, PLAN, CANCEL)
         ]
-        self._estop_sub = session.declare_subscriber(robot_key(robot, ESTOP), self._on_estop)
-        self._token = session.liveliness().declare_token(alive_key("bridge", robot))
-        self.publish_status(Status(robot=robot, state="idle", message="bridge ready"))
+        self._estop_sub = session.declare_subscriber(
+            robot_key(self.robot_name, ESTOP), self._on_estop
+        )
+        self._token = session.liveliness().declare_token(alive_key("bridge", self.robot_name))
+        self.publish_status(Status(robot=self.robot_name, state="idle", message="bridge ready"))
 
     # -- zenoh plumbing ---------------------------------------------------------------------
 
@@ -208,7 +215,7 @@ class Bridge:
         ).problem
         reply.send(doc)
         if reply.model is not None:  # that model stays with the late plan: replace it
-            self._models.put(RobotModel(self.robot_name))
+            self._models.put(RobotModel(self.model_name))
 
     def _answer(self, query: zenoh.Query, handler: Handler) -> None:
         with query:
@@ -429,10 +436,14 @@ class Bridge:
         return points
 
     def _stored(self, ref: StoredReproductionRef) -> np.ndarray:
-        """Fetch a stored reproduction from the service (its nodes must be 3-D)."""
+        """Fetch a stored reproduction from the service (its nodes must be 3-D): the service's
+        own refusal (404: no such skill or reproduction) passes on; no answer at all is a 503
+        naming the key (no service reachable), not a 404."""
         key = _skill_key(ref.skill, ref.reproduction_id)
+        refusal: ProblemDocument | None = None
         for reply in self.session.get(key, timeout=self.opts.store_timeout):
             if reply.ok is None:
+                refusal = refusal or _service_refusal(reply.err.payload.to_bytes())
                 continue
             body = json.loads(reply.ok.payload.to_bytes())
             # a Reproduction, or the service's StoredReproduction (the path under `result`)
@@ -448,11 +459,15 @@ class Bridge:
                     ["reproduction"],
                 )
             return pts
+        if refusal is not None:
+            raise Refusal(refusal)
         raise problem(
-            "not-found",
-            "Stored reproduction not found",
-            404,
-            f"no service answered for {key}",
+            "no-service",
+            "No service",
+            503,
+            f"no service answered for {key} within {self.opts.store_timeout:g} s: none is "
+            "reachable from this bridge (check that the service and the bridge connect to "
+            "each other or to one router)",
             ["reproduction"],
         )
 
@@ -514,6 +529,14 @@ class _Reply:
                     outcome.model_dump_json(),
                     encoding=zenoh.Encoding.APPLICATION_JSON,
                 )
+
+
+def _service_refusal(body: bytes) -> ProblemDocument | None:
+    """The service's problem document in an error reply (None: a timeout or not a problem)."""
+    try:
+        return ProblemDocument.model_validate_json(body)
+    except ValidationError:
+        return None
 
 
 def _reply_err(query: zenoh.Query, doc: ProblemDocument) -> None:

@@ -16,6 +16,7 @@ from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from springline.schemas.service import Limits
+from springline.schemas.topology import resolve_mode
 
 
 def available_cores() -> int:
@@ -62,10 +63,14 @@ class Settings(BaseSettings):
 
     # zenoh
     zenoh: bool = Field(default=True, description="Run the zenoh front end.")
-    zenoh_mode: Literal["peer", "client"] = "peer"
+    zenoh_mode: Literal["auto", "peer", "client"] = Field(
+        default="auto",
+        description="auto: a client when zenoh_connect has one endpoint and zenoh_listen is not "
+        "given, else a peer (springline.schemas.topology).",
+    )
     zenoh_connect: list[str] = Field(default_factory=list)
     zenoh_listen: list[str] | None = Field(
-        default=None, description="Default: tcp/127.0.0.1:7448 in peer mode, none in client mode."
+        default=None, description="Default: tcp/127.0.0.1:7448 as a peer, none as a client."
     )
     zenoh_config: Path | None = Field(default=None, description="A zenoh JSON5 config file.")
 
@@ -85,6 +90,12 @@ class Settings(BaseSettings):
     )
 
     @model_validator(mode="after")
+    def _check_zenoh(self) -> Settings:
+        if self.zenoh and (self.zenoh_config is None or "zenoh_mode" in self.model_fields_set):
+            resolve_mode(self.zenoh_mode, self._given_listen, self.zenoh_connect)
+        return self
+
+    @model_validator(mode="after")
     def _check_auth(self) -> Settings:
         if self.auth == "required" and self.token is None:
             raise ValueError("auth=required needs a token (SPRINGLINE_TOKEN or --token)")
@@ -96,11 +107,20 @@ class Settings(BaseSettings):
         return self
 
     @property
+    def _given_listen(self) -> list[str]:
+        return [e for e in self.zenoh_listen or [] if e]
+
+    @property
+    def resolved_zenoh_mode(self) -> str:
+        """`peer` or `client`: the mode, with `auto` resolved from the endpoints."""
+        return resolve_mode(self.zenoh_mode, self._given_listen, self.zenoh_connect)
+
+    @property
     def listen_endpoints(self) -> list[str]:
         """The zenoh endpoints to listen on."""
         if self.zenoh_listen is not None:
-            return [e for e in self.zenoh_listen if e]
-        return ["tcp/127.0.0.1:7448"] if self.zenoh_mode == "peer" else []
+            return self._given_listen
+        return ["tcp/127.0.0.1:7448"] if self.resolved_zenoh_mode == "peer" else []
 
     @property
     def auth_token(self) -> str | None:

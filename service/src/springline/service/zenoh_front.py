@@ -24,6 +24,7 @@ from typing import Any
 import zenoh
 
 from springline.schemas.service import Health
+from springline.schemas.topology import TopologyError, check_routers, session_settings
 
 from .app.problems import INVALID, OperationError, Outcome, not_found, outcome_for
 from .app.skills import SkillService
@@ -40,22 +41,47 @@ PROBLEM = zenoh.Encoding("application/problem+json")
 
 
 def session_config(settings: Settings) -> zenoh.Config:
-    """The session config: hermetic defaults (no multicast or gossip scouting, explicit
-    endpoints), or a JSON5 file whose mode and endpoints only explicit settings override."""
-    from_file = settings.zenoh_config is not None
-    if from_file:
-        cfg = zenoh.Config.from_file(str(settings.zenoh_config))
-    else:
+    """The session config: the shared defaults (`springline.schemas.topology`: explicit
+    endpoints, gossip on, multicast off, mode auto), or a JSON5 file whose mode and endpoints
+    only explicit settings override."""
+    if settings.zenoh_config is None:
         cfg = zenoh.Config()
-        cfg.insert_json5("scouting/multicast/enabled", "false")
-        cfg.insert_json5("scouting/gossip/enabled", "false")
-    if not from_file or "zenoh_mode" in settings.model_fields_set:
+        mode = settings.resolved_zenoh_mode
+        defaults = session_settings(mode, settings.listen_endpoints, settings.zenoh_connect)
+        for key, value in defaults.items():
+            cfg.insert_json5(key, json.dumps(value))
+        return cfg
+    cfg = zenoh.Config.from_file(str(settings.zenoh_config))
+    if "zenoh_mode" in settings.model_fields_set and settings.zenoh_mode != "auto":
         cfg.insert_json5("mode", json.dumps(settings.zenoh_mode))
     if settings.zenoh_connect:
         cfg.insert_json5("connect/endpoints", json.dumps(settings.zenoh_connect))
-    if not from_file or settings.zenoh_listen is not None:
+    if settings.zenoh_listen is not None:
         cfg.insert_json5("listen/endpoints", json.dumps(settings.listen_endpoints))
     return cfg
+
+
+def check_session(cfg: zenoh.Config, session: zenoh.Session) -> None:
+    """Refuse (TopologyError) a peer session that reached a router: see schemas.topology."""
+    connect = json.loads(cfg.get_json("connect/endpoints"))
+    check_routers(
+        json.loads(cfg.get_json("mode")) or "peer",
+        list(session.info.routers_zid()),
+        [str(e) for e in connect] if isinstance(connect, list) else [],
+    )
+
+
+def preflight(settings: Settings) -> None:
+    """Before the service starts: open a session like the front end's, listening nowhere, and
+    refuse (TopologyError) a peer that reaches a router. Only a peer that connects can."""
+    cfg = session_config(settings)
+    if json.loads(cfg.get_json("mode")) == "client" or not json.loads(
+        cfg.get_json("connect/endpoints")
+    ):
+        return
+    cfg.insert_json5("listen/endpoints", "[]")
+    with zenoh.open(cfg) as session:
+        check_session(cfg, session)
 
 
 class ZenohFrontEnd:
@@ -84,7 +110,13 @@ class ZenohFrontEnd:
 
     def start(self) -> ZenohFrontEnd:
         """Open the session and declare every queryable, the subscriber and the token."""
-        self.session = s = zenoh.open(session_config(self.settings))
+        cfg = session_config(self.settings)
+        self.session = s = zenoh.open(cfg)
+        try:
+            check_session(cfg, s)
+        except TopologyError:
+            self.close()
+            raise
         mine = f"{PREFIX}/instances/{self.instance}"
         for name in OPERATIONS:
             handler = self._operation_handler(name)

@@ -24,6 +24,7 @@ from springline.schemas.service import (
     SkillSummary,
     StoredReproduction,
 )
+from springline.schemas.topology import TopologyError, check_routers, resolve_mode, session_settings
 
 from ._base import AUTO, BaseClient, Call, _demo
 from ._exceptions import ConnectError, NoServiceError, RequestTimeout
@@ -37,22 +38,35 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7448"
 
 def client_config(
     connect: list[str] | None = None,
-    mode: str = "peer",
+    mode: str = "auto",
     listen: list[str] | None = None,
     config_file: str | None = None,
 ) -> zenoh.Config:
-    """A hermetic session config: explicit endpoints, multicast and gossip scouting off."""
+    """The shared session defaults (`springline.schemas.topology`: explicit endpoints, gossip
+    on, multicast off; mode auto: a client, as it only connects), or a JSON5 file's config
+    with the endpoints given put over it. TopologyError: a mode that cannot work."""
+    connect = connect or [DEFAULT_ENDPOINT]
     if config_file is not None:
         cfg = zenoh.Config.from_file(config_file)
-    else:
-        cfg = zenoh.Config()
-        cfg.insert_json5("scouting/multicast/enabled", "false")
-        cfg.insert_json5("scouting/gossip/enabled", "false")
-    cfg.insert_json5("mode", json.dumps(mode))
-    cfg.insert_json5("connect/endpoints", json.dumps(connect or [DEFAULT_ENDPOINT]))
-    if mode == "peer":
-        cfg.insert_json5("listen/endpoints", json.dumps(listen or []))
+        if mode != "auto":
+            cfg.insert_json5("mode", json.dumps(resolve_mode(mode, listen or [], connect)))
+        cfg.insert_json5("connect/endpoints", json.dumps(connect))
+        if listen is not None:
+            cfg.insert_json5("listen/endpoints", json.dumps(listen))
+        return cfg
+    resolved = resolve_mode(mode, listen or [], connect)
+    cfg = zenoh.Config()
+    for key, value in session_settings(resolved, listen or [], connect).items():
+        cfg.insert_json5(key, json.dumps(value))
     return cfg
+
+
+def _check_session(cfg: zenoh.Config, session: zenoh.Session) -> None:
+    """Refuse (TopologyError) a peer session that reached a router."""
+    connect = json.loads(cfg.get_json("connect/endpoints"))
+    check_routers(
+        json.loads(cfg.get_json("mode")) or "peer", list(session.info.routers_zid()), connect
+    )
 
 
 class Subscription:
@@ -80,7 +94,9 @@ class ZenohClient(BaseClient):
     connect : list of str
         Endpoints to connect to: a service's listen endpoint or a router's.
     mode : str
-        `peer` (default) or `client` (through a router).
+        `auto` (default: a client of what it connects to, a service or a router), `client`
+        or `peer` (direct connections only: a peer that reaches a router raises
+        `TopologyError`, a `ValueError`).
     instance : str, optional
         Send every call to this service instance's own keys instead of the shared ones.
     session : zenoh.Session, optional
@@ -91,7 +107,7 @@ class ZenohClient(BaseClient):
         self,
         connect: list[str] | None = None,
         *,
-        mode: str = "peer",
+        mode: str = "auto",
         listen: list[str] | None = None,
         config_file: str | None = None,
         instance: str | None = None,
@@ -105,10 +121,16 @@ class ZenohClient(BaseClient):
         self.instance = instance
         self._own = session is None
         if session is None:
+            cfg = client_config(connect, mode, listen, config_file)
             try:
-                session = zenoh.open(client_config(connect, mode, listen, config_file))
+                session = zenoh.open(cfg)
             except zenoh.ZError as exc:
                 raise ConnectError(str(exc)) from exc
+            try:
+                _check_session(cfg, session)
+            except TopologyError:
+                session.close()
+                raise
         self.session = session
         if wait > 0:
             self.wait_for_service(wait)
