@@ -44,11 +44,16 @@ def springline(*args: str) -> list[str]:
 
 
 def run_cli(
-    *args: str, timeout: float = 120.0, stdin: str | None = None
+    *args: str, timeout: float = 120.0, stdin: str | None = None, env: dict | None = None
 ) -> subprocess.CompletedProcess:
-    """Run `springline ARGS` to its end; its exit code and output."""
+    """Run `springline ARGS` to its end (`env` over this environment): its code and output."""
     return subprocess.run(
-        springline(*args), input=stdin, capture_output=True, text=True, timeout=timeout
+        springline(*args),
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, **(env or {})},
     )
 
 
