@@ -235,7 +235,7 @@ def plan(source: RequestArg, robot: RobotOpt = "jaco2") -> None:
 
 def _refusal_code(doc: dict) -> int:
     """Exit code of a bridge refusal: 2 invalid input, 3 refused plan (any other 422),
-    8 not now (busy, estop, no-robot, not-found), 1 anything else (internal)."""
+    8 not now (busy, estop, no-robot, not-found, no-service), 1 anything else (internal)."""
     kind = str(doc.get("type", "")).rsplit("/", 1)[-1]
     status = doc.get("status")
     if kind == "invalid-input" or status in (400, 413):
