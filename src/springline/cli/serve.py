@@ -102,7 +102,7 @@ def serve(
         raise typer.Exit(2) from None
     if settings.zenoh:
         from springline.schemas.topology import TopologyError
-        from springline.service.zenoh_front import preflight
+        from springline.service.zenoh_session import preflight
 
         try:
             preflight(settings)

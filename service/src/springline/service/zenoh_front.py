@@ -14,7 +14,6 @@ done-callback; store operations run on a small thread pool.
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import time
 from collections.abc import Callable
@@ -24,13 +23,14 @@ from typing import Any
 import zenoh
 
 from springline.schemas.service import Health
-from springline.schemas.topology import TopologyError, check_routers, session_settings
+from springline.schemas.topology import TopologyError
 
 from .app.problems import INVALID, OperationError, Outcome, not_found, outcome_for
 from .app.skills import SkillService
 from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
+from .zenoh_session import check_session, session_config
 
 log = logging.getLogger("springline.service.zenoh")
 
@@ -38,50 +38,6 @@ PREFIX = "springline/v1"
 OPERATIONS = ("reproduce", "sensitivity", "family")
 JSON = zenoh.Encoding.APPLICATION_JSON
 PROBLEM = zenoh.Encoding("application/problem+json")
-
-
-def session_config(settings: Settings) -> zenoh.Config:
-    """The session config: the shared defaults (`springline.schemas.topology`: explicit
-    endpoints, gossip on, multicast off, mode auto), or a JSON5 file whose mode and endpoints
-    only explicit settings override."""
-    if settings.zenoh_config is None:
-        cfg = zenoh.Config()
-        mode = settings.resolved_zenoh_mode
-        defaults = session_settings(mode, settings.listen_endpoints, settings.zenoh_connect)
-        for key, value in defaults.items():
-            cfg.insert_json5(key, json.dumps(value))
-        return cfg
-    cfg = zenoh.Config.from_file(str(settings.zenoh_config))
-    if "zenoh_mode" in settings.model_fields_set and settings.zenoh_mode != "auto":
-        cfg.insert_json5("mode", json.dumps(settings.zenoh_mode))
-    if settings.zenoh_connect:
-        cfg.insert_json5("connect/endpoints", json.dumps(settings.zenoh_connect))
-    if settings.zenoh_listen is not None:
-        cfg.insert_json5("listen/endpoints", json.dumps(settings.listen_endpoints))
-    return cfg
-
-
-def check_session(cfg: zenoh.Config, session: zenoh.Session) -> None:
-    """Refuse (TopologyError) a peer session that reached a router: see schemas.topology."""
-    connect = json.loads(cfg.get_json("connect/endpoints"))
-    check_routers(
-        json.loads(cfg.get_json("mode")) or "peer",
-        list(session.info.routers_zid()),
-        [str(e) for e in connect] if isinstance(connect, list) else [],
-    )
-
-
-def preflight(settings: Settings) -> None:
-    """Before the service starts: open a session like the front end's, listening nowhere, and
-    refuse (TopologyError) a peer that reaches a router. Only a peer that connects can."""
-    cfg = session_config(settings)
-    if json.loads(cfg.get_json("mode")) == "client" or not json.loads(
-        cfg.get_json("connect/endpoints")
-    ):
-        return
-    cfg.insert_json5("listen/endpoints", "[]")
-    with zenoh.open(cfg) as session:
-        check_session(cfg, session)
 
 
 class ZenohFrontEnd:
