@@ -141,3 +141,45 @@ def test_a_stored_reference_no_service_answers_is_a_503_naming_the_key(tmp_path:
     doc = problem(result)
     assert doc["status"] == 503 and doc["type"].endswith("/no-service"), doc
     assert "springline/v1/skills/sk-1/reproductions/rp-1" in doc["detail"], doc
+
+
+def test_the_router_command_routes_for_clients_and_refuses_a_bad_file(tmp_path: Path) -> None:
+    where = endpoint(free_port())
+    procs = Processes(tmp_path / "logs")
+    procs.spawn("router", "router", "--listen", where)  # the embedded configuration
+    try:
+
+        def routes() -> bool:
+            procs.check()
+            try:
+                a = zenoh.open(_client(where))
+            except zenoh.ZError:
+                return False
+            with a, zenoh.open(_client(where)) as b:
+                got: list[bytes] = []
+                sub = b.declare_subscriber("probe/x", lambda s: got.append(s.payload.to_bytes()))
+
+                def received() -> list[bytes]:
+                    a.put("probe/x", b"1")
+                    return got
+
+                wait_for(received, 10, "a sample routed from one client to the other")
+                sub.undeclare()
+                return bool(list(a.info.routers_zid()))
+
+        assert wait_for(routes, 60, "the router")
+    finally:
+        procs.stop()
+    bad = tmp_path / "peer.json5"
+    bad.write_text('{mode: "peer"}')
+    result = subprocess.run(
+        springline("router", "--config", str(bad)), capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0 and 'set mode: "router"' in result.stderr
+
+
+def _client(where: str) -> zenoh.Config:
+    from springline.bridge.zenoh_config import make_config
+
+    return make_config([], [where], "client", connect_timeout=0.5)
