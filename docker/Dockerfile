@@ -46,13 +46,16 @@ RUN apt-get update \
     && rm -rf /var/lib/apt/lists/* \
     && groupadd --system --gid 10001 springline \
     && useradd --system --uid 10001 --gid springline --groups plugdev \
-        --home-dir /home/springline --create-home --shell /usr/sbin/nologin springline
+        --home-dir /home/springline --create-home --shell /usr/sbin/nologin springline \
+    && install -d -o springline -g springline /home/springline/out
 COPY --from=build /opt/springline /opt/springline
 # the recordings the demo and the examples read (data/ of the workspace)
 COPY --from=build /src/data /opt/springline/data
 ENV PATH=/opt/springline/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     SPRINGLINE_DATA=/opt/springline/data
+# /home/springline/out exists, owned by the user, so that a named volume mounted there (the
+# demo's report) starts out writable by it
 USER springline:springline
 WORKDIR /home/springline
 EXPOSE 8700
