@@ -4,7 +4,9 @@ Starts the service, the bridge and the mock robot as their own processes (zenoh 
 explicit 127.0.0.1 endpoints, multicast scouting off), stores the real Jaco2 box-opening
 demonstration as a skill over HTTP, reproduces it with the paper's constraints (stored
 with the skill), has the bridge execute the stored reproduction on the mock robot, and
-writes a report (JSON and plots) of what happened.
+writes a report (JSON and plots) of what happened. With `--service-url` and `--connect` it
+runs against a stack that is already up instead (docker/compose.yaml's, or the same processes
+started by hand: docs/deploy.md), on the arm `--robot-id`.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def register(app: typer.Typer) -> None:
             ),
         ] = None,
         robot_id: Annotated[
-            str, typer.Option("--robot-id", help="With --service-url: the jaco2 arm to use.")
+            str, typer.Option("--robot-id", help="The jaco2 arm's --robot-id (its keys).")
         ] = "jaco2",
         token: Annotated[
             str | None,
@@ -116,7 +118,11 @@ def _service_ready(base: str, procs: dict[str, subprocess.Popen]) -> None:
 
 
 def _start_stack(
-    stack: ExitStack, output: Path, procs: dict[str, subprocess.Popen], q0: np.ndarray
+    stack: ExitStack,
+    output: Path,
+    procs: dict[str, subprocess.Popen],
+    q0: np.ndarray,
+    robot_id: str = "jaco2",
 ) -> tuple[str, Any]:
     """Start the service, the bridge and the mock robot (at `q0`) on loopback, each its own
     process stopped by `stack`: the service's URL and a zenoh session reaching all three."""
@@ -154,6 +160,8 @@ def _start_stack(
         "bridge",
         "--robot",
         "jaco2",
+        "--robot-id",
+        robot_id,
         "--driver",
         "mock",
         "--listen",
@@ -166,6 +174,8 @@ def _start_stack(
         "mock-robot",
         "--robot",
         "jaco2",
+        "--robot-id",
+        robot_id,
         "--listen",
         _endpoint(robot_z),
         "--connect",
@@ -218,7 +228,7 @@ def run_demo(
     procs: dict[str, subprocess.Popen] = {}
     with ExitStack() as stack:
         if attach is None:
-            base, session = _start_stack(stack, output, procs, q0)
+            base, session = _start_stack(stack, output, procs, q0, robot_id)
         else:
             base, session = _attach(stack, attach, procs)
         states: list[dict[str, Any]] = []
