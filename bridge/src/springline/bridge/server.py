@@ -354,7 +354,13 @@ class Bridge:
                 "estop", "Emergency stop latched", 409, 'publish {"reset": true} on estop'
             )
         if not self.driver.alive():
-            raise problem("no-robot", "No robot", 503, f"no {self.robot_name} robot is alive")
+            raise problem(
+                "no-robot",
+                "No robot",
+                503,
+                f"no {self.robot_name} robot is alive: no liveliness token "
+                f"{alive_key('robot', self.robot_name)} reaches this bridge",
+            )
         rate = getattr(self.driver, "required_rate_hz", None)
         if rate is not None and request.rate_hz != rate:
             raise problem(
