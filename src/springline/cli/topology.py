@@ -117,11 +117,11 @@ def alive(
     import fnmatch
     import time
 
-    from springline.bridge.zenoh_config import TopologyError, open_session
+    from springline.bridge.zenoh_config import open_session
 
     try:
-        session = open_session([], connect, mode)
-    except (TopologyError, Exception) as exc:
+        session = open_session([], connect, mode, connect_timeout=timeout)
+    except Exception as exc:  # a TopologyError, a bad endpoint, nothing listening there
         typer.echo(f"springline alive: cannot open the zenoh session: {exc}", err=True)
         raise typer.Exit(EXIT_CONFIG) from None
     wanted = list(expect or [])
