@@ -145,6 +145,9 @@ def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
         *_mode(spec["service"]),
     ]
     arms = list(spec["arms"])
+    # as in tests/bridge: a loaded CI machine can stall a process past the default 0.1 s
+    # watchdog; these tests judge connectivity, not that bound
+    watchdog = ["--watchdog", "0.4"]
     try:
         if cell.startswith("router"):
             router = free_port()
@@ -155,7 +158,7 @@ def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
             procs.spawn("service", *service, "--connect", entry)
             for arm, (bridge_mode, robot_mode, _) in spec["arms"].items():
                 common = ["--robot", "jaco2", "--robot-id", arm, "--connect", entry]
-                procs.spawn(f"bridge-{arm}", "bridge", *common, *_mode(bridge_mode))
+                procs.spawn(f"bridge-{arm}", "bridge", *common, *watchdog, *_mode(bridge_mode))
                 procs.spawn(f"robot-{arm}", "mock-robot", *common, *_mode(robot_mode))
             sdk_entry, cli_entries = entry, dict.fromkeys(arms, entry)
         else:
@@ -166,7 +169,8 @@ def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
                 procs.spawn(
                     f"bridge-{arm}",
                     *("bridge", "--robot", "jaco2", "--robot-id", arm),
-                    *("--listen", cli_entries[arm], "--connect", sdk_entry, *_mode(bridge_mode)),
+                    *("--listen", cli_entries[arm], "--connect", sdk_entry, *watchdog),
+                    *_mode(bridge_mode),
                 )
             for arm, (_, robot_mode, _) in spec["arms"].items():
                 _wait_port(int(cli_entries[arm].rsplit(":", 1)[1]), procs)

@@ -100,7 +100,13 @@ def stack(pg_url: str, data_env: dict[str, str], tmp_path_factory: pytest.TempPa
             procs.spawn(name, *override(services[name]["command"], values))
             urls[name] = f"http://127.0.0.1:{port}"
         for name in ("bridge", "mock-robot"):
-            procs.spawn(name, *override(services[name]["command"], {"--connect": router}))
+            command = override(services[name]["command"], {"--connect": router})
+            if name == "bridge":
+                # as in tests/bridge: a loaded CI machine (2 cores, a Python router between
+                # robot and bridge here) can stall a process past the default 0.1 s; the test
+                # judges the stack's behaviour, not that bound
+                command += ["--watchdog", "0.4"]
+            procs.spawn(name, *command)
         for url in urls.values():
             wait_ready(url, procs)
         session = observer(router)
