@@ -21,6 +21,7 @@ from .robot import (
     EXIT_NOT_NOW,
     ConnectOpt,
     FileModeOpt,
+    RobotIdOpt,
     RobotOpt,
     ZenohConfigOpt,
     _open_robot_session,
@@ -33,6 +34,7 @@ def estop(
         bool, typer.Option("--reset", help="Clear the latched stop instead of latching it.")
     ] = False,
     robot: RobotOpt = "jaco2",
+    robot_id: RobotIdOpt = None,
     connect: ConnectOpt = None,
     mode: FileModeOpt = None,
     zenoh_config: ZenohConfigOpt = None,
@@ -53,6 +55,7 @@ def estop(
     from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN
     from springline.schemas.robot import Status
 
+    robot = robot_id or robot  # the keys are the arm's name
     if not timeout > 0:
         _refuse("invalid-input", "--timeout must be positive", ["timeout"], EXIT_INVALID)
     if connect is None and zenoh_config is None:

@@ -14,7 +14,6 @@ done-callback; store operations run on a small thread pool.
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import time
 from collections.abc import Callable
@@ -24,12 +23,14 @@ from typing import Any
 import zenoh
 
 from springline.schemas.service import Health
+from springline.schemas.topology import TopologyError
 
 from .app.problems import INVALID, OperationError, Outcome, not_found, outcome_for
 from .app.skills import SkillService
 from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
+from .zenoh_session import check_session, session_config
 
 log = logging.getLogger("springline.service.zenoh")
 
@@ -37,25 +38,6 @@ PREFIX = "springline/v1"
 OPERATIONS = ("reproduce", "sensitivity", "family")
 JSON = zenoh.Encoding.APPLICATION_JSON
 PROBLEM = zenoh.Encoding("application/problem+json")
-
-
-def session_config(settings: Settings) -> zenoh.Config:
-    """The session config: hermetic defaults (no multicast or gossip scouting, explicit
-    endpoints), or a JSON5 file whose mode and endpoints only explicit settings override."""
-    from_file = settings.zenoh_config is not None
-    if from_file:
-        cfg = zenoh.Config.from_file(str(settings.zenoh_config))
-    else:
-        cfg = zenoh.Config()
-        cfg.insert_json5("scouting/multicast/enabled", "false")
-        cfg.insert_json5("scouting/gossip/enabled", "false")
-    if not from_file or "zenoh_mode" in settings.model_fields_set:
-        cfg.insert_json5("mode", json.dumps(settings.zenoh_mode))
-    if settings.zenoh_connect:
-        cfg.insert_json5("connect/endpoints", json.dumps(settings.zenoh_connect))
-    if not from_file or settings.zenoh_listen is not None:
-        cfg.insert_json5("listen/endpoints", json.dumps(settings.listen_endpoints))
-    return cfg
 
 
 class ZenohFrontEnd:
@@ -84,7 +66,13 @@ class ZenohFrontEnd:
 
     def start(self) -> ZenohFrontEnd:
         """Open the session and declare every queryable, the subscriber and the token."""
-        self.session = s = zenoh.open(session_config(self.settings))
+        cfg = session_config(self.settings)
+        self.session = s = zenoh.open(cfg)
+        try:
+            check_session(cfg, s)
+        except TopologyError:
+            self.close()
+            raise
         mine = f"{PREFIX}/instances/{self.instance}"
         for name in OPERATIONS:
             handler = self._operation_handler(name)
