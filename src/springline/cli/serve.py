@@ -40,7 +40,26 @@ def serve(
     max_demonstrations: Annotated[int | None, typer.Option(help="Most demonstrations.")] = None,
     max_samples: Annotated[int | None, typer.Option(help="Most sensitivity samples.")] = None,
     max_body_bytes: Annotated[int | None, typer.Option(help="Largest request body.")] = None,
-    max_queue: Annotated[int | None, typer.Option(help="Solves waiting before 503.")] = None,
+    max_queue: Annotated[
+        int | None, typer.Option(help="Solves waiting for a worker before 503 (default: 32).")
+    ] = None,
+    timeout_keep_alive: Annotated[
+        float | None, typer.Option(help="Seconds an idle keep-alive connection stays (default: 5).")
+    ] = None,
+    timeout_headers: Annotated[
+        float | None, typer.Option(help="Seconds to send a request's headers (default: 10).")
+    ] = None,
+    timeout_body: Annotated[
+        float | None, typer.Option(help="Seconds to send a request's body (default: 30).")
+    ] = None,
+    limit_concurrency: Annotated[
+        int | None,
+        typer.Option(help="Open connections at once; idle ones are closed first (default: 512)."),
+    ] = None,
+    worker_max_rss: Annotated[
+        int | None,
+        typer.Option(help="MiB past which a solver worker is replaced (default: 512)."),
+    ] = None,
     instance: Annotated[str | None, typer.Option(help="Instance id (default: random).")] = None,
     zenoh: Annotated[
         bool | None,
@@ -59,6 +78,14 @@ def serve(
     zenoh_config: Annotated[
         Path | None, typer.Option(help="zenoh JSON5 config file (TLS, access control).")
     ] = None,
+    insecure: Annotated[
+        bool,
+        typer.Option(
+            "--insecure",
+            help="Allow a zenoh listen endpoint off loopback without --zenoh-config "
+            "(no TLS, no access control: anyone who reaches it may change skills).",
+        ),
+    ] = False,
     log_level: Annotated[str | None, typer.Option(help="Log level (default: info).")] = None,
 ) -> None:
     """Serve the REST API and the zenoh queryables (every option also reads SPRINGLINE_<NAME>)."""
@@ -81,6 +108,12 @@ def serve(
         "max_samples": max_samples,
         "max_body_bytes": max_body_bytes,
         "max_queue": max_queue,
+        "timeout_keep_alive": timeout_keep_alive,
+        "timeout_headers": timeout_headers,
+        "timeout_body": timeout_body,
+        "limit_concurrency": limit_concurrency,
+        "worker_max_rss": worker_max_rss,
+        "insecure": insecure or None,
         "instance": instance,
         "zenoh": zenoh,
         "zenoh_mode": mode,

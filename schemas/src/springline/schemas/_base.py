@@ -13,6 +13,10 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 
 Loc = tuple[str | int, ...]
 
+SAFE_ID = r"^[A-Za-z0-9_-]+$"
+"""Ids that travel in zenoh key expressions and URL paths: one safe key chunk (no `/`, `*`,
+`$`, `?`, `#`)."""
+
 
 class Model(BaseModel):
     """Immutable, closed model: unknown fields are refused, instances never change."""

@@ -14,7 +14,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from ._base import FiniteFloat, LocatedErrors, Model, OpenModel, matrix_errors
+from ._base import SAFE_ID, FiniteFloat, LocatedErrors, Model, OpenModel, matrix_errors
 
 Vector = list[FiniteFloat]
 
@@ -48,8 +48,12 @@ class QuaternionPath(Model):
 class StoredReproductionRef(Model):
     """A reproduction stored with a skill in the service's skill store."""
 
-    skill: str = Field(min_length=1, description="Skill id.")
-    reproduction_id: str = Field(min_length=1, description="Stored reproduction id.")
+    skill: str = Field(
+        min_length=1, max_length=40, pattern=SAFE_ID, description="Skill id (a key chunk)."
+    )
+    reproduction_id: str = Field(
+        min_length=1, max_length=40, pattern=SAFE_ID, description="Stored reproduction id."
+    )
 
 
 class ExecuteRequest(Model):

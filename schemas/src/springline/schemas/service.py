@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import Field, model_validator
 
 from ._base import FiniteFloat, LocatedErrors, Model, OpenModel
+from .errors import ProblemDocument
 from .problem import (
     Demonstration,
     Obstacle,
@@ -27,7 +28,7 @@ class ProblemParameters(Model):
     of the request override the skill's own.
     """
 
-    nodes: int | None = Field(default=None, description="N >= 3.")
+    nodes: int | None = Field(default=None, ge=3, description="N >= 3.")
     association: Literal["time", "nearest"] | None = None
     association_rounds: int | None = Field(default=None, ge=1, le=100)
     stretch: FiniteFloat | None = Field(default=None, ge=0)
@@ -123,14 +124,30 @@ class Limits(OpenModel):
 
     max_nodes: int
     max_dimensions: int
-    max_demonstrations: int
-    max_points: int = Field(description="Demonstration samples in one request, all together.")
+    max_demonstrations: int = Field(
+        description="Demonstrations in one request, and in one skill across all its batches."
+    )
+    max_points: int = Field(
+        description="Demonstration samples in one request, and in one skill, all together."
+    )
     max_constraints: int
     max_obstacles: int
     max_samples: int = Field(description="Sensitivity samples.")
     max_levels: int = Field(description="Family levels.")
     max_body_bytes: int
     time_limit: float = Field(description="Seconds a solve may take before 503 timeout.")
+
+
+class DemonstrationsRefusal(Model):
+    """Service -> everyone, on `springline/v1/skills/<id>/refusals`: a batch of demonstrations
+    published on `.../demonstrations` was refused (too large, the skill full, invalid, no such
+    skill); nothing of it was stored."""
+
+    stamp: FiniteFloat = Field(ge=0, description="Seconds since the Unix epoch.")
+    seq: int = Field(ge=0, description="Counts up per service instance.")
+    instance: str = Field(description="The service instance that refused it.")
+    skill: str = Field(description="The skill id of the key it was published on.")
+    problem: ProblemDocument = Field(description="Why, naming the offending input.")
 
 
 class PoolStatus(OpenModel):
@@ -162,6 +179,7 @@ EXPORT = [
     "StoredReproduction",
     "ReproductionPage",
     "Limits",
+    "DemonstrationsRefusal",
     "PoolStatus",
     "Health",
 ]

@@ -7,6 +7,7 @@ import logging
 import uvicorn
 
 from .http import create_app
+from .http.protocol import protocol_class
 from .settings import Settings
 
 
@@ -23,6 +24,11 @@ def main(settings: Settings | None = None) -> None:
         log_level=settings.log_level,
         access_log=False,
         timeout_graceful_shutdown=10,
+        # connection limits (docs/service.md, "Limits"): idle and slow clients are cut off
+        http=protocol_class(settings.timeout_headers),
+        timeout_keep_alive=settings.timeout_keep_alive,  # type: ignore[arg-type]
+        limit_concurrency=settings.limit_concurrency,
+        h11_max_incomplete_event_size=64 * 1024,
     )
 
 

@@ -9,6 +9,10 @@ through the worker's pipe and waits for the answer no longer than the request's 
 
 Callers anywhere get the `Outcome`: `submit` (any thread) returns a
 `concurrent.futures.Future`, `run` waits for it, `solve` awaits it on any event loop.
+A caller that gives up (`abandon`, a cancelled `solve`, an `Abandonable` scope) frees what
+it held at once: a queued request leaves the queue (its place and its payload), a running
+one has its worker killed and replaced, so the next request does not wait for a result no
+one will read. A worker whose memory stays past its bound after a solve is replaced too.
 The standard library's pools do not fit: `ProcessPoolExecutor` cannot kill one task (a
 killed worker breaks the whole pool) and `multiprocessing.Pool` cannot either.
 """
@@ -23,7 +27,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, InvalidStateError
+from concurrent.futures import CancelledError, Future, InvalidStateError
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
@@ -31,7 +35,15 @@ from multiprocessing.process import BaseProcess
 from springline.schemas.errors import INTERNAL
 from springline.schemas.service import Limits, PoolStatus
 
-from .app.problems import OVERLOADED, UNAVAILABLE, OperationError, Outcome, outcome_for
+from .app.problems import (
+    ABANDONED,
+    ABANDONED_STATUS,
+    OVERLOADED,
+    UNAVAILABLE,
+    OperationError,
+    Outcome,
+    outcome_for,
+)
 from .worker import READY, Request, decode_answer, encode_request, worker_main
 
 log = logging.getLogger("springline.service.pool")
@@ -39,8 +51,10 @@ log = logging.getLogger("springline.service.pool")
 
 @dataclass(slots=True)
 class _Task:
-    request: Request
+    request: Request | None  # None once dropped (abandoned while queued)
     future: Future[Outcome]
+    taken: bool = False  # on a worker, or dropped: no longer counted as queued
+    abandoned: bool = False  # its caller gave up while it ran
 
 
 @dataclass(eq=False, slots=True)
@@ -65,6 +79,7 @@ class SolverPool:
         max_queue: int = 1000,
         grace: float = 0.5,
         nice: int = 0,
+        max_rss: int = 512,
         on_solve: Callable[[str, int, float], None] | None = None,
     ) -> None:
         self.workers = workers
@@ -72,8 +87,11 @@ class SolverPool:
         self.max_queue = max_queue
         self.grace = grace
         self.nice = nice
+        self.max_rss = max_rss
         self.on_solve = on_solve
         self.restarts = 0
+        self.recycled = 0  # workers replaced for their memory
+        self.abandoned = 0  # requests whose callers gave up
         self._slots = [_Slot(i) for i in range(workers)]
         self._tasks: queue.SimpleQueue[_Task | None] = queue.SimpleQueue()
         self._lock = threading.Lock()  # guards the counts, the slots' tasks and `_closed`
@@ -169,19 +187,54 @@ class SolverPool:
             else:
                 refusal = None
                 self._queued += 1
-                self._tasks.put(_Task(Request(name, payload, limit), future))
+                task = _Task(Request(name, payload, limit), future)
+                self._tasks.put(task)
         if refusal is not None:
             future.set_result(refusal)
+        else:
+            future.add_done_callback(lambda f: self._dropped(task) if f.cancelled() else None)
         return future
+
+    def abandon(self, future: Future[Outcome]) -> None:
+        """The caller of `future` has gone: a queued request is dropped from the queue (its
+        place freed now), a running one has its worker killed (and replaced)."""
+        if future.cancel():  # still queued: `_dropped` frees its place
+            return
+        proc = None
+        with self._lock:
+            for slot in self._slots:
+                task = slot.task
+                if task is not None and task.future is future and not task.abandoned:
+                    task.abandoned = True
+                    self.abandoned += 1
+                    proc = slot.proc
+                    break
+        if proc is not None:  # its feeder sees the pipe close and replaces the worker
+            with contextlib.suppress(Exception):
+                proc.kill()
+
+    def _dropped(self, task: _Task) -> None:
+        """A queued request was cancelled: out of the count, its payload released."""
+        with self._lock:
+            if task.taken:
+                return
+            task.taken = True
+            task.request = None
+            self._queued -= 1
+            self.abandoned += 1
 
     def run(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
         """Submit and wait (for threads that may block; never on an event loop)."""
         return self.submit(name, payload, time_limit).result()
 
     async def solve(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
-        """Submit and await, on any event loop (a cancelled caller leaves a queued request
-        unsent; one already on a worker runs to its end)."""
-        return await asyncio.wrap_future(self.submit(name, payload, time_limit))
+        """Submit and await, on any event loop; a cancelled caller abandons the request."""
+        future = self.submit(name, payload, time_limit)
+        try:
+            return await asyncio.wrap_future(future)
+        except asyncio.CancelledError:
+            self.abandon(future)
+            raise
 
     # -- a worker's feeder thread -------------------------------------------------------------
 
@@ -212,6 +265,9 @@ class SolverPool:
         if task is None:
             return None
         with self._lock:
+            if task.taken:  # dropped while it waited
+                return None
+            task.taken = True
             self._queued -= 1
             if self._closed:
                 refusal: Outcome | None = _unavailable("the service is shutting down")
@@ -231,7 +287,7 @@ class SolverPool:
         (the worker killed), or 500 when the worker died during it. A worker found dead
         before it had the request is retired and `task` left on the slot for the next."""
         request, conn = task.request, slot.conn
-        assert conn is not None
+        assert conn is not None and request is not None
         allowed = request.time_limit * 1.1 + self.grace
         deadline = time.monotonic() + allowed
         try:
@@ -249,8 +305,12 @@ class SolverPool:
                 return
             answer = decode_answer(conn.recv_bytes())
         except (EOFError, OSError):
+            pid = slot.proc.pid if slot.proc is not None else None
+            if task.abandoned:
+                log.info("%s abandoned by its caller: worker %s replaced", request.name, pid)
+                self._retire(slot, abandoned_outcome())
+                return
             if not self._closed:
-                pid = slot.proc.pid if slot.proc is not None else None
                 log.error("solver worker %s died during %s", pid, request.name)
             self._retire(slot, _crashed())
             return
@@ -260,6 +320,13 @@ class SolverPool:
         _resolve(task.future, Outcome(answer.status, answer.body))
         if self.on_solve is not None:
             self.on_solve(request.name, answer.status, answer.seconds)
+        if answer.retiring:  # its memory stayed past the bound: a fresh worker takes over
+            log.info(
+                "solver worker %s past its memory bound: replaced", slot.proc and slot.proc.pid
+            )
+            with self._lock:
+                self.recycled += 1
+            self._retire(slot, None)
 
     def _spawn(self, slot: _Slot) -> bool:
         """Start a worker for `slot` and wait until it says it is ready (False: it did not,
@@ -267,7 +334,7 @@ class SolverPool:
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(
             target=worker_main,
-            args=(child, self.limits.model_dump_json(), self.nice),
+            args=(child, self.limits.model_dump_json(), self.nice, self.max_rss),
             name=f"springline-solver-{slot.index}",
             daemon=True,
         )
@@ -341,6 +408,46 @@ def _timeout(limit: float) -> Outcome:
 
 def _unavailable(detail: str) -> Outcome:
     return outcome_for(OperationError.make(503, UNAVAILABLE, "Service unavailable", detail))
+
+
+def abandoned_outcome() -> Outcome:
+    detail = "the client gave up on this request; its solve was stopped"
+    return outcome_for(
+        OperationError.make(ABANDONED_STATUS, ABANDONED, "Request abandoned", detail)
+    )
+
+
+class Abandonable:
+    """Solves for one caller who may give up (an HTTP client that disconnects): `run` is a
+    blocking `SolverPool.run` for a worker thread; `abandon` (from any thread) abandons
+    every request made through it, now and later, and `run` then returns at once."""
+
+    def __init__(self, pool: SolverPool) -> None:
+        self.pool = pool
+        self._lock = threading.Lock()
+        self._futures: list[Future[Outcome]] = []
+        self._gone = False
+
+    def run(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
+        """Submit and wait; the abandoned outcome (499) once the caller has gone."""
+        future = self.pool.submit(name, payload, time_limit)
+        with self._lock:
+            self._futures.append(future)
+            gone = self._gone
+        if gone:
+            self.pool.abandon(future)
+        try:
+            return future.result()
+        except CancelledError:
+            return abandoned_outcome()
+
+    def abandon(self) -> None:
+        """The caller has gone: abandon its requests."""
+        with self._lock:
+            self._gone = True
+            futures = list(self._futures)
+        for future in futures:
+            self.pool.abandon(future)
 
 
 def _crashed() -> Outcome:

@@ -40,6 +40,7 @@ class Runtime:
             max_queue=settings.max_queue,
             grace=settings.kill_grace,
             nice=settings.worker_nice,
+            max_rss=settings.worker_max_rss,
             on_solve=self.metrics.observe_solve,
         )
         self.store: SkillStore | None = None

@@ -36,6 +36,21 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def endpoint_is_loopback(endpoint: str) -> bool:
+    """True when a zenoh endpoint (`tcp/127.0.0.1:7447`, `tls/[::1]:7447#iface=lo`, ...)
+    listens on the local machine only."""
+    locator = endpoint.split("#", 1)[0].split("?", 1)[0]
+    _, _, address = locator.partition("/")
+    if locator.startswith("unixsock-stream/"):
+        return True
+    host, sep, _port = address.rpartition(":")
+    return is_loopback(host if sep else address)
+
+
+MIN_TOKEN_LENGTH = 16
+"""Shortest bearer token accepted (a short one can be guessed)."""
+
+
 class Settings(BaseSettings):
     """Everything `springline serve` can be told; immutable once loaded."""
 
@@ -44,7 +59,9 @@ class Settings(BaseSettings):
     host: str = Field(default="127.0.0.1", description="HTTP bind address.")
     port: int = Field(default=8700, ge=0, le=65535, description="HTTP port (0: any free port).")
     workers: int = Field(default_factory=available_cores, ge=1, description="Solver processes.")
-    max_queue: int = Field(default=1000, ge=1, description="Solves waiting before 503.")
+    max_queue: int = Field(
+        default=32, ge=1, le=10_000, description="Solves waiting for a worker before 503."
+    )
     worker_nice: int = Field(
         default=5, ge=0, le=19, description="Niceness of the solver processes over the front end."
     )
@@ -53,12 +70,37 @@ class Settings(BaseSettings):
         default="sqlite:///springline.db",
         description="SQLAlchemy URL of the skill store: a SQLite file or a PostgreSQL DSN.",
     )
-    token: SecretStr | None = Field(default=None, description="Bearer token for REST.")
+    token: SecretStr | None = Field(
+        default=None,
+        description=f"Bearer token for REST (at least {MIN_TOKEN_LENGTH} characters).",
+    )
     auth: Literal["auto", "required", "disabled"] = Field(
         default="auto",
         description="auto: a token is required when binding a non-loopback address.",
     )
+    insecure: bool = Field(
+        default=False,
+        description="Allow a zenoh listen endpoint off loopback without a zenoh config file.",
+    )
     log_level: str = "info"
+
+    # HTTP connections (uvicorn and the app's own middleware)
+    timeout_keep_alive: float = Field(
+        default=5.0, gt=0, le=3600, description="Seconds an idle keep-alive connection stays open."
+    )
+    timeout_headers: float = Field(
+        default=10.0, gt=0, le=3600, description="Seconds a client has to send a request's headers."
+    )
+    timeout_body: float = Field(
+        default=30.0, gt=0, le=3600, description="Seconds a client has to send a request's body."
+    )
+    limit_concurrency: int = Field(
+        default=512,
+        ge=8,
+        le=100_000,
+        description="Open connections (and requests) at once; past it idle connections are "
+        "closed first, then new requests answered 503.",
+    )
 
     # zenoh
     zenoh: bool = Field(default=True, description="Run the zenoh front end.")
@@ -83,15 +125,33 @@ class Settings(BaseSettings):
     kill_grace: float = Field(
         default=0.5, gt=0, description="Seconds past the time limit before a worker is killed."
     )
+    worker_max_rss: int = Field(
+        default=512,
+        ge=64,
+        description="MiB of resident memory past which a solver worker is replaced after its "
+        "solve (freed memory is first handed back to the system).",
+    )
 
     @model_validator(mode="after")
     def _check_auth(self) -> Settings:
+        if self.token is not None and len(self.token.get_secret_value()) < MIN_TOKEN_LENGTH:
+            raise ValueError(
+                f"the token needs at least {MIN_TOKEN_LENGTH} characters "
+                "(e.g. `python -c 'import secrets; print(secrets.token_urlsafe(32))'`)"
+            )
         if self.auth == "required" and self.token is None:
             raise ValueError("auth=required needs a token (SPRINGLINE_TOKEN or --token)")
         if self.auth == "auto" and self.token is None and not is_loopback(self.host):
             raise ValueError(
                 f"binding {self.host} (not loopback) needs a token (--token or SPRINGLINE_TOKEN), "
                 "or --auth disabled to serve without authentication"
+            )
+        exposed = [e for e in self.listen_endpoints if not endpoint_is_loopback(e)]
+        if self.zenoh and exposed and self.zenoh_config is None and not self.insecure:
+            raise ValueError(
+                f"zenoh listening on {', '.join(exposed)} (not loopback) needs --zenoh-config "
+                "with TLS and access control (anyone who reaches it may create, reproduce and "
+                "delete skills), or --insecure to serve it without"
             )
         return self
 

@@ -5,7 +5,12 @@ sides exchange whole messages with `Connection.send_bytes` / `recv_bytes`:
 
 - request: a header (time limit in seconds, length of the operation's name), the name, the
   request's JSON bytes as they arrived;
-- answer: a header (HTTP status, seconds spent in `answer`), the result or problem JSON.
+- answer: a header (HTTP status, seconds spent in `answer`, whether the worker retires),
+  the result or problem JSON.
+
+After each answer the worker hands freed heap back to the system (`malloc_trim`: glibc keeps
+it otherwise, and one large solve left a worker at 418 MB for good); when its resident size
+stays past its bound even so, it says it retires and exits, and the pool starts a fresh one.
 
 The worker validates, solves and serialises through the application layer
 (`app.operations.answer`), so its bytes are those the CLI and every transport send.
@@ -14,11 +19,15 @@ The worker validates, solves and serialises through the application layer
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
+import functools
 import gc
 import os
 import signal
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 
@@ -26,7 +35,7 @@ READY = b"ready"
 """The first message of a worker: it has warmed up and takes requests."""
 
 _REQUEST = struct.Struct("!dI")  # time limit, length of the operation's name
-_ANSWER = struct.Struct("!Hd")  # status, seconds spent
+_ANSWER = struct.Struct("!Hd?")  # status, seconds spent, retiring
 _WARMUP = (
     b'{"demonstrations": [{"points": [[0, 0], [0.5, 0.2], [1, 0.1], [1.5, 0.1], [2, 0]]}], '
     b'"constraints": [{"node": 0, "center": [0, 0]}, {"node": 2, "center": [1, 0.2], '
@@ -50,6 +59,7 @@ class Answer:
     status: int
     body: bytes
     seconds: float
+    retiring: bool = False
 
 
 def encode_request(request: Request) -> bytes:
@@ -66,15 +76,45 @@ def decode_request(message: bytes) -> Request:
     return Request(name, message[start + size :], time_limit)
 
 
-def encode_answer(status: int, body: bytes, seconds: float) -> bytes:
+def encode_answer(status: int, body: bytes, seconds: float, retiring: bool = False) -> bytes:
     """The message carrying an answer (worker -> front end)."""
-    return _ANSWER.pack(status, seconds) + body
+    return _ANSWER.pack(status, seconds, retiring) + body
 
 
 def decode_answer(message: bytes) -> Answer:
     """The answer a message carries."""
-    status, seconds = _ANSWER.unpack_from(message)
-    return Answer(status, message[_ANSWER.size :], seconds)
+    status, seconds, retiring = _ANSWER.unpack_from(message)
+    return Answer(status, message[_ANSWER.size :], seconds, retiring)
+
+
+def rss_mib() -> float:
+    """This process's resident memory in MiB (Linux; 0 where /proc is missing)."""
+    try:
+        with open("/proc/self/statm") as f:
+            pages = int(f.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return 0.0
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+@functools.cache
+def _malloc_trim() -> Callable[[int], int] | None:
+    name = ctypes.util.find_library("c")
+    try:
+        return ctypes.CDLL(name).malloc_trim if name else None
+    except (OSError, AttributeError):  # not glibc
+        return None
+
+
+def release_memory(warm: float, most: float) -> bool:
+    """Hand freed heap back to the system when this process has grown past its warm-up size
+    by more than 10 %; True when it stays past `most` MiB (time to retire)."""
+    if rss_mib() <= warm * 1.1:
+        return False
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+    return rss_mib() > most
 
 
 def apply_process_policy(nice: int) -> None:
@@ -92,10 +132,12 @@ def apply_process_policy(nice: int) -> None:
     threadpool_limits(limits=1, user_api="blas")
 
 
-def worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
-    """A worker process: warm up, say READY, then answer requests until the pipe closes."""
+def worker_main(conn: Connection, limits_json: str, nice: int = 0, max_rss: float = 512) -> None:
+    """A worker process: warm up, say READY, then answer requests until the pipe closes (or
+    its memory stays past `max_rss` MiB after an answer: it then retires)."""
     from springline.schemas.service import Limits
     from springline.service.app.operations import answer  # the engine, numpy and BLAS
+    from springline.service.app.skill_docs import PREPARERS, prepare
 
     apply_process_policy(nice)  # after the imports: threadpoolctl limits loaded libraries
 
@@ -104,6 +146,7 @@ def worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
     # what is loaded now lives as long as the process: out of the collector's scans
     gc.collect()
     gc.freeze()
+    warm = rss_mib()
     conn.send_bytes(READY)
     while True:
         try:
@@ -111,14 +154,21 @@ def worker_main(conn: Connection, limits_json: str, nice: int = 0) -> None:
         except (EOFError, OSError):
             return
         started = time.perf_counter()
-        outcome = answer(
-            request.name,  # type: ignore[arg-type]  # the pool sends only known names
-            request.payload,
-            limits=limits,
-            time_limit=request.time_limit,
-        )
+        if request.name in PREPARERS:  # a skill document to validate
+            outcome = prepare(request.name, request.payload, limits)
+        else:
+            outcome = answer(
+                request.name,  # type: ignore[arg-type]  # the pool sends only known names
+                request.payload,
+                limits=limits,
+                time_limit=request.time_limit,
+            )
         seconds = time.perf_counter() - started
+        del request
+        retiring = release_memory(warm, max_rss)
         try:
-            conn.send_bytes(encode_answer(outcome.status, outcome.body, seconds))
+            conn.send_bytes(encode_answer(outcome.status, outcome.body, seconds, retiring))
         except (EOFError, OSError):
+            return
+        if retiring:
             return

@@ -8,7 +8,12 @@ the liveliness tokens `springline/v1/alive/service/<instance>` report. Errors tr
 `reply_err` carrying the problem document (`application/problem+json`).
 
 Callbacks run on zenoh threads and never block: solves go to the pool and are answered from its
-done-callback; store operations run on a small thread pool.
+done-callback; store operations run on a small thread pool with a bounded backlog (past it a
+query is answered 503, a batch refused). Payloads are bounded as on REST: past
+`max_body_bytes` a query is answered 413 (and zenoh itself drops a message past twice that,
+`transport/link/rx/max_message_size`, before it is buffered whole). Demonstrations published
+on `skills/<id>/demonstrations` that are refused (too large, the skill full, invalid) are
+reported on `skills/<id>/refusals` as a `DemonstrationsRefusal`, never dropped in silence.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -23,10 +29,19 @@ from typing import Any
 
 import zenoh
 
-from springline.schemas.service import Health
+from springline.schemas import ProblemDocument
+from springline.schemas.service import DemonstrationsRefusal, Health
 
-from .app.problems import INVALID, OperationError, Outcome, not_found, outcome_for
-from .app.skills import SkillService
+from .app.problems import (
+    INVALID,
+    OVERLOADED,
+    TOO_LARGE,
+    OperationError,
+    Outcome,
+    not_found,
+    outcome_for,
+)
+from .app.skills import MAX_OFFSET, SkillService
 from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
@@ -37,6 +52,8 @@ PREFIX = "springline/v1"
 OPERATIONS = ("reproduce", "sensitivity", "family")
 JSON = zenoh.Encoding.APPLICATION_JSON
 PROBLEM = zenoh.Encoding("application/problem+json")
+MAX_BACKLOG = 64
+"""Skill queries and demonstration batches waiting for or in the front end's store threads."""
 
 
 def session_config(settings: Settings) -> zenoh.Config:
@@ -55,7 +72,15 @@ def session_config(settings: Settings) -> zenoh.Config:
         cfg.insert_json5("connect/endpoints", json.dumps(settings.zenoh_connect))
     if not from_file or settings.zenoh_listen is not None:
         cfg.insert_json5("listen/endpoints", json.dumps(settings.listen_endpoints))
+    if not from_file:
+        cfg.insert_json5("transport/link/rx/max_message_size", str(max_message_size(settings)))
     return cfg
+
+
+def max_message_size(settings: Settings) -> int:
+    """The largest zenoh message the session takes in: room for a body at the limit (which
+    is then answered 413 by the front end) and framing, no more."""
+    return 2 * settings.max_body_bytes + 64 * 1024
 
 
 class ZenohFrontEnd:
@@ -81,6 +106,9 @@ class ZenohFrontEnd:
         self.session: zenoh.Session | None = None
         self._entities: list[Any] = []
         self._executor = ThreadPoolExecutor(max_workers=8, thread_name_prefix="springline-zenoh")
+        self._backlog = threading.BoundedSemaphore(MAX_BACKLOG)  # skill jobs queued or running
+        self._refusal_seq = 0
+        self._refusal_lock = threading.Lock()
 
     def start(self) -> ZenohFrontEnd:
         """Open the session and declare every queryable, the subscriber and the token."""
@@ -139,9 +167,29 @@ class ZenohFrontEnd:
 
     # -- operations -----------------------------------------------------------------------------
 
+    def _too_large(self, size: int) -> Outcome | None:
+        """413 for a payload past the body limit (as REST answers), else None."""
+        most = self.limits.max_body_bytes
+        if size <= most:
+            return None
+        return outcome_for(
+            OperationError.make(
+                413,
+                TOO_LARGE,
+                "Payload too large",
+                f"the payload of {size} bytes exceeds the limit of {most} bytes",
+                [(("payload",), f"more than {most} bytes")],
+            )
+        )
+
     def _operation_handler(self, name: str) -> Any:
         def handler(query: zenoh.Query) -> None:
             started = time.perf_counter()
+            size = len(query.payload) if query.payload is not None else 0
+            refusal = self._too_large(size)
+            if refusal is not None:
+                self._reply(query, refusal, name, started)
+                return
             payload = query.payload.to_bytes() if query.payload is not None else b""
             future = self.pool.submit(name, payload)
             future.add_done_callback(lambda f: self._reply(query, f.result(), name, started))
@@ -160,12 +208,26 @@ class ZenohFrontEnd:
 
     def _on_skills(self, query: zenoh.Query) -> None:
         started = time.perf_counter()
+        size = len(query.payload) if query.payload is not None else 0
+        refusal = self._too_large(size)
+        if refusal is None and not self._backlog.acquire(blocking=False):
+            refusal = _busy()
+        if refusal is not None:
+            self._reply(query, refusal, "skills", started)
+            return
         try:
             self._executor.submit(self._skills_query, query, started)
         except RuntimeError:  # shutting down
+            self._backlog.release()
             query.drop()
 
     def _skills_query(self, query: zenoh.Query, started: float) -> None:
+        try:
+            self._answer_skills_query(query, started)
+        finally:
+            self._backlog.release()
+
+    def _answer_skills_query(self, query: zenoh.Query, started: float) -> None:
         key = str(query.key_expr)
         parts = key.split("/skills", 1)[1].strip("/").split("/") if "/skills" in key else []
         parts = [p for p in parts if p]
@@ -185,7 +247,9 @@ class ZenohFrontEnd:
         if not parts:
             if payload:
                 return skills.create(payload, key)
-            return skills.list(_int(params, "offset", 0, 0), _int(params, "limit", 50, 1, 500))
+            return skills.list(
+                _int(params, "offset", 0, 0, MAX_OFFSET), _int(params, "limit", 50, 1, 500)
+            )
         skill_id, rest = parts[0], parts[1:]
         if not rest:
             return skills.get(skill_id)
@@ -198,7 +262,9 @@ class ZenohFrontEnd:
             return skills.add_demonstrations(skill_id, payload or b"")
         if verb == "reproductions" and len(rest) == 1:
             return skills.reproductions(
-                skill_id, _int(params, "offset", 0, 0), _int(params, "limit", 20, 1, 100)
+                skill_id,
+                _int(params, "offset", 0, 0, MAX_OFFSET),
+                _int(params, "limit", 20, 1, 100),
             )
         if verb == "reproductions" and len(rest) == 2:
             return skills.reproduction(skill_id, rest[1])
@@ -207,16 +273,56 @@ class ZenohFrontEnd:
     def _on_demonstrations(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         skill_id = key.split("/")[-2]
+        refusal = self._too_large(len(sample.payload))
+        if refusal is None and not self._backlog.acquire(blocking=False):
+            refusal = _busy()
+        if refusal is not None:
+            self._refuse(skill_id, refusal)
+            return
         payload = sample.payload.to_bytes()
-        with contextlib.suppress(RuntimeError):
+        try:
             self._executor.submit(self._store_demonstrations, skill_id, payload)
+        except RuntimeError:  # shutting down
+            self._backlog.release()
 
     def _store_demonstrations(self, skill_id: str, payload: bytes) -> None:
-        skills = self.skills
-        outcome = skills.add_demonstrations(skill_id, payload)
-        self.metrics.demonstrations.labels("stored" if outcome.ok else "refused").inc()
-        if not outcome.ok:
-            log.warning("demonstrations for %s refused: %s", skill_id, outcome.body.decode())
+        try:
+            outcome = self.skills.add_demonstrations(skill_id, payload)
+        finally:
+            self._backlog.release()
+        if outcome.ok:
+            self.metrics.demonstrations.labels("stored").inc()
+        else:
+            self._refuse(skill_id, outcome)
+
+    def _refuse(self, skill_id: str, outcome: Outcome) -> None:
+        """Report a refused batch on `skills/<id>/refusals` (and count it)."""
+        self.metrics.demonstrations.labels("refused").inc()
+        log.warning("demonstrations for %s refused: %s", skill_id, outcome.body[:500].decode())
+        with self._refusal_lock:
+            self._refusal_seq += 1
+            seq = self._refusal_seq
+        try:
+            message = DemonstrationsRefusal(
+                stamp=time.time(),
+                seq=seq,
+                instance=self.instance,
+                skill=skill_id,
+                problem=ProblemDocument.model_validate_json(outcome.body),
+            )
+            assert self.session is not None
+            self.session.put(
+                f"{PREFIX}/skills/{skill_id}/refusals",
+                message.model_dump_json(exclude_none=True),
+                encoding=JSON,
+            )
+        except Exception:
+            log.exception("could not report the refusal for %s", skill_id)
+
+
+def _busy() -> Outcome:
+    detail = f"{MAX_BACKLOG} skill requests are waiting (limit {MAX_BACKLOG})"
+    return outcome_for(OperationError.make(503, OVERLOADED, "Overloaded", detail))
 
 
 def _int(params: Any, name: str, default: int, low: int, high: int | None = None) -> int:

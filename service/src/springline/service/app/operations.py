@@ -52,8 +52,8 @@ def parse_request(
     op = OPERATIONS[name]
     if isinstance(payload, op.request):
         request = payload
-    elif isinstance(payload, bytes | str):
-        request = op.request.model_validate_json(payload)
+    elif isinstance(payload, bytes | str):  # JSON off the wire: its types as sent, strictly
+        request = op.request.model_validate_json(payload, strict=True)
     elif isinstance(payload, BaseModel):
         request = op.request.model_validate(payload.model_dump())
     else:

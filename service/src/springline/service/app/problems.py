@@ -31,9 +31,16 @@ CONFLICT = TYPE_BASE + "conflict"
 TOO_LARGE = TYPE_BASE + "payload-too-large"
 OVERLOADED = TYPE_BASE + "overloaded"
 UNAVAILABLE = TYPE_BASE + "unavailable"
+ABANDONED = TYPE_BASE + "abandoned"
+ABANDONED_STATUS = 499
+"""A request whose client disconnected first (nginx's "client closed request"); no client
+ever reads it, the metrics count it apart from the service's own refusals."""
 SOLVER_FAILED = TYPE_BASE + "solver-failed"
 NOT_IMPLEMENTED = TYPE_BASE + "not-implemented"
 HTTP_ERROR = TYPE_BASE + "http"
+
+RETRY_AFTER = 1
+"""Seconds a client refused with 503 (overloaded, timed out) is told to wait (Retry-After)."""
 
 JSON = "application/json"
 PROBLEM_JSON = "application/problem+json"

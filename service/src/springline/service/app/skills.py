@@ -1,7 +1,9 @@
 """Skill operations shared by REST and zenoh: validate, solve through the pool, store once.
 
 Every method blocks (call it from a worker thread, never from an event loop) and returns an
-`Outcome`; nothing here raises.
+`Outcome`; nothing here raises. Skill documents are validated in a solver worker
+(`skill_docs`) and stored and served as the JSON text they arrived as, canonicalised: the
+front end parses none of it (a large skill would hold its GIL, and /healthz, for long).
 """
 
 from __future__ import annotations
@@ -10,19 +12,19 @@ import json
 from collections.abc import Callable
 from typing import Any
 
-from pydantic import TypeAdapter
-
-from springline.schemas import Demonstration
-from springline.schemas.service import Limits, ProblemParameters, SkillCreate
+from springline.schemas.service import Limits, ProblemParameters
 
 from ..store import IdempotencyConflict, SkillStore
-from ..store.store import SkillNotFound, fingerprint
+from ..store.store import SkillFull, SkillNotFound, fingerprint
 from .problems import CONFLICT, INVALID, OperationError, Outcome, not_found, outcome_for
+from .skill_docs import Prepared
 
 Solve = Callable[[str, bytes], Outcome]
 """Runs one engine operation (name, JSON payload) to its Outcome, e.g. `SolverPool.run`."""
 
-_DEMOS = TypeAdapter(Demonstration | list[Demonstration])
+MAX_OFFSET = 10**9
+"""Largest page offset (REST and zenoh alike; a larger one would overflow the database's
+integers)."""
 
 
 class SkillService:
@@ -47,6 +49,16 @@ class SkillService:
                     f"Idempotency-Key {exc.args[0]!r} was used before with a different request",
                 )
             )
+        except SkillFull as exc:
+            return outcome_for(
+                OperationError.make(
+                    422,
+                    INVALID,
+                    "Skill too large",
+                    f"demonstrations: {exc}",
+                    [(("demonstrations",), str(exc))],
+                )
+            )
         except Exception as exc:
             return outcome_for(exc)
 
@@ -56,13 +68,16 @@ class SkillService:
         """Store a new skill; 201 with the Skill. A retried key returns the first Skill."""
 
         def action() -> Outcome:
-            create = SkillCreate.model_validate_json(payload)
-            self._check_demos(create.demonstrations, ("demonstrations",))
-            fp = fingerprint(create.model_dump_json())
+            checked = self.solve("skill.create", payload)  # validated in a worker
+            if not checked.ok:
+                return checked
+            prepared = Prepared.decode(checked.body)
+            fp = fingerprint(checked.body)
 
             def write(conn: Any) -> tuple[int, bytes]:
-                skill = self.store.insert_skill(conn, create)
-                return 201, skill.model_dump_json(exclude_none=True).encode()
+                return 201, self.store.insert_prepared_skill(
+                    conn, prepared.header, prepared.demonstrations
+                )
 
             stored = self.store.idempotent("skills.create", idempotency_key, fp, write)
             return Outcome(stored.status, stored.body)
@@ -77,12 +92,7 @@ class SkillService:
 
     def get(self, skill_id: str) -> Outcome:
         """One skill with its demonstrations."""
-        return self._guard(
-            lambda: Outcome(
-                200, self.store.get_skill(skill_id).model_dump_json(exclude_none=True).encode()
-            ),
-            skill_id,
-        )
+        return self._guard(lambda: Outcome(200, self.store.get_skill_json(skill_id)), skill_id)
 
     def delete(self, skill_id: str) -> Outcome:
         """Delete a skill; 200 with `{"id", "deleted": true}`, 404 when absent."""
@@ -95,14 +105,24 @@ class SkillService:
         return self._guard(action, skill_id)
 
     def add_demonstrations(self, skill_id: str, payload: bytes) -> Outcome:
-        """Append one demonstration or a list of them; 200 with the new count."""
+        """Append one demonstration or a non-empty list of them; 200 with the new count. The
+        skill's totals stay within the limits on demonstrations and points (a batch that
+        would pass one is refused whole, 422)."""
 
         def action() -> Outcome:
-            parsed = _DEMOS.validate_json(payload)
-            demos = parsed if isinstance(parsed, list) else [parsed]
-            self._check_demos(demos, ())
+            checked = self.solve("skill.demonstrations", payload)  # validated in a worker
+            if not checked.ok:
+                return checked
+            prepared = Prepared.decode(checked.body)
             try:
-                count = self.store.add_demonstrations(skill_id, demos)
+                count = self.store.add_prepared_demonstrations(
+                    skill_id,
+                    prepared.header["dim"],
+                    prepared.demonstrations,
+                    prepared.header["points"],
+                    max_demonstrations=self.limits.max_demonstrations,
+                    max_points=self.limits.max_points,
+                )
             except ValueError as exc:
                 raise OperationError.make(
                     422, INVALID, "Invalid input", str(exc), [(("points",), str(exc))]
@@ -114,15 +134,21 @@ class SkillService:
     # -- reproductions ----------------------------------------------------------------------------
 
     def reproduce(
-        self, skill_id: str, payload: bytes, idempotency_key: str | None = None
+        self,
+        skill_id: str,
+        payload: bytes,
+        idempotency_key: str | None = None,
+        solve: Solve | None = None,
     ) -> Outcome:
         """Solve the skill with the request's parameters over its defaults; store and return it.
 
         201 with the StoredReproduction; a retried key returns the first one and solves nothing.
+        `solve` replaces the service's (e.g. one its caller can abandon).
         """
+        run = solve or self.solve
 
         def action() -> Outcome:
-            params = ProblemParameters.model_validate_json(payload or b"{}")
+            params = ProblemParameters.model_validate_json(payload or b"{}", strict=True)
             request = params.set_fields()
             fp = fingerprint(skill_id, json.dumps(request, sort_keys=True))
             scope = f"skills.reproduce:{skill_id}"
@@ -130,13 +156,13 @@ class SkillService:
                 earlier = self.store.replay(scope, idempotency_key, fp)
                 if earlier is not None:
                     return Outcome(earlier.status, earlier.body)
-            skill = self.store.get_skill(skill_id)
-            problem = {
-                **skill.defaults,
-                **request,
-                "demonstrations": [d.model_dump(mode="json") for d in skill.demonstrations],
-            }
-            outcome = self.solve("reproduce", json.dumps(problem).encode())
+            parts = self.store.skill_parts(skill_id)
+            # the Problem's JSON with the stored demonstrations spliced in, unparsed
+            head = json.dumps({**parts.defaults, **request}).encode()[:-1]
+            demos = b",".join(d.encode() for d in parts.demonstrations)
+            sep = b"," if len(head) > 1 else b""
+            problem = b"".join([head, sep, b'"demonstrations":[', demos, b"]}"])
+            outcome = run("reproduce", problem)
             if not outcome.ok:
                 return outcome
 
@@ -166,25 +192,3 @@ class SkillService:
             lambda: Outcome(200, self.store.get_reproduction(skill_id, reproduction_id)),
             skill_id,
         )
-
-    # -- limits -----------------------------------------------------------------------------------
-
-    def _check_demos(self, demos: list[Demonstration], loc: tuple[str | int, ...]) -> None:
-        lim = self.limits
-        errors: list[tuple[tuple[str | int, ...], str]] = []
-        if len(demos) > lim.max_demonstrations:
-            errors.append(
-                (loc, f"{len(demos)} demonstrations exceed the limit of {lim.max_demonstrations}")
-            )
-        if demos and demos[0].dim > lim.max_dimensions:
-            errors.append(
-                (
-                    (*loc, 0, "points", 0),
-                    f"{demos[0].dim} dimensions exceed the limit of {lim.max_dimensions}",
-                )
-            )
-        points = sum(len(d.points) for d in demos)
-        if points > lim.max_points:
-            errors.append((loc, f"{points} points exceed the limit of {lim.max_points}"))
-        if errors:
-            raise OperationError.make(422, INVALID, "Request too large", errors[0][1], errors)

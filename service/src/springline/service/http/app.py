@@ -25,7 +25,7 @@ from ..runtime import Runtime
 from ..settings import Settings
 from . import errors
 from . import skills as _skills  # noqa: F401  (registers the skill routes on v1)
-from .middleware import BodyLimitMiddleware, MetricsMiddleware
+from .middleware import BodyLimitMiddleware, BodyTimeoutMiddleware, MetricsMiddleware
 from .routes import health, v1
 
 _BODY_MODELS = (
@@ -65,13 +65,16 @@ def create_app(settings: Settings | None = None, runtime: Runtime | None = None)
         description="Every refusal is an RFC 9457 problem document (`application/problem+json`) "
         "naming the offending input. The same JSON travels over REST, zenoh and the CLI.",
         lifespan=lifespan,
+        # a redirect to the slash-less path would echo the request's Host header back
+        redirect_slashes=False,
     )
     app.state.runtime = rt
     app.state.token = settings.auth_token
     errors.install(app)
     app.include_router(v1)
     app.include_router(health)
-    # the last added runs first: metrics around the body limit around the routes
+    # the last added runs first: metrics around the body limit and deadline around the routes
+    app.add_middleware(BodyTimeoutMiddleware, timeout=settings.timeout_body)
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=rt.metrics)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]

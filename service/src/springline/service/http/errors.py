@@ -13,11 +13,16 @@ from springline.schemas.errors import INVALID, NOT_FOUND
 from ..app.problems import (
     HTTP_ERROR,
     PROBLEM_JSON,
+    RETRY_AFTER,
     TOO_LARGE,
     OperationError,
     Outcome,
     problem_for,
 )
+from ..pool import abandoned_outcome
+from .disconnect import ClientGone
+
+TIMEOUT_HTTP = f"{HTTP_ERROR}-408"
 
 
 class BodyTooLarge(Exception):
@@ -28,8 +33,18 @@ class BodyTooLarge(Exception):
         super().__init__(f"the request body exceeds {limit} bytes")
 
 
+class BodyTimeout(Exception):
+    """The request body did not arrive in full within the configured time."""
+
+    def __init__(self, timeout: float) -> None:
+        self.timeout = timeout
+        super().__init__(f"the request body did not arrive within {timeout:g} s")
+
+
 def problem_response(doc: ProblemDocument, headers: dict[str, str] | None = None) -> Response:
-    """A response carrying a problem document with its own status."""
+    """A response carrying a problem document with its own status (a 503 with Retry-After)."""
+    if doc.status == 503:
+        headers = {"Retry-After": str(RETRY_AFTER), **(headers or {})}
     return Response(
         doc.model_dump_json(exclude_none=True),
         status_code=doc.status,
@@ -44,9 +59,16 @@ def refusal_response(exc: OperationError) -> Response:
     return problem_response(exc.problem, headers)
 
 
-def outcome_response(outcome: Outcome) -> Response:
-    """The response carrying what a solver worker answered (its bytes as they are)."""
-    return Response(outcome.body, status_code=outcome.status, media_type=outcome.media_type)
+def outcome_response(outcome: Outcome, status: int | None = None) -> Response:
+    """The response carrying what a solver worker answered (its bytes as they are); a 503
+    (overloaded, timed out, shutting down) tells the client when to retry."""
+    headers = {"Retry-After": str(RETRY_AFTER)} if outcome.status == 503 else None
+    return Response(
+        outcome.body,
+        status_code=status or outcome.status,
+        media_type=outcome.media_type,
+        headers=headers,
+    )
 
 
 def too_large(limit: int) -> ProblemDocument:
@@ -92,6 +114,21 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(BodyTooLarge)
     async def _too_large(_: Request, exc: BodyTooLarge) -> Response:
         return problem_response(too_large(exc.limit))
+
+    @app.exception_handler(BodyTimeout)
+    async def _body_timeout(_: Request, exc: BodyTimeout) -> Response:
+        doc = ProblemDocument(
+            type=TIMEOUT_HTTP,
+            title="Request timeout",
+            status=408,
+            detail=f"the request body did not arrive within {exc.timeout:g} s",
+            errors=[ErrorItem(loc=["body"], msg=f"not received within {exc.timeout:g} s")],
+        )
+        return problem_response(doc, {"Connection": "close"})
+
+    @app.exception_handler(ClientGone)
+    async def _client_gone(_: Request, exc: ClientGone) -> Response:
+        return outcome_response(abandoned_outcome())
 
     @app.exception_handler(Exception)
     async def _unexpected(_: Request, exc: Exception) -> Response:

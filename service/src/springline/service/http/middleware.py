@@ -1,12 +1,14 @@
-"""Pure ASGI middleware: request metrics and the body size limit (no per-request task overhead)."""
+"""Pure ASGI middleware: request metrics, the body size limit and the body deadline (no
+per-request task overhead)."""
 
 from __future__ import annotations
 
+import asyncio
 import time
 from typing import Any
 
 from ..metrics import Metrics
-from .errors import BodyTooLarge, too_large
+from .errors import BodyTimeout, BodyTooLarge, too_large
 
 Scope = dict[str, Any]
 
@@ -71,6 +73,39 @@ class BodyLimitMiddleware:
             return message
 
         await self.app(scope, limited_receive, send)
+
+
+class BodyTimeoutMiddleware:
+    """Refuses with 408 (and closes the connection) a request whose body has not arrived
+    in full `timeout` seconds after its headers: a client sending a byte a second holds a
+    connection and a buffer no longer than that. Once the body is in, `receive` passes
+    through untimed (it then only reports the client's disconnect)."""
+
+    def __init__(self, app: Any, timeout: float) -> None:
+        self.app = app
+        self.timeout = timeout
+
+    async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        deadline = asyncio.get_running_loop().time() + self.timeout
+        complete = False
+
+        async def timed_receive() -> dict[str, Any]:
+            nonlocal complete
+            if complete:
+                return await receive()
+            try:
+                async with asyncio.timeout_at(deadline):
+                    message = await receive()
+            except TimeoutError:
+                raise BodyTimeout(self.timeout) from None
+            if message["type"] != "http.request" or not message.get("more_body", False):
+                complete = True
+            return message
+
+        await self.app(scope, timed_receive, send)
 
 
 async def _send_problem(send: Any, limit: int) -> None:

@@ -15,6 +15,7 @@ from ..app.problems import JSON
 from ..runtime import Runtime
 from . import examples
 from .auth import require_token
+from .disconnect import unless_abandoned
 from .errors import outcome_response
 
 v1 = APIRouter(prefix="/v1", dependencies=[Depends(require_token)])
@@ -66,9 +67,10 @@ def runtime(request: Request) -> Runtime:
 
 
 async def _operate(request: Request, name: str) -> Response:
-    """Hand the raw body to the solver pool; the worker validates, solves and serialises."""
+    """Hand the raw body to the solver pool; the worker validates, solves and serialises.
+    A client that disconnects first abandons the solve (its worker is freed)."""
     body = await request.body()
-    outcome = await runtime(request).pool.solve(name, body)
+    outcome = await unless_abandoned(request, runtime(request).pool.solve(name, body))
     return outcome_response(outcome)
 
 
@@ -124,6 +126,7 @@ async def limits(request: Request) -> Response:
     return Response(runtime(request).limits.model_dump_json(), media_type=JSON)
 
 
+@health.head("/healthz", include_in_schema=False)  # load balancers probe with HEAD
 @health.get(
     "/healthz",
     summary="Liveness (never waits for the solver)",
@@ -135,6 +138,7 @@ async def healthz(request: Request) -> Response:
     return Response(runtime(request).health().model_dump_json(exclude_none=True), media_type=JSON)
 
 
+@health.head("/readyz", include_in_schema=False)
 @health.get(
     "/readyz",
     summary="Readiness: every solver worker up and the store reachable",

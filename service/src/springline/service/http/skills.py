@@ -12,8 +12,11 @@ from fastapi.responses import Response
 from springline.schemas.service import ReproductionPage, Skill, SkillPage, StoredReproduction
 
 from ..app.problems import Outcome
-from ..app.skills import SkillService
+from ..app.skills import MAX_OFFSET, SkillService
+from ..pool import Abandonable
 from . import examples
+from .disconnect import unless_abandoned
+from .errors import outcome_response
 from .routes import body_spec, ok, problem_responses, v1
 
 SkillId = Annotated[str, Path(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_-]+$")]
@@ -26,7 +29,7 @@ IdempotencyKey = Annotated[
         description="A retried request with the same key stores once and returns the first result.",
     ),
 ]
-Offset = Annotated[int, Query(ge=0, le=10**9)]
+Offset = Annotated[int, Query(ge=0, le=MAX_OFFSET)]
 Limit = Annotated[int, Query(ge=1, le=500)]
 
 
@@ -36,10 +39,7 @@ def _skills(request: Request) -> SkillService:
 
 async def _run(call: Callable[[], Outcome], created: bool = False) -> Response:
     outcome = await anyio.to_thread.run_sync(call)
-    status = outcome.status
-    if created and outcome.ok:
-        status = 201
-    return Response(outcome.body, status_code=status, media_type=outcome.media_type)
+    return outcome_response(outcome, 201 if created and outcome.ok else None)
 
 
 @v1.post(
@@ -120,9 +120,12 @@ async def reproduce_skill(
 ) -> Response:
     """POST /v1/skills/{id}/reproduce."""
     body = await request.body()
-    return await _run(
-        lambda: _skills(request).reproduce(skill_id, body, idempotency_key), created=True
+    scope = Abandonable(request.app.state.runtime.pool)  # a client that leaves stops its solve
+    work = anyio.to_thread.run_sync(
+        lambda: _skills(request).reproduce(skill_id, body, idempotency_key, solve=scope.run)
     )
+    outcome = await unless_abandoned(request, work, scope.abandon)
+    return outcome_response(outcome, 201 if outcome.ok else None)
 
 
 @v1.get(

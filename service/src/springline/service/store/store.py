@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import Connection, Engine, delete, func, insert, select
+from sqlalchemy import Connection, Engine, delete, func, insert, inspect, select, update
 from sqlalchemy.exc import IntegrityError, OperationalError, ProgrammingError
 
 from springline.schemas import Demonstration
@@ -37,6 +37,25 @@ class IdempotencyConflict(Exception):
 
 class SkillNotFound(KeyError):
     """No skill with this id."""
+
+
+class SkillFull(Exception):
+    """Adding these demonstrations would take the skill past a limit (nothing was added)."""
+
+    def __init__(self, what: str, have: int, adding: int, most: int) -> None:
+        self.what, self.have, self.adding, self.most = what, have, adding, most
+        super().__init__(
+            f"the skill holds {have} {what}; {adding} more would exceed the limit of {most}"
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class SkillParts:
+    """What a reproduce needs of a skill, as stored: its defaults and each demonstration's
+    JSON text (assembled into the Problem without being parsed)."""
+
+    defaults: dict[str, Any]
+    demonstrations: list[str]
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,11 +93,30 @@ class SkillStore:
         for attempt in range(5):
             try:
                 metadata.create_all(self.engine)
+                self._migrate()
                 return
             except (IntegrityError, ProgrammingError, OperationalError):
                 if attempt == 4:  # another process may be creating the same tables
                     raise
                 time.sleep(0.2 * (attempt + 1))
+
+    def _migrate(self) -> None:
+        """Bring a store made by an earlier release up to date: the demonstrations' `points`
+        column, added and filled in (once; each stored demonstration parsed then)."""
+        columns = {c["name"] for c in inspect(self.engine).get_columns(demonstrations.name)}
+        with self._write() as conn, conn.begin():
+            if "points" not in columns:
+                conn.exec_driver_sql(f"ALTER TABLE {demonstrations.name} ADD COLUMN points INTEGER")
+            rows = conn.execute(
+                select(demonstrations.c.id, demonstrations.c.body).where(
+                    demonstrations.c.points.is_(None)
+                )
+            ).all()
+            for row in rows:
+                n = len(json.loads(row.body)["points"])
+                conn.execute(
+                    update(demonstrations).where(demonstrations.c.id == row.id).values(points=n)
+                )
 
     @property
     def backend(self) -> str:
@@ -182,6 +220,7 @@ class SkillStore:
                     "skill_id": skill_id,
                     "body": d.model_dump_json(exclude_none=True),
                     "created_at": now,
+                    "points": len(d.points),
                 }
                 for d in create.demonstrations
             ],
@@ -195,6 +234,43 @@ class SkillStore:
             defaults=defaults,
             reproductions=0,
             created_at=now,
+        )
+
+    def insert_prepared_skill(
+        self, conn: Connection, header: dict[str, Any], demos: list[bytes]
+    ) -> bytes:
+        """Insert a skill validated by a worker (`app.skill_docs.Prepared`: its header and
+        each demonstration's canonical JSON) inside the caller's transaction; the Skill JSON,
+        assembled without parsing the demonstrations."""
+        now = time.time()
+        skill_id = new_id("sk")
+        texts = [d.decode() for d in demos]
+        conn.execute(
+            insert(skills).values(
+                id=skill_id,
+                name=header["name"],
+                description=header["description"],
+                dim=header["dim"],
+                defaults=json.dumps(header["defaults"]),
+                created_at=now,
+            )
+        )
+        conn.execute(
+            insert(demonstrations),
+            [
+                {"skill_id": skill_id, "body": t, "created_at": now, "points": n}
+                for t, n in zip(texts, header["points"], strict=True)
+            ],
+        )
+        return _skill_json(
+            skill_id,
+            header["name"],
+            header["description"],
+            header["dim"],
+            texts,
+            json.dumps(header["defaults"]),
+            0,
+            now,
         )
 
     def create_skill(self, create: SkillCreate) -> Skill:
@@ -227,6 +303,42 @@ class SkillStore:
             reproductions=count,
             created_at=row.created_at,
         )
+
+    def get_skill_json(self, skill_id: str) -> bytes:
+        """A skill's JSON (as `get_skill`, field for field), assembled from the stored text
+        without parsing a demonstration; raises SkillNotFound."""
+        with self.engine.connect() as conn, conn.begin():
+            row = conn.execute(select(skills).where(skills.c.id == skill_id)).first()
+            if row is None:
+                raise SkillNotFound(skill_id)
+            demos = list(
+                conn.execute(
+                    select(demonstrations.c.body)
+                    .where(demonstrations.c.skill_id == skill_id)
+                    .order_by(demonstrations.c.id)
+                ).scalars()
+            )
+            count = conn.execute(
+                select(func.count()).where(reproductions.c.skill_id == skill_id)
+            ).scalar_one()
+        return _skill_json(
+            row.id, row.name, row.description, row.dim, demos, row.defaults, count, row.created_at
+        )
+
+    def skill_parts(self, skill_id: str) -> SkillParts:
+        """The defaults and demonstration texts of a skill; raises SkillNotFound."""
+        with self.engine.connect() as conn, conn.begin():
+            defaults = conn.execute(
+                select(skills.c.defaults).where(skills.c.id == skill_id)
+            ).scalar()
+            if defaults is None:
+                raise SkillNotFound(skill_id)
+            demos = conn.execute(
+                select(demonstrations.c.body)
+                .where(demonstrations.c.skill_id == skill_id)
+                .order_by(demonstrations.c.id)
+            ).scalars()
+            return SkillParts(json.loads(defaults), list(demos))
 
     def list_skills(self, offset: int = 0, limit: int = 50) -> SkillPage:
         """One page of skills, newest first."""
@@ -266,8 +378,19 @@ class SkillStore:
         return SkillPage(items=items, total=total, offset=offset, limit=limit, next_offset=nxt)
 
     def delete_skill(self, skill_id: str) -> bool:
-        """Delete a skill with its demonstrations and reproductions; False when absent."""
+        """Delete a skill with its demonstrations, reproductions and the idempotency records
+        that answer with it (a create retried after the delete creates anew, rather than
+        answering 201 with the deleted id); False when absent."""
         with self._write() as conn, conn.begin():
+            conn.execute(
+                delete(idempotency).where(
+                    (idempotency.c.scope == f"skills.reproduce:{skill_id}")
+                    | (
+                        (idempotency.c.scope == "skills.create")
+                        & idempotency.c.body.startswith(f'{{"id":"{skill_id}",', autoescape=True)
+                    )
+                )
+            )
             conn.execute(delete(reproductions).where(reproductions.c.skill_id == skill_id))
             conn.execute(delete(demonstrations).where(demonstrations.c.skill_id == skill_id))
             gone = conn.execute(delete(skills).where(skills.c.id == skill_id)).rowcount
@@ -278,28 +401,61 @@ class SkillStore:
 
         Raises SkillNotFound, or ValueError when a demonstration has the wrong dimension.
         """
+        dims = {d.dim for d in demos}
+        if len(dims) > 1:
+            raise ValueError(f"the demonstrations mix {sorted(dims)} dimensions")
+        return self.add_prepared_demonstrations(
+            skill_id,
+            demos[0].dim if demos else 0,
+            [d.model_dump_json(exclude_none=True).encode() for d in demos],
+            [len(d.points) for d in demos],
+        )
+
+    def add_prepared_demonstrations(
+        self,
+        skill_id: str,
+        dim: int,
+        bodies: list[bytes],
+        points: list[int],
+        *,
+        max_demonstrations: int | None = None,
+        max_points: int | None = None,
+    ) -> int:
+        """Append demonstrations of `dim` dimensions, given as canonical JSON with their
+        sample counts (all or none); the skill's new count. The skill's totals, this batch
+        included, stay within `max_demonstrations` and `max_points` (checked under the
+        skill's row lock, so concurrent batches cannot pass a limit together).
+
+        Raises SkillNotFound, ValueError (wrong dimension) or SkillFull.
+        """
+        if not bodies:
+            raise ValueError("needs at least one demonstration")
         with self._write() as conn, conn.begin():
-            dim = conn.execute(select(skills.c.dim).where(skills.c.id == skill_id)).scalar()
-            if dim is None:
+            skill_dim = conn.execute(
+                select(skills.c.dim).where(skills.c.id == skill_id).with_for_update()
+            ).scalar()
+            if skill_dim is None:
                 raise SkillNotFound(skill_id)
-            for i, d in enumerate(demos):
-                if d.dim != dim:
-                    raise ValueError(f"demonstration {i} has {d.dim} dimensions, the skill {dim}")
+            if dim != skill_dim:
+                raise ValueError(f"the demonstrations have {dim} dimensions, the skill {skill_dim}")
+            have, have_points = conn.execute(
+                select(func.count(), func.coalesce(func.sum(demonstrations.c.points), 0)).where(
+                    demonstrations.c.skill_id == skill_id
+                )
+            ).one()
+            if max_demonstrations is not None and have + len(bodies) > max_demonstrations:
+                raise SkillFull("demonstrations", have, len(bodies), max_demonstrations)
+            if max_points is not None and have_points + sum(points) > max_points:
+                raise SkillFull("points", have_points, sum(points), max_points)
             now = time.time()
             conn.execute(
                 insert(demonstrations),
                 [
-                    {
-                        "skill_id": skill_id,
-                        "body": d.model_dump_json(exclude_none=True),
-                        "created_at": now,
-                    }
-                    for d in demos
+                    {"skill_id": skill_id, "body": b.decode(), "created_at": now, "points": n}
+                    for b, n in zip(bodies, points, strict=True)
                 ],
             )
-            return conn.execute(
-                select(func.count()).where(demonstrations.c.skill_id == skill_id)
-            ).scalar_one()
+            return have + len(bodies)
 
     # -- reproductions ----------------------------------------------------------------------------
 
@@ -363,6 +519,27 @@ class SkillStore:
         return ReproductionPage(
             items=items, total=total, offset=offset, limit=limit, next_offset=nxt
         )
+
+
+def _skill_json(
+    skill_id: str,
+    name: str,
+    description: str,
+    dim: int,
+    demos: list[str],
+    defaults: str,
+    reproductions: int,
+    created: float,
+) -> bytes:
+    """Skill JSON assembled from stored JSON text (the demonstrations are not re-encoded)."""
+    head = json.dumps(
+        {"id": skill_id, "name": name, "description": description, "dim": dim},
+        separators=(",", ":"),
+    )[:-1]
+    tail = json.dumps(
+        {"reproductions": reproductions, "created_at": created}, separators=(",", ":")
+    )
+    return f'{head},"demonstrations":[{",".join(demos)}],"defaults":{defaults},{tail[1:]}'.encode()
 
 
 def _stored_json(rid: str, skill_id: str, created: float, request: str, result: str) -> bytes:

@@ -38,6 +38,9 @@ demonstrations = Table(
     ),
     Column("body", Text, nullable=False),
     Column("created_at", Float, nullable=False),
+    # samples in `body` (the skill's total is bounded); added after the first release, so
+    # null in rows stored before (`SkillStore` fills them in when it opens the store)
+    Column("points", Integer, nullable=True),
 )
 
 reproductions = Table(
