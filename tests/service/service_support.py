@@ -177,3 +177,42 @@ def sample_problem(
         ]  # fmt: skip
         problem["obstacle_dims"] = [0, 1]
     return problem
+
+
+def peer_config(endpoint: str) -> Any:
+    """A hermetic zenoh peer config connecting to `endpoint` only (no scouting, no listening)."""
+    import json
+
+    import zenoh
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"peer"')
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("scouting/gossip/enabled", "false")
+    cfg.insert_json5("listen/endpoints", "[]")
+    cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    return cfg
+
+
+def open_session(svc: ServiceProcess) -> Any:
+    """A zenoh session connected to `svc`, once the service's liveliness token is seen."""
+    import zenoh
+
+    s = zenoh.open(peer_config(svc.zenoh_endpoint))
+    deadline = time.monotonic() + 20
+    while not list(s.liveliness().get("springline/v1/alive/service/*", timeout=1)):
+        if time.monotonic() > deadline:
+            s.close()
+            raise RuntimeError("the service's zenoh front end did not appear")
+        time.sleep(0.05)
+    return s
+
+
+def metric(url: str, name: str, **labels: str) -> float:
+    """The value of one Prometheus sample of the service at `url` (0 when absent)."""
+    want = ",".join(f'{k}="{v}"' for k, v in labels.items())
+    prefix = f"{name}{{{want}}}" if labels else name
+    for line in httpx.get(url + "/metrics", timeout=30).text.splitlines():
+        if line.startswith(prefix + " ") or (labels and line.startswith(prefix)):
+            return float(line.rsplit(" ", 1)[1])
+    return 0.0

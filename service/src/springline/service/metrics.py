@@ -4,9 +4,24 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Callable
+from typing import Any, Protocol
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+
+
+class PoolCounts(Protocol):
+    """What the metrics read of the solver pool."""
+
+    workers: int
+    restarts: int
+    recycled: int
+    abandoned: int
+
+    @property
+    def queue_depth(self) -> int: ...
+
+    def status(self) -> Any: ...
+
 
 LATENCY_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30)
 
@@ -45,6 +60,19 @@ class Metrics:
             "springline_workers_busy", "Solver workers at work.", registry=self.registry
         )
         self.workers = Gauge("springline_workers", "Solver workers.", registry=self.registry)
+        self.replaced = Gauge(
+            "springline_workers_replaced",
+            "Solver workers replaced since the start, by why: killed (past a deadline, dead, "
+            "or its request abandoned) or recycled (its memory past the bound).",
+            ["reason"],
+            registry=self.registry,
+        )
+        self.abandoned = Gauge(
+            "springline_requests_abandoned",
+            "Solves whose caller gave up before the answer (dropped from the queue, or the "
+            "worker running it replaced).",
+            registry=self.registry,
+        )
         self.loop_lag = Histogram(
             "springline_event_loop_lag_seconds",
             "How late the front end's event loop ran a 50 ms timer (what a request or "
@@ -68,13 +96,14 @@ class Metrics:
         """Record one solve (called by the pool)."""
         self.solve.labels(operation, str(status)).observe(seconds)
 
-    def track_pool(
-        self, queued: Callable[[], float], busy: Callable[[], float], workers: int
-    ) -> None:
-        """Read the pool's queue depth and busy count at scrape time."""
-        self.queue_depth.set_function(queued)
-        self.busy.set_function(busy)
-        self.workers.set(workers)
+    def track_pool(self, pool: PoolCounts) -> None:
+        """Read the pool's counts at scrape time."""
+        self.queue_depth.set_function(lambda: pool.queue_depth)
+        self.busy.set_function(lambda: pool.status().busy)
+        self.workers.set(pool.workers)
+        self.replaced.labels("killed").set_function(lambda: pool.restarts - pool.recycled)
+        self.replaced.labels("recycled").set_function(lambda: pool.recycled)
+        self.abandoned.set_function(lambda: pool.abandoned)
 
     def render(self) -> bytes:
         """The Prometheus text exposition."""

@@ -52,9 +52,7 @@ class Runtime:
         """Start the pool (its workers come up in the background), open the store and the
         zenoh session."""
         self.pool.start()
-        self.metrics.track_pool(
-            lambda: self.pool.queue_depth, lambda: self.pool.status().busy, self.pool.workers
-        )
+        self.metrics.track_pool(self.pool)
         self.store = SkillStore(self.settings.store)
         self.skills = skills = SkillService(self.store, self.pool.run, self.limits)
         if self.settings.zenoh:

@@ -127,7 +127,7 @@ class Settings(BaseSettings):
     )
     worker_max_rss: int = Field(
         default=512,
-        ge=64,
+        ge=32,
         description="MiB of resident memory past which a solver worker is replaced after its "
         "solve (freed memory is first handed back to the system).",
     )

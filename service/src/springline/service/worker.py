@@ -109,12 +109,13 @@ def _malloc_trim() -> Callable[[int], int] | None:
 def release_memory(warm: float, most: float) -> bool:
     """Hand freed heap back to the system when this process has grown past its warm-up size
     by more than 10 %; True when it stays past `most` MiB (time to retire)."""
-    if rss_mib() <= warm * 1.1:
-        return False
-    trim = _malloc_trim()
-    if trim is not None:
-        trim(0)
-    return rss_mib() > most
+    rss = rss_mib()
+    if rss > warm * 1.1:
+        trim = _malloc_trim()
+        if trim is not None:
+            trim(0)
+            rss = rss_mib()
+    return rss > most
 
 
 def apply_process_policy(nice: int) -> None:
