@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bridge"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "service"))  # service_support
 sys.path.insert(0, str(Path(__file__).parent))
 
 from bridge_support import module_stacks as module_stacks  # the shared fixture

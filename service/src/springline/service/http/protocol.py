@@ -41,6 +41,7 @@ class LimitedHttpToolsProtocol(HttpToolsProtocol):
         self._header_timer: asyncio.TimerHandle | None = None
         self._idle_since = time.monotonic()
         self._header_bytes = 0
+        self._refused = False
 
     # -- the header deadline ------------------------------------------------------------------
 
@@ -69,6 +70,8 @@ class LimitedHttpToolsProtocol(HttpToolsProtocol):
         self._arm_header_timer()
 
     def data_received(self, data: bytes) -> None:
+        if self._refused:
+            return
         if not self._in_flight():
             self._arm_header_timer()  # a new request starts: its headers have a deadline
         reading_headers = self._header_timer is not None
@@ -86,7 +89,12 @@ class LimitedHttpToolsProtocol(HttpToolsProtocol):
             % MAX_HEADER_BYTES
         )
         self.transport.write(_TOO_LARGE % len(body) + body)
-        self.transport.close()
+        # a lingering close: end our side, drop what still arrives, close shortly after; a
+        # close with unread bytes would reset the connection and lose the 431 on its way
+        self._refused = True
+        if self.transport.can_write_eof():
+            self.transport.write_eof()
+        self.loop.call_later(2.0, self.transport.close)
 
     def on_headers_complete(self) -> None:
         self._disarm_header_timer()
