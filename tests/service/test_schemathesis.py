@@ -1,7 +1,9 @@
 """Property-based fuzzing of every route from the OpenAPI document (bounded run).
 
-Checks: no 5xx, and every 4xx is an RFC 9457 problem document. The operations come from the
-app's own document; the requests go to a real service process.
+Every check schemathesis has (`--checks all`: no 5xx, status codes, content types, headers and
+bodies as documented, invalid data refused, valid data accepted, auth not ignored, use after
+free, ...) plus ours: every 4xx is an RFC 9457 problem document. The operations come from the
+app's own document; the requests go to a real service process with a token.
 """
 
 from __future__ import annotations
@@ -12,20 +14,36 @@ from collections.abc import Iterator
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
-from schemathesis.checks import not_a_server_error
+from schemathesis.checks import CHECKS, load_all_checks
+from schemathesis.specs.openapi.checks import positive_data_acceptance
 from service_support import ServiceProcess
 
 from springline.service.http import create_app
 from springline.service.settings import Settings
 
 LIMITS = {"max_nodes": 200, "max_points": 2000, "max_samples": 20, "time_limit": 20}
+TOKEN = "fuzz-token-0123456789"
+load_all_checks()
+ALL_CHECKS = CHECKS.get_all()
+# Bodies with rules JSON Schema cannot state (a constraint's node within the nodes, centres of
+# the demonstrations' dimension, at least 2 samples, integers written as integers) are
+# schema-valid yet refused 422 by design; there the positive check cannot hold. Every other
+# check, the negative one (schema-invalid data refused) included, runs on every route.
+CROSS_FIELD_BODIES = {
+    "/v1/reproduce",
+    "/v1/sensitivity",
+    "/v1/family",
+    "/v1/skills",
+    "/v1/skills/{skill_id}/demonstrations",
+    "/v1/skills/{skill_id}/reproduce",
+}
 SCHEMA = schemathesis.openapi.from_dict(create_app(Settings(**LIMITS, zenoh=False)).openapi())
 OPERATIONS = [result.ok() for result in SCHEMA.get_all_operations()]
 
 
 @pytest.fixture(scope="module")
 def fuzzed_service() -> Iterator[ServiceProcess]:
-    with ServiceProcess(workers=2, zenoh=False, **LIMITS) as svc:
+    with ServiceProcess(workers=2, zenoh=False, token=TOKEN, **LIMITS) as svc:
         yield svc
 
 
@@ -42,13 +60,20 @@ def problem_document(ctx, response, case) -> None:
 
 @pytest.mark.parametrize("operation", OPERATIONS, ids=lambda op: op.label)
 def test_api_refuses_cleanly(operation, fuzzed_service: ServiceProcess) -> None:
+    body_rules = operation.method.upper() == "POST" and operation.path in CROSS_FIELD_BODIES
+    excluded = [positive_data_acceptance] if body_rules else []
+
     @given(case=operation.as_strategy())
     @settings(
         max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
     )
     def run(case) -> None:
         case.call_and_validate(
-            base_url=fuzzed_service.url, checks=[not_a_server_error, problem_document], timeout=60
+            base_url=fuzzed_service.url,
+            headers={"Authorization": f"Bearer {TOKEN}"},
+            checks=[*ALL_CHECKS, problem_document],
+            excluded_checks=excluded,
+            timeout=60,
         )
 
     run()
