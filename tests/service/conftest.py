@@ -62,8 +62,9 @@ def store_url(request: pytest.FixtureRequest) -> str:
 
 @pytest.fixture(scope="session")
 def service() -> Iterator[ServiceProcess]:
-    """One service process (2 solver workers, SQLite) shared by the read-mostly tests."""
-    with ServiceProcess(workers=2, max_nodes=2000, max_body_bytes=2_000_000) as svc:
+    """One service process (2 solver workers, SQLite) shared by the read-mostly tests; its
+    queue holds the fifty concurrent clients of test_http (past it they would be 503s)."""
+    with ServiceProcess(workers=2, max_nodes=2000, max_body_bytes=2_000_000, max_queue=64) as svc:
         yield svc
 
 

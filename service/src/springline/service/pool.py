@@ -80,6 +80,7 @@ class SolverPool:
         grace: float = 0.5,
         nice: int = 0,
         max_rss: int = 512,
+        max_growth: float = 0.25,
         on_solve: Callable[[str, int, float], None] | None = None,
     ) -> None:
         self.workers = workers
@@ -88,6 +89,7 @@ class SolverPool:
         self.grace = grace
         self.nice = nice
         self.max_rss = max_rss
+        self.max_growth = max_growth
         self.on_solve = on_solve
         self.restarts = 0
         self.recycled = 0  # workers replaced for their memory
@@ -334,7 +336,7 @@ class SolverPool:
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(
             target=worker_main,
-            args=(child, self.limits.model_dump_json(), self.nice, self.max_rss),
+            args=(child, self.limits.model_dump_json(), self.nice, self.max_rss, self.max_growth),
             name=f"springline-solver-{slot.index}",
             daemon=True,
         )

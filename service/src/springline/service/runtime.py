@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 from springline.schemas.service import Health
 
 from .app.skills import SkillService
+from .memory import pin_mmap_threshold
 from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
@@ -41,6 +42,7 @@ class Runtime:
             grace=settings.kill_grace,
             nice=settings.worker_nice,
             max_rss=settings.worker_max_rss,
+            max_growth=settings.worker_max_growth,
             on_solve=self.metrics.observe_solve,
         )
         self.store: SkillStore | None = None
@@ -51,6 +53,7 @@ class Runtime:
     def start(self) -> Runtime:
         """Start the pool (its workers come up in the background), open the store and the
         zenoh session."""
+        pin_mmap_threshold()  # large request bodies are given back when freed
         self.pool.start()
         self.metrics.track_pool(self.pool)
         self.store = SkillStore(self.settings.store)

@@ -131,6 +131,12 @@ class Settings(BaseSettings):
         description="MiB of resident memory past which a solver worker is replaced after its "
         "solve (freed memory is first handed back to the system).",
     )
+    worker_max_growth: float = Field(
+        default=0.25,
+        gt=0,
+        description="Share over its warm-up size past which a solver worker is replaced after "
+        "its solve (as worker_max_rss; whichever is smaller).",
+    )
 
     @model_validator(mode="after")
     def _check_auth(self) -> Settings:

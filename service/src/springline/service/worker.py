@@ -8,9 +8,10 @@ sides exchange whole messages with `Connection.send_bytes` / `recv_bytes`:
 - answer: a header (HTTP status, seconds spent in `answer`, whether the worker retires),
   the result or problem JSON.
 
-After each answer the worker hands freed heap back to the system (`malloc_trim`: glibc keeps
+After each answer the worker hands freed heap back to the system (`memory.trim`: glibc keeps
 it otherwise, and one large solve left a worker at 418 MB for good); when its resident size
-stays past its bound even so, it says it retires and exits, and the pool starts a fresh one.
+stays past its bounds even so (a share over its warm-up size, or an absolute size), it says
+it retires and exits, and the pool starts a fresh one.
 
 The worker validates, solves and serialises through the application layer
 (`app.operations.answer`), so its bytes are those the CLI and every transport send.
@@ -19,17 +20,15 @@ The worker validates, solves and serialises through the application layer
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
-import functools
 import gc
 import os
 import signal
 import struct
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
+
+from .memory import pin_mmap_threshold, rss_mib, trim
 
 READY = b"ready"
 """The first message of a worker: it has warmed up and takes requests."""
@@ -87,35 +86,15 @@ def decode_answer(message: bytes) -> Answer:
     return Answer(status, message[_ANSWER.size :], seconds, retiring)
 
 
-def rss_mib() -> float:
-    """This process's resident memory in MiB (Linux; 0 where /proc is missing)."""
-    try:
-        with open("/proc/self/statm") as f:
-            pages = int(f.read().split()[1])
-    except (OSError, ValueError, IndexError):
-        return 0.0
-    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
-
-
-@functools.cache
-def _malloc_trim() -> Callable[[int], int] | None:
-    name = ctypes.util.find_library("c")
-    try:
-        return ctypes.CDLL(name).malloc_trim if name else None
-    except (OSError, AttributeError):  # not glibc
-        return None
-
-
-def release_memory(warm: float, most: float) -> bool:
+def release_memory(warm: float, growth: float, most: float) -> bool:
     """Hand freed heap back to the system when this process has grown past its warm-up size
-    by more than 10 %; True when it stays past `most` MiB (time to retire)."""
+    `warm` by more than 10 %; True when it then stays past `warm * (1 + growth)` or `most`
+    MiB: time to retire (a fresh worker starts at the warm-up size)."""
     rss = rss_mib()
     if rss > warm * 1.1:
-        trim = _malloc_trim()
-        if trim is not None:
-            trim(0)
-            rss = rss_mib()
-    return rss > most
+        trim()
+        rss = rss_mib()
+    return rss > min(most, warm * (1 + growth))
 
 
 def apply_process_policy(nice: int) -> None:
@@ -133,14 +112,21 @@ def apply_process_policy(nice: int) -> None:
     threadpool_limits(limits=1, user_api="blas")
 
 
-def worker_main(conn: Connection, limits_json: str, nice: int = 0, max_rss: float = 512) -> None:
+def worker_main(
+    conn: Connection,
+    limits_json: str,
+    nice: int = 0,
+    max_rss: float = 512,
+    max_growth: float = 0.25,
+) -> None:
     """A worker process: warm up, say READY, then answer requests until the pipe closes (or
-    its memory stays past `max_rss` MiB after an answer: it then retires)."""
+    its memory stays past its bounds after an answer, see `release_memory`: it retires)."""
     from springline.schemas.service import Limits
     from springline.service.app.operations import answer  # the engine, numpy and BLAS
     from springline.service.app.skill_docs import PREPARERS, prepare
 
     apply_process_policy(nice)  # after the imports: threadpoolctl limits loaded libraries
+    pin_mmap_threshold()
 
     limits = Limits.model_validate_json(limits_json)
     answer("reproduce", _WARMUP)  # load the solver's lazy imports before the first request
@@ -166,7 +152,7 @@ def worker_main(conn: Connection, limits_json: str, nice: int = 0, max_rss: floa
             )
         seconds = time.perf_counter() - started
         del request
-        retiring = release_memory(warm, max_rss)
+        retiring = release_memory(warm, max_growth, max_rss)
         try:
             conn.send_bytes(encode_answer(outcome.status, outcome.body, seconds, retiring))
         except (EOFError, OSError):

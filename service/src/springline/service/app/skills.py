@@ -14,6 +14,7 @@ from typing import Any
 
 from springline.schemas.service import Limits, ProblemParameters
 
+from ..memory import trim
 from ..store import IdempotencyConflict, SkillStore
 from ..store.store import SkillFull, SkillNotFound, fingerprint
 from .problems import CONFLICT, INVALID, OperationError, Outcome, not_found, outcome_for
@@ -82,7 +83,10 @@ class SkillService:
             stored = self.store.idempotent("skills.create", idempotency_key, fp, write)
             return Outcome(stored.status, stored.body)
 
-        return self._guard(action)
+        try:
+            return self._guard(action)
+        finally:
+            trim()  # the document's buffers, freed, go back to the system
 
     def list(self, offset: int = 0, limit: int = 50) -> Outcome:
         """One page of skills."""
@@ -129,7 +133,10 @@ class SkillService:
                 ) from exc
             return Outcome(200, json.dumps({"id": skill_id, "demonstrations": count}).encode())
 
-        return self._guard(action, skill_id)
+        try:
+            return self._guard(action, skill_id)
+        finally:
+            trim()
 
     # -- reproductions ----------------------------------------------------------------------------
 
