@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 import zenoh
 from service_support import free_port
 from typer.testing import CliRunner
@@ -62,3 +63,22 @@ def test_documented_zenoh_security_config_loads() -> None:
     cfg = zenoh.Config.from_json5(block)
     assert cfg.get_json("transport/link/tls/enable_mtls") == "true"
     assert '"deny"' in cfg.get_json("access_control/default_permission")
+
+
+def test_non_loopback_zenoh_listen_needs_a_config_or_insecure(tmp_path: Path) -> None:
+    from pydantic import ValidationError
+
+    from springline.service.settings import Settings
+
+    result = CliRunner().invoke(app, ["serve", "--listen", "tcp/0.0.0.0:7449"])
+    assert result.exit_code == 2 and "--insecure" in result.output
+    for endpoint in ("tcp/0.0.0.0:7449", "tls/[::]:7449", "udp/192.168.1.5:7449#iface=eth0"):
+        with pytest.raises(ValidationError, match="zenoh-config"):
+            Settings(zenoh_listen=[endpoint])
+        assert Settings(zenoh_listen=[endpoint], insecure=True).listen_endpoints == [endpoint]
+        config = tmp_path / "z.json5"
+        config.write_text("{}")
+        assert Settings(zenoh_listen=[endpoint], zenoh_config=config)
+    for endpoint in ("tcp/127.0.0.1:7449", "tcp/[::1]:7449", "tcp/localhost:7449"):
+        assert Settings(zenoh_listen=[endpoint]).listen_endpoints == [endpoint]
+    assert Settings(zenoh_listen=["tcp/0.0.0.0:7449"], zenoh=False)  # no zenoh: nothing exposed

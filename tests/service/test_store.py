@@ -8,9 +8,9 @@ import threading
 import pytest
 
 from springline.schemas import Demonstration
-from springline.schemas.service import SkillCreate
+from springline.schemas.service import Skill, SkillCreate
 from springline.service.store import IdempotencyConflict, SkillStore
-from springline.service.store.store import SkillNotFound, fingerprint
+from springline.service.store.store import SkillFull, SkillNotFound, fingerprint
 
 DEMO = {"points": [[0.0, 0.0], [0.5, 0.2], [1.0, 0.0]]}
 
@@ -132,3 +132,40 @@ def test_restart_keeps_every_skill(store_url: str) -> None:
     store.close()
     reopened = SkillStore(store_url)
     assert {s.id for s in reopened.list_skills(0, 100).items} == ids
+
+
+def test_skill_totals_are_bounded_across_batches(store_url: str) -> None:
+    store = SkillStore(store_url)
+    sid = _create(store)  # 1 demonstration, 3 points
+    body = Demonstration.model_validate(DEMO).model_dump_json().encode()
+    add = store.add_prepared_demonstrations
+    assert add(sid, 2, [body, body], [3, 3], max_demonstrations=4, max_points=100) == 3
+    with pytest.raises(SkillFull, match="limit of 4"):
+        add(sid, 2, [body, body], [3, 3], max_demonstrations=4, max_points=100)
+    with pytest.raises(SkillFull, match="limit of 10"):
+        add(sid, 2, [body], [3], max_demonstrations=4, max_points=10)
+    assert len(store.get_skill(sid).demonstrations) == 3
+    store.close()
+
+
+def test_get_skill_json_is_get_skill(store_url: str) -> None:
+    store = SkillStore(store_url)
+    sid = store.create_skill(
+        SkillCreate(name="n", description="d", demonstrations=[DEMO], defaults={"nodes": 5})
+    ).id
+    assert Skill.model_validate_json(store.get_skill_json(sid)) == store.get_skill(sid)
+    store.close()
+
+
+def test_a_store_from_before_the_points_column_is_migrated(sqlite_url: str) -> None:
+    """A store made before `points` existed opens, gains the column, and counts old rows."""
+    store = SkillStore(sqlite_url)
+    sid = _create(store)
+    with store.engine.begin() as conn:  # back to the old table: no points column
+        conn.exec_driver_sql("ALTER TABLE springline_demonstrations DROP COLUMN points")
+    store.close()
+    store = SkillStore(sqlite_url)
+    body = Demonstration.model_validate(DEMO).model_dump_json().encode()
+    with pytest.raises(SkillFull, match="holds 3 points"):
+        store.add_prepared_demonstrations(sid, 2, [body], [3], max_points=5)
+    store.close()
