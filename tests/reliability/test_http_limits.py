@@ -200,3 +200,26 @@ def test_a_full_queue_is_503_with_retry_after(svc: ServiceProcess) -> None:
         assert r.json()["type"].endswith("/overloaded")
     _wait_for(lambda: httpx.get(svc.url + "/healthz", timeout=30).json()["pool"]["queued"] == 0)
     _healthy(svc)
+
+
+def test_past_the_connection_limit_busy_connections_get_a_503_problem() -> None:
+    """`limit_concurrency` connections all in the middle of a request (a body still coming):
+    none is idle to close, so the next request is refused 503 `overloaded`, as a problem
+    document with Retry-After; once they go, the service answers again."""
+    limit = 8
+    with ServiceProcess(workers=1, zenoh=False, limit_concurrency=limit, timeout_body=120) as svc:
+        busy = [_connect(svc) for _ in range(limit)]
+        try:
+            for s in busy:
+                s.sendall(b"POST /v1/reproduce HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n{")
+            deadline = time.monotonic() + 60  # until every request is in flight in the service
+            while (r := httpx.get(svc.url + "/healthz", timeout=30)).status_code == 200:
+                assert time.monotonic() < deadline, "never refused"
+                time.sleep(0.1)
+            assert r.status_code == 503 and r.headers["retry-after"] == "1"
+            assert r.headers["content-type"] == "application/problem+json"
+            assert r.json()["type"].endswith("/overloaded")
+        finally:
+            for s in busy:
+                s.close()
+        _wait_for(lambda: httpx.get(svc.url + "/healthz", timeout=30).status_code == 200)

@@ -10,6 +10,9 @@
   place and a new client (`/healthz`) still gets in; uvicorn answers 503 only when every
   connection is busy.
 
+- uvicorn's own 503 past `limit_concurrency` (plain text) goes out as a problem document with
+  `Retry-After`, as every other refusal.
+
 `protocol_class(timeout_headers)` is passed as uvicorn's `http` setting (its documented way
 to plug a protocol class in).
 """
@@ -20,6 +23,7 @@ import asyncio
 import time
 from typing import Any
 
+from uvicorn.protocols.http.flow_control import service_unavailable
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 MAX_HEADER_BYTES = 64 * 1024
@@ -109,6 +113,11 @@ class LimitedHttpToolsProtocol(HttpToolsProtocol):
         self._disarm_header_timer()
         super().connection_lost(exc)
 
+    def _start_asgi_task(self, cycle: Any, app: Any) -> None:
+        if app is service_unavailable:  # uvicorn's refusal past limit_concurrency
+            app = _overloaded
+        super()._start_asgi_task(cycle, app)
+
     # -- idle connections go first ----------------------------------------------------------------
 
     def _evict_idle(self) -> None:
@@ -128,6 +137,29 @@ class LimitedHttpToolsProtocol(HttpToolsProtocol):
         for conn in idle[:excess]:
             conn.transport.close()
             self.connections.discard(conn)  # its place is free now, not when the close lands
+
+
+_OVERLOADED = (
+    b'{"type":"https://springline.dev/problems/overloaded","title":"Overloaded","status":503,'
+    b'"detail":"every connection the service takes is busy; retry shortly"}'
+)
+
+
+async def _overloaded(scope: Any, receive: Any, send: Any) -> None:
+    """503 `overloaded` as a problem document (what uvicorn answers past its limit)."""
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 503,
+            "headers": [
+                (b"content-type", b"application/problem+json"),
+                (b"content-length", str(len(_OVERLOADED)).encode()),
+                (b"retry-after", b"1"),
+                (b"connection", b"close"),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": _OVERLOADED})
 
 
 def protocol_class(timeout_headers: float) -> type[LimitedHttpToolsProtocol]:
