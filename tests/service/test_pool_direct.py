@@ -172,3 +172,31 @@ def test_a_worker_past_its_deadline_is_killed_answered_503_and_replaced() -> Non
         assert p.run("reproduce", SMALL).status == 200
     finally:
         p.close()
+
+
+def test_abandoned_requests_free_their_queue_place_and_their_worker(pool: SolverPool) -> None:
+    """Two running, two queued: abandoning a queued one frees its place (and payload) at
+    once, abandoning a running one kills its worker (replaced, answered 499); nothing of
+    theirs runs afterwards, and the pool takes new work."""
+    running = [pool.submit("family", _family()) for _ in range(2)]
+    _busy_pid(pool)
+    deadline = time.monotonic() + 30
+    while pool.status().busy < 2:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    queued = [pool.submit("family", _family()) for _ in range(2)]
+    assert pool.status().queued == 2
+    pool.abandon(queued[0])
+    assert queued[0].cancelled() and pool.status().queued == 1
+    pool.abandon(running[0])
+    outcome = running[0].result(timeout=60)
+    assert outcome.status == 499 and json.loads(outcome.body)["type"].endswith("/abandoned")
+    assert pool.wait_ready(60) and pool.restarts == 1 and pool.abandoned == 2
+    for f in (running[1], queued[1]):  # queued[1] may be on the replacement by now
+        pool.abandon(f)
+        assert f.cancelled() or f.result(timeout=60).status == 499
+    deadline = time.monotonic() + 60
+    while pool.status().busy or pool.status().queued:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert pool.run("reproduce", SMALL).status == 200

@@ -296,6 +296,9 @@ class SolverPool:
             conn.send_bytes(encode_request(request))  # the idle worker waits in recv_bytes
         except OSError:
             pid = slot.proc.pid if slot.proc is not None else None
+            if task.abandoned:  # killed for its caller before it had the request
+                self._retire(slot, abandoned_outcome())
+                return
             log.error("solver worker %s died while idle", pid)
             self._retire(slot, None, keep_task=True)
             return
