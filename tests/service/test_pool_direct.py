@@ -178,20 +178,24 @@ def test_abandoned_requests_free_their_queue_place_and_their_worker(pool: Solver
     """Two running, two queued: abandoning a queued one frees its place (and payload) at
     once, abandoning a running one kills its worker (replaced, answered 499); nothing of
     theirs runs afterwards, and the pool takes new work."""
-    running = [pool.submit("family", _family()) for _ in range(2)]
+    heavy = json.dumps(  # ~20 s of solving: far past this test's abandons
+        {"problem": sample_problem(3000), "constraint": "via", "samples": 1000}
+    ).encode()
+    running = [pool.submit("sensitivity", heavy) for _ in range(2)]
     _busy_pid(pool)
     deadline = time.monotonic() + 30
     while pool.status().busy < 2:
         assert time.monotonic() < deadline
         time.sleep(0.01)
-    queued = [pool.submit("family", _family()) for _ in range(2)]
+    queued = [pool.submit("sensitivity", heavy) for _ in range(2)]
     assert pool.status().queued == 2
     pool.abandon(queued[0])
     assert queued[0].cancelled() and pool.status().queued == 1
     pool.abandon(running[0])
     outcome = running[0].result(timeout=60)
     assert outcome.status == 499 and json.loads(outcome.body)["type"].endswith("/abandoned")
-    assert pool.wait_ready(60) and pool.restarts == 1 and pool.abandoned == 2
+    assert pool.wait_ready(60) and pool.abandoned == 2
+    assert pool.restarts == 1
     for f in (running[1], queued[1]):  # queued[1] may be on the replacement by now
         pool.abandon(f)
         assert f.cancelled() or f.result(timeout=60).status == 499
