@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import sys
 from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING
 
@@ -54,6 +55,9 @@ class Runtime:
         """Start the pool (its workers come up in the background), open the store and the
         zenoh session."""
         pin_mmap_threshold()  # large request bodies are given back when freed
+        # the event loop waits no longer than this for the GIL while a store or feeder
+        # thread copies a large document (Python's default: 5 ms)
+        sys.setswitchinterval(0.001)
         self.pool.start()
         self.metrics.track_pool(self.pool)
         self.store = SkillStore(self.settings.store)
