@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import logging
+import sys
 from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING
 
 from springline.schemas.service import Health
 
 from .app.skills import SkillService
+from .memory import pin_mmap_threshold
 from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
@@ -40,6 +42,8 @@ class Runtime:
             max_queue=settings.max_queue,
             grace=settings.kill_grace,
             nice=settings.worker_nice,
+            max_rss=settings.worker_max_rss,
+            max_growth=settings.worker_max_growth,
             on_solve=self.metrics.observe_solve,
         )
         self.store: SkillStore | None = None
@@ -50,10 +54,12 @@ class Runtime:
     def start(self) -> Runtime:
         """Start the pool (its workers come up in the background), open the store and the
         zenoh session."""
+        pin_mmap_threshold()  # large request bodies are given back when freed
+        # the event loop waits no longer than this for the GIL while a store or feeder
+        # thread copies a large document (Python's default: 5 ms)
+        sys.setswitchinterval(0.001)
         self.pool.start()
-        self.metrics.track_pool(
-            lambda: self.pool.queue_depth, lambda: self.pool.status().busy, self.pool.workers
-        )
+        self.metrics.track_pool(self.pool)
         self.store = SkillStore(self.settings.store)
         self.skills = skills = SkillService(self.store, self.pool.run, self.limits)
         if self.settings.zenoh:

@@ -25,6 +25,7 @@ def session_config(settings: Settings) -> zenoh.Config:
         defaults = session_settings(mode, settings.listen_endpoints, settings.zenoh_connect)
         for key, value in defaults.items():
             cfg.insert_json5(key, json.dumps(value))
+        cfg.insert_json5("transport/link/rx/max_message_size", str(max_message_size(settings)))
         return cfg
     cfg = zenoh.Config.from_file(str(settings.zenoh_config))
     if "zenoh_mode" in settings.model_fields_set and settings.zenoh_mode != "auto":
@@ -34,6 +35,12 @@ def session_config(settings: Settings) -> zenoh.Config:
     if settings.zenoh_listen is not None:
         cfg.insert_json5("listen/endpoints", json.dumps(settings.listen_endpoints))
     return cfg
+
+
+def max_message_size(settings: Settings) -> int:
+    """The largest zenoh message the session takes in: room for a body at the limit (which
+    is then answered 413 by the front end) and framing, no more."""
+    return 2 * settings.max_body_bytes + 64 * 1024
 
 
 def check_session(cfg: zenoh.Config, session: zenoh.Session) -> None:
