@@ -202,7 +202,7 @@ def _declared_keys() -> set[str]:
     # what the service's zenoh front end declares: f"{PREFIX}/...", f"{base}/...", f"{mine}/..."
     source = (ROOT / "service/src/springline/service/zenoh_front.py").read_text()
     for base, suffix in _declared_fstrings(source):
-        suffix = suffix.replace("{self.instance}", "<instance>")
+        suffix = suffix.replace("{self.instance}", "<instance>").replace("{skill_id}", "<skill>")
         if "{" in suffix:  # the operations, by name: above
             continue
         if base in ("PREFIX", "base"):

@@ -25,13 +25,16 @@ SIGMA = 0.5
 """The demo's default constraint confidence."""
 
 
+DEMO = [sys.executable, "-m", "springline.cli", "demo"]
+
+
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, dict[str, Any]]:
     """One run of the demo: its report folder, its standard output, report.json."""
     out = tmp_path_factory.mktemp("demo") / "demo"
     env = {k: v for k, v in os.environ.items() if k != "SPRINGLINE_DATA"}  # the repo's data/
     done = subprocess.run(
-        [sys.executable, "-m", "springline.cli", "demo", "--output", str(out)],
+        [*DEMO, "--output", str(out), "--record", str(out / "recording")],
         capture_output=True,
         text=True,
         timeout=600,
@@ -129,3 +132,38 @@ def test_printed_summary_is_rounded_for_people(demo) -> None:
     assert not long_numbers, long_numbers
     for cid in rep["shaping"]:
         assert re.search(rf"^\s+{cid}\s", stdout, flags=re.M), cid
+
+
+def test_the_recording_of_the_demo_is_typed_and_complete(demo) -> None:
+    """`demo --record`: the bridge's MCAP file opens in rosbags, every channel its ROS 2 type,
+    and every command the bridge sent for the execution is in it."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    out, _, report = demo
+    (path,) = sorted((out / "recording").glob("*.mcap"))
+    store = get_typestore(Stores.ROS2_JAZZY)
+    prefix = "/springline/v1/robots/jaco2/"
+    types = {
+        "joint_state": "sensor_msgs/msg/JointState",
+        "joint_command": "sensor_msgs/msg/JointState",
+        "plan": "trajectory_msgs/msg/JointTrajectory",
+    }
+    counts: dict[str, int] = {}
+    finals = []
+    with Reader(path) as reader:
+        for conn in reader.connections:
+            name = conn.topic.removeprefix(prefix)
+            assert conn.msgtype == types.get(name, "std_msgs/msg/String"), conn.topic
+        for conn, _t, raw in reader.messages():
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            name = conn.topic.removeprefix(prefix)
+            counts[name] = counts.get(name, 0) + 1
+            if name == "status":
+                status = json.loads(msg.data)
+                if status.get("state") in ("done", "stopped", "fault"):
+                    finals.append(status)
+    (final,) = finals
+    assert final["state"] == "done" and final["execution"] == report["execution"]["id"]
+    assert counts["joint_command"] == final["commands"] > 0
+    assert counts["plan"] == 1 and counts["joint_state"] > 0

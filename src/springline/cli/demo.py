@@ -64,15 +64,32 @@ def register(app: typer.Typer) -> None:
             str | None,
             typer.Option(envvar="SPRINGLINE_TOKEN", help="With --service-url: REST bearer token."),
         ] = None,
+        record: Annotated[
+            Path | None,
+            typer.Option(
+                "--record",
+                help="The bridge records the execution into an MCAP file (ROS 2 types) in this "
+                "folder (not with --service-url: record on that stack's bridge).",
+            ),
+        ] = None,
     ) -> None:
         """Service + bridge + mock robot on loopback (or a running stack: --service-url and
         --connect), then the box-opening task end to end."""
         if (service_url is None) != (not connect):
             typer.echo("the demo takes --service-url and --connect together", err=True)
             raise typer.Exit(2)
+        if record is not None and service_url is not None:
+            typer.echo("--record needs the demo's own bridge: not with --service-url", err=True)
+            raise typer.Exit(2)
         attach = None if service_url is None else Attach(service_url, connect or [], token)
         code = run_demo(
-            output, sigma=sigma, speed=speed, timeout=timeout, attach=attach, robot_id=robot_id
+            output,
+            sigma=sigma,
+            speed=speed,
+            timeout=timeout,
+            attach=attach,
+            robot_id=robot_id,
+            record=record,
         )
         raise typer.Exit(code)
 
@@ -127,6 +144,7 @@ def _start_stack(
     procs: dict[str, subprocess.Popen],
     q0: np.ndarray,
     robot_id: str = "jaco2",
+    record: Path | None = None,
 ) -> tuple[str, Any]:
     """Start the service, the bridge and the mock robot (at `q0`) on loopback, each its own
     process stopped by `stack`: the service's URL and a zenoh session reaching all three."""
@@ -172,6 +190,7 @@ def _start_stack(
         _endpoint(bridge_z),
         "--connect",
         _endpoint(service_z),
+        *(() if record is None else ("--record", str(record.resolve()))),
     )
     spawn(
         "mock-robot",
@@ -212,8 +231,10 @@ def run_demo(
     timeout: float,
     attach: Attach | None = None,
     robot_id: str = "jaco2",
+    record: Path | None = None,
 ) -> int:
-    """Run the demo; 0 when the task ended `done`, 1 otherwise, 2 without the recordings."""
+    """Run the demo; 0 when the task ended `done`, 1 otherwise, 2 without the recordings.
+    With `record`, the demo's bridge writes its MCAP recording there."""
     import numpy as np
 
     from springline.engine.examples import DataMissing, recording
@@ -232,7 +253,7 @@ def run_demo(
     procs: dict[str, subprocess.Popen] = {}
     with ExitStack() as stack:
         if attach is None:
-            base, session = _start_stack(stack, output, procs, q0, robot_id)
+            base, session = _start_stack(stack, output, procs, q0, robot_id, record)
         else:
             base, session = _attach(stack, attach, procs)
         states: list[dict[str, Any]] = []
