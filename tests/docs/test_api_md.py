@@ -167,13 +167,14 @@ def test_every_rest_route_is_documented() -> None:
 
 
 def _declared_fstrings(source: str) -> list[tuple[str, str]]:
-    """(base name, rest) of each f-string key `f"{base}/rest"` passed to a `declare_*` call."""
+    """(base name, rest) of each f-string key `f"{base}/rest"` passed to a `declare_*` call
+    or to a session's `put` (a publication without a declared publisher)."""
     out = []
     for node in ast.walk(ast.parse(source)):
         if not (
             isinstance(node, ast.Call)
             and isinstance(node.func, ast.Attribute)
-            and node.func.attr.startswith("declare_")
+            and (node.func.attr.startswith("declare_") or node.func.attr == "put")
             and node.args
             and isinstance(node.args[0], ast.JoinedStr)
         ):
