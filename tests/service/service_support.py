@@ -56,6 +56,9 @@ class ServiceProcess:
     SPRINGLINE_* environment variables.
     """
 
+    command = (sys.executable, "-m", "springline.service")
+    """The process to run (a subclass may run `springline serve` instead)."""
+
     def __init__(self, *, startup_timeout: float = 60.0, **settings: Any) -> None:
         self.port = settings.pop("port", None) or free_port()
         self.zenoh_port = settings.pop("zenoh_port", None) or free_port()
@@ -94,9 +97,7 @@ class ServiceProcess:
 
     def start(self) -> ServiceProcess:
         """Start the process and wait for `/readyz`."""
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "springline.service"], env=self.env(), start_new_session=True
-        )
+        self.proc = subprocess.Popen(list(self.command), env=self.env(), start_new_session=True)
         deadline = time.monotonic() + self.startup_timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:

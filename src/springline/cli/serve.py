@@ -96,6 +96,17 @@ def serve(
             where = ".".join(map(str, err["loc"])) or "settings"
             typer.echo(f"springline serve: {where}: {err['msg']}", err=True)
         raise typer.Exit(2) from None
-    from springline.service.__main__ import main
+    _run(settings)
 
-    main(settings)
+
+def _run(settings: object) -> None:
+    """Serve; a start-up failure (store, HTTP port, zenoh) is one line and its exit code
+    (`springline.schemas.errors.EXIT_CODES`)."""
+    from springline.service.__main__ import main
+    from springline.service.startup import StartupError
+
+    try:
+        main(settings)  # type: ignore[arg-type]
+    except StartupError as exc:
+        typer.echo(f"springline serve: {exc}", err=True)
+        raise typer.Exit(exc.code) from None

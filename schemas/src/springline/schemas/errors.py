@@ -26,6 +26,32 @@ EXIT_INFEASIBLE = 3
 EXIT_TIMEOUT = 4
 """CLI exit code of a solver time limit."""
 
+# The robot commands use 5-8 and 130 (docs/bridge.md); the service's clients and `serve`:
+EXIT_UNREACHABLE = 9
+"""CLI exit code when no service answered (`skills`, `health`: connection refused, none alive)."""
+EXIT_STORE_UNREACHABLE = 10
+"""`serve` could not open its skill store (database unreachable, refused or unusable)."""
+EXIT_ADDRESS_IN_USE = 11
+"""`serve` could not bind its HTTP address (the port is in use or not allowed)."""
+EXIT_ZENOH = 12
+"""`serve` could not start zenoh (a bad configuration, or an endpoint it cannot listen on)."""
+EXIT_NOT_READY = 13
+"""`health --ready`: the service answers but is not ready yet."""
+
+EXIT_CODES: dict[int, str] = {
+    0: "success",
+    EXIT_FAILED: "any other refusal (a solver failure, an internal error, not found)",
+    EXIT_INVALID: "invalid input or settings (400, 413, 422 other than infeasible)",
+    EXIT_INFEASIBLE: "an infeasible problem",
+    EXIT_TIMEOUT: "a solver time limit",
+    EXIT_UNREACHABLE: "no service answered",
+    EXIT_STORE_UNREACHABLE: "serve: the skill store cannot be opened",
+    EXIT_ADDRESS_IN_USE: "serve: the HTTP address cannot be bound",
+    EXIT_ZENOH: "serve: zenoh cannot start with this configuration",
+    EXIT_NOT_READY: "health --ready: the service is not ready",
+}
+"""Every exit code of the engine, service and operator commands, with its meaning."""
+
 
 class ErrorItem(OpenModel):
     """One located error: `loc` is the JSON path of the offending input."""

@@ -12,6 +12,7 @@ from .app.skills import SkillService
 from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
+from .startup import store_error, zenoh_error
 from .store import SkillStore
 
 if TYPE_CHECKING:
@@ -46,27 +47,48 @@ class Runtime:
         self.skills: SkillService | None = None
         self.zenoh: ZenohFrontEnd | None = None
         self.version = _version()
+        self.started = False
 
     def start(self) -> Runtime:
         """Start the pool (its workers come up in the background), open the store and the
-        zenoh session."""
+        zenoh session; once only. A store or zenoh that cannot start raises `StartupError`
+        (everything started so far stopped again)."""
+        if self.started:
+            return self
+        self.started = True
         self.pool.start()
         self.metrics.track_pool(
             lambda: self.pool.queue_depth, lambda: self.pool.status().busy, self.pool.workers
         )
-        self.store = SkillStore(self.settings.store)
+        try:
+            self._open()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _open(self) -> None:
+        """The store, then the zenoh front end."""
+        try:
+            self.store = SkillStore(self.settings.store)
+        except Exception as exc:
+            raise store_error(self.settings.store, exc) from exc
         self.skills = skills = SkillService(self.store, self.pool.run, self.limits)
         if self.settings.zenoh:
             from .zenoh_front import ZenohFrontEnd  # zenoh loads only when it is on
 
-            self.zenoh = ZenohFrontEnd(
+            front = ZenohFrontEnd(
                 self.settings,
                 pool=self.pool,
                 skills=skills,
                 metrics=self.metrics,
                 health=self.health,
-            ).start()
-        return self
+            )
+            try:
+                self.zenoh = front.start()
+            except Exception as exc:
+                front.close()
+                raise zenoh_error(exc, self.settings.zenoh_config) from exc
 
     def close(self) -> None:
         """Stop everything (zenoh first, so no new query arrives)."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncIterator, Iterator, Sequence
 from typing import Any, TypeVar
 
 import httpx
@@ -22,6 +22,7 @@ from springline.schemas.service import (
 
 from ._base import AUTO, BaseClient, Call
 from ._exceptions import ConnectError, RequestTimeout, TransportError
+from ._instances import Attempts, Rotation
 from ._types import JSONLike
 
 T = TypeVar("T")
@@ -30,11 +31,16 @@ DEFAULT_URL = "http://127.0.0.1:8700"
 
 
 class _HTTPBase(BaseClient):
-    """HTTP configuration shared by the sync and async clients."""
+    """HTTP configuration shared by the sync and async clients.
+
+    `base_url` is one URL or several (instances of one service sharing a store): calls go
+    round robin over them, and to the next one when an instance does not answer
+    (`_instances.py` says which calls are retried where).
+    """
 
     def __init__(
         self,
-        base_url: str = DEFAULT_URL,
+        base_url: str | Sequence[str] = DEFAULT_URL,
         *,
         token: str | None = None,
         timeout: float = 60.0,
@@ -44,29 +50,50 @@ class _HTTPBase(BaseClient):
         headers: dict[str, str] | None = None,
     ) -> None:
         super().__init__(timeout=timeout, retries=retries, validate=validate)
-        self.base_url = base_url.rstrip("/")
+        urls = [base_url] if isinstance(base_url, str) else list(base_url)
+        if not urls:
+            raise ValueError("base_url: at least one URL")
+        self.base_urls = [u.rstrip("/") for u in urls]
+        self.base_url = self.base_urls[0]
+        self.instances = Rotation(self.base_urls)
         self.backoff = backoff
         self.headers = {"Accept": "application/json, application/problem+json", **(headers or {})}
         if token is not None:
             self.headers["Authorization"] = f"Bearer {token}"
 
-    def _request_kwargs(self, call: Call[Any]) -> dict[str, Any]:
+    def _request_kwargs(self, call: Call[Any], base: str) -> dict[str, Any]:
         headers = dict(call.headers)
         if call.body is not None:
             headers["Content-Type"] = "application/json"
         return {
             "method": call.method,
-            "url": call.path,
+            "url": base + call.path,
             "content": call.body,
             "params": call.params or None,
             "headers": headers,
         }
 
-    def _attempts(self, call: Call[Any]) -> int:
-        return 1 + (self.retries if call.idempotent else 0)
+    def _attempts(self, call: Call[Any]) -> Attempts:
+        return Attempts(
+            self.instances, retries=self.retries, idempotent=call.idempotent, backoff=self.backoff
+        )
 
-    def _delay(self, attempt: int) -> float:
-        return self.backoff * (2**attempt)
+    def _after_error(self, attempts: Attempts, base: str, exc: httpx.HTTPError) -> float | None:
+        """The wait before the next try after a transport error, None to raise it."""
+        if isinstance(exc, httpx.ConnectError | httpx.ConnectTimeout):
+            return attempts.after_unsent(base)  # nothing was sent
+        if not _may_retry(exc):
+            return None
+        return attempts.after_failure(base)
+
+    def _after_status(
+        self, attempts: Attempts, base: str, response: httpx.Response
+    ) -> float | None:
+        """The wait before the next try after a retryable answer, None to return it."""
+        if not self._retryable_status(response.status_code, response.content):
+            attempts.rotation.answered(base)
+            return None
+        return attempts.after_failure(base, down=False)
 
 
 def _transport_error(exc: httpx.HTTPError) -> TransportError:
@@ -85,12 +112,10 @@ def _may_retry(exc: httpx.HTTPError) -> bool:
 class Client(_HTTPBase):
     """Blocking HTTP client: `with Client(url) as c: c.reproduce(problem)`."""
 
-    def __init__(self, base_url: str = DEFAULT_URL, **options: Any) -> None:
+    def __init__(self, base_url: str | Sequence[str] = DEFAULT_URL, **options: Any) -> None:
         transport = options.pop("transport", None)
         super().__init__(base_url, **options)
-        self._http = httpx.Client(
-            base_url=self.base_url, headers=self.headers, timeout=self.timeout, transport=transport
-        )
+        self._http = httpx.Client(headers=self.headers, timeout=self.timeout, transport=transport)
 
     def close(self) -> None:
         """Close the connection pool."""
@@ -104,20 +129,19 @@ class Client(_HTTPBase):
 
     def _send(self, call: Call[T]) -> T:
         attempts = self._attempts(call)
-        for attempt in range(attempts):
-            last = attempt == attempts - 1
+        while True:
+            base = attempts.next()
             try:
-                response = self._http.request(**self._request_kwargs(call))
+                response = self._http.request(**self._request_kwargs(call, base))
             except httpx.HTTPError as exc:
-                if last or not _may_retry(exc):
+                wait = self._after_error(attempts, base, exc)
+                if wait is None:
                     raise _transport_error(exc) from exc
-                time.sleep(self._delay(attempt))
-                continue
-            if not last and self._retryable_status(response.status_code, response.content):
-                time.sleep(self._delay(attempt))
-                continue
-            return self._answer(call, response.status_code, response.content)
-        raise AssertionError("unreachable")  # pragma: no cover
+            else:
+                wait = self._after_status(attempts, base, response)
+                if wait is None:
+                    return self._answer(call, response.status_code, response.content)
+            time.sleep(wait)
 
     # -- operations -------------------------------------------------------------------------------
 
@@ -206,11 +230,11 @@ class Client(_HTTPBase):
 class AsyncClient(_HTTPBase):
     """Awaitable HTTP client: `async with AsyncClient(url) as c: await c.reproduce(problem)`."""
 
-    def __init__(self, base_url: str = DEFAULT_URL, **options: Any) -> None:
+    def __init__(self, base_url: str | Sequence[str] = DEFAULT_URL, **options: Any) -> None:
         transport = options.pop("transport", None)
         super().__init__(base_url, **options)
         self._http = httpx.AsyncClient(
-            base_url=self.base_url, headers=self.headers, timeout=self.timeout, transport=transport
+            headers=self.headers, timeout=self.timeout, transport=transport
         )
 
     async def aclose(self) -> None:
@@ -225,20 +249,19 @@ class AsyncClient(_HTTPBase):
 
     async def _send(self, call: Call[T]) -> T:
         attempts = self._attempts(call)
-        for attempt in range(attempts):
-            last = attempt == attempts - 1
+        while True:
+            base = attempts.next()
             try:
-                response = await self._http.request(**self._request_kwargs(call))
+                response = await self._http.request(**self._request_kwargs(call, base))
             except httpx.HTTPError as exc:
-                if last or not _may_retry(exc):
+                wait = self._after_error(attempts, base, exc)
+                if wait is None:
                     raise _transport_error(exc) from exc
-                await asyncio.sleep(self._delay(attempt))
-                continue
-            if not last and self._retryable_status(response.status_code, response.content):
-                await asyncio.sleep(self._delay(attempt))
-                continue
-            return self._answer(call, response.status_code, response.content)
-        raise AssertionError("unreachable")  # pragma: no cover
+            else:
+                wait = self._after_status(attempts, base, response)
+                if wait is None:
+                    return self._answer(call, response.status_code, response.content)
+            await asyncio.sleep(wait)
 
     async def reproduce(self, problem: JSONLike | None = None, **fields: Any) -> Reproduction:
         """Solve a Problem."""

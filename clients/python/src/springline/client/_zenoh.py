@@ -6,6 +6,7 @@ same exceptions as over HTTP.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import threading
 import time
@@ -27,6 +28,7 @@ from springline.schemas.service import (
 
 from ._base import AUTO, BaseClient, Call, _demo
 from ._exceptions import ConnectError, NoServiceError, RequestTimeout
+from ._instances import Attempts, Rotation
 from ._types import JSONLike
 
 T = TypeVar("T")
@@ -82,7 +84,10 @@ class ZenohClient(BaseClient):
     mode : str
         `peer` (default) or `client` (through a router).
     instance : str, optional
-        Send every call to this service instance's own keys instead of the shared ones.
+        Send every call to this service instance's own keys. By default calls go round robin
+        over the live instances (their liveliness tokens), each to the instance's own keys,
+        and to the next instance when one goes away during a call (idempotent calls only,
+        see `_instances.py`); with no instance known yet, to the shared keys.
     session : zenoh.Session, optional
         Reuse an open session (it is not closed by `close()`).
     """
@@ -103,6 +108,7 @@ class ZenohClient(BaseClient):
     ) -> None:
         super().__init__(timeout=timeout, retries=retries, validate=validate)
         self.instance = instance
+        self.backoff = 0.1
         self._own = session is None
         if session is None:
             try:
@@ -110,13 +116,31 @@ class ZenohClient(BaseClient):
             except zenoh.ZError as exc:
                 raise ConnectError(str(exc)) from exc
         self.session = session
+        self.instances = Rotation([instance] if instance else [])
+        self._alive: Any = None
+        if instance is None:
+            self._alive = session.liveliness().declare_subscriber(
+                f"{PREFIX}/alive/service/*", self._on_alive, history=True
+            )
         if wait > 0:
             self.wait_for_service(wait)
 
     def close(self) -> None:
         """Close the session (when this client opened it)."""
+        if self._alive is not None:
+            with contextlib.suppress(zenoh.ZError):
+                self._alive.undeclare()
+            self._alive = None
         if self._own:
             self.session.close()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        """A service's liveliness token appeared or went away (its process ended)."""
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.instances.add(name)
+        else:
+            self.instances.remove(name)
 
     def __enter__(self) -> ZenohClient:
         return self
@@ -147,13 +171,14 @@ class ZenohClient(BaseClient):
 
     # -- transport --------------------------------------------------------------------------------
 
-    def _key(self, call: Call[Any]) -> str:
-        base = f"{PREFIX}/instances/{self.instance}" if self.instance else PREFIX
+    def _key(self, call: Call[Any], instance: str | None = None) -> str:
+        instance = instance or self.instance
+        base = f"{PREFIX}/instances/{instance}" if instance else PREFIX
         return f"{base}/{call.key}"
 
-    def _query(self, call: Call[Any]) -> tuple[int, bytes] | None:
+    def _query(self, call: Call[Any], instance: str | None = None) -> tuple[int, bytes] | None:
         """One query: (status, body) of the first reply, None when nobody answered."""
-        key = self._key(call)
+        key = self._key(call, instance)
         selector = zenoh.Selector(key, call.params) if call.params else key
         replies = self.session.get(
             selector,
@@ -171,17 +196,26 @@ class ZenohClient(BaseClient):
         return None
 
     def _send(self, call: Call[T]) -> T:
-        attempts = 1 + (self.retries if call.idempotent else 0)
-        for attempt in range(attempts):
-            answer = self._query(call)
-            last = attempt == attempts - 1
+        attempts = Attempts(
+            self.instances, retries=self.retries, idempotent=call.idempotent, backoff=self.backoff
+        )
+        while True:
+            # no instance known (yet): the shared keys, which any instance answers
+            instance = None if attempts.empty else attempts.next()
+            answer = self._query(call, instance)
             if answer is None:
-                if last:
-                    raise NoServiceError(f"no service answered {self._key(call)}")
-            elif last or not self._retryable_status(*answer):
-                return self._answer(call, *answer)
-            time.sleep(0.1 * 2**attempt)
-        raise AssertionError("unreachable")  # pragma: no cover
+                wait = attempts.after_failure(instance or "")
+                if wait is None:
+                    raise NoServiceError(f"no service answered {self._key(call, instance)}")
+            else:
+                wait = None
+                if self._retryable_status(*answer):
+                    wait = attempts.after_failure(instance or "", down=False)
+                if wait is None:
+                    if instance:
+                        self.instances.answered(instance)
+                    return self._answer(call, *answer)
+            time.sleep(wait)
 
     # -- operations -------------------------------------------------------------------------------
 
