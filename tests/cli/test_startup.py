@@ -43,10 +43,11 @@ def _top(modules: set[str]) -> set[str]:
     return {m.partition(".")[0] for m in modules}
 
 
-def test_help_imports_neither_numpy_scipy_nor_the_engine() -> None:
-    code, modules = _loaded(MODULES_AFTER.format(args=["--help"]))
+@pytest.mark.parametrize("args", [["--help"], ["skills", "--help"], ["--version"]])
+def test_help_imports_neither_numpy_scipy_nor_the_engine(args: list[str]) -> None:
+    code, modules = _loaded(MODULES_AFTER.format(args=args))
     assert code == 0
-    assert not {"numpy", "scipy"} & _top(modules)
+    assert not {"numpy", "scipy", "httpx", "zenoh"} & _top(modules)
     assert not {m for m in modules if m.startswith("springline.engine")}
 
 
@@ -92,6 +93,6 @@ def test_the_command_list_is_complete() -> None:
     assert done.returncode == 0, done.stderr
     for command in (
         "solve", "sensitivity", "family", "plot", "quickstart", "serve", "fk", "ik", "robot",
-        "plan", "execute", "bridge", "mock-robot", "demo", "version",
+        "plan", "execute", "bridge", "mock-robot", "demo", "version", "skills", "health",
     ):  # fmt: skip
         assert f"  {command} " in done.stdout, command

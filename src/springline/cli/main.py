@@ -2,26 +2,54 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import typer
 
-from . import demo, robot, serve, solve, view
+from . import demo, health, robot, serve, skills, solve, view
 
 app = typer.Typer(
     no_args_is_help=True,
-    add_completion=False,
+    # `--install-completion` / `--show-completion` (bash, zsh, fish, PowerShell)
+    add_completion=True,
     # Plain help: typer's rich help imports rich's markdown, table and traceback modules
     # (about 0.3 s), more than the rest of `springline --help` together.
     rich_markup_mode=None,
     help="Springline: confidence-based skill reproduction through perturbation analysis.",
 )
 
-for _module in (solve, serve, robot, demo, view):
+for _module in (solve, serve, skills, health, robot, demo, view):
     _module.register(app)
+
+
+def _installed_version() -> str:
+    from importlib.metadata import version as _version
+
+    return _version("springline")
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(_installed_version())
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            callback=_print_version,
+            is_eager=True,
+            help="Print the installed Springline version and exit.",
+        ),
+    ] = False,
+) -> None:
+    """Springline: confidence-based skill reproduction through perturbation analysis."""
 
 
 @app.command()
 def version() -> None:
     """Print the installed Springline version."""
-    from importlib.metadata import version as _version
-
-    typer.echo(_version("springline"))
+    typer.echo(_installed_version())
