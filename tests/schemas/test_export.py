@@ -37,3 +37,26 @@ def test_stale_detects_drift(tmp_path: Path) -> None:
     (tmp_path / "Energies.json").unlink()
     (tmp_path / "Old.json").write_text("{}\n")
     assert stale(tmp_path) == ["Energies.json", "Old.json", "Problem.json"]
+
+
+def test_every_file_names_its_dialect_and_id() -> None:
+    """`$schema` says which JSON Schema the file is (2020-12, what pydantic generates) and
+    `$id` names it by a stable URI ending in its file name; a validator of that dialect
+    accepts each file, and the Problem schema accepts a real problem."""
+    import jsonschema_rs
+
+    from springline.engine.examples import via_point_problem
+    from springline.schemas.export import DIALECT, ID_BASE
+
+    ids = set()
+    for path in sorted(JSON_DIR.glob("*.json")):
+        schema = json.loads(path.read_text())
+        assert schema["$schema"] == DIALECT, path.name
+        assert schema["$id"] == f"{ID_BASE}{path.name}"
+        ids.add(schema["$id"])
+        validator = jsonschema_rs.validator_for(schema)
+        assert isinstance(validator, jsonschema_rs.Draft202012Validator), path.name
+    assert len(ids) == len(list(JSON_DIR.glob("*.json")))
+    problem = jsonschema_rs.validator_for(json.loads((JSON_DIR / "Problem.json").read_text()))
+    assert problem.is_valid(json.loads(via_point_problem().model_dump_json()))
+    assert not problem.is_valid({"demonstrations": "none"})

@@ -15,10 +15,22 @@ from . import models_for_export
 
 DEFAULT_DIR = Path(__file__).resolve().parents[3] / "json"
 
+DIALECT = "https://json-schema.org/draft/2020-12/schema"
+"""The JSON Schema dialect pydantic generates (`$schema` of every file)."""
+ID_BASE = "https://springline.dev/schemas/v1/"
+"""`$id` of each file: this base and the file's name (`Problem.json`), so that tools resolve
+and cache the schemas by a stable name, as the problem types use `https://springline.dev/`."""
+
+
+def schema_id(model: type[BaseModel]) -> str:
+    """The `$id` of a model's schema file."""
+    return f"{ID_BASE}{model.__name__}.json"
+
 
 def render(model: type[BaseModel]) -> str:
-    """The schema text of one model, stable across runs."""
-    return json.dumps(model.model_json_schema(), indent=2, sort_keys=True) + "\n"
+    """The schema text of one model with its `$schema` and `$id`, stable across runs."""
+    schema = {"$schema": DIALECT, "$id": schema_id(model), **model.model_json_schema()}
+    return json.dumps(schema, indent=2, sort_keys=True) + "\n"
 
 
 def export(directory: Path) -> dict[Path, str]:

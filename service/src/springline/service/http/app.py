@@ -10,6 +10,7 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi_offline import FastAPIOffline
 
 from springline.schemas import (
     Demonstration,
@@ -26,7 +27,7 @@ from ..settings import Settings
 from . import errors
 from . import skills as _skills  # noqa: F401  (registers the skill routes on v1)
 from .middleware import BodyLimitMiddleware, MetricsMiddleware
-from .routes import health, v1
+from .routes import TAGS, health, v1
 
 _BODY_MODELS = (
     Problem,
@@ -58,13 +59,16 @@ def create_app(settings: Settings | None = None, runtime: Runtime | None = None)
             lag.cancel()
             rt.close()
 
-    app = FastAPI(
+    # Swagger UI at /docs and ReDoc at /redoc from the files fastapi-offline bundles: they
+    # load with no network (robot labs are often offline)
+    app = FastAPIOffline(
         title="Springline",
         version=rt.version,
         summary="Confidence-based skill reproduction through perturbation analysis.",
         description="Every refusal is an RFC 9457 problem document (`application/problem+json`) "
         "naming the offending input. The same JSON travels over REST, zenoh and the CLI.",
         lifespan=lifespan,
+        openapi_tags=TAGS,
     )
     app.state.runtime = rt
     app.state.token = settings.auth_token
@@ -88,6 +92,7 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
         summary=app.summary,
         description=app.description,
         routes=app.routes,
+        tags=app.openapi_tags,
     )
     components = doc.setdefault("components", {}).setdefault("schemas", {})
     for model in _BODY_MODELS:

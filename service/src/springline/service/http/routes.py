@@ -18,7 +18,16 @@ from .auth import require_token
 from .errors import outcome_response
 
 v1 = APIRouter(prefix="/v1", dependencies=[Depends(require_token)])
-health = APIRouter()
+health = APIRouter(tags=["health"])
+
+TAGS = [
+    {"name": "operations", "description": "Solve a problem, analyse a constraint's "
+     "perturbation, reproduce at several confidence levels; the limits in force."},
+    {"name": "skills", "description": "The skill store: skills (demonstrations with default "
+     "parameters) and their stored reproductions."},
+    {"name": "health", "description": "Liveness, readiness and Prometheus metrics."},
+]  # fmt: skip
+"""The OpenAPI tags, in the order the docs show them (each route names one)."""
 
 
 def problem_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
@@ -77,6 +86,8 @@ _ERRORS = problem_responses(401, 413, 422, 503)
 
 @v1.post(
     "/reproduce",
+    operation_id="reproduce",
+    tags=["operations"],
     summary="Solve a problem",
     description="Reproduce the demonstrations under the constraints: the reproduction, every "
     "dual, the confidence and the clearance.",
@@ -91,6 +102,8 @@ async def reproduce(request: Request) -> Response:
 
 @v1.post(
     "/sensitivity",
+    operation_id="sensitivity",
+    tags=["operations"],
     summary="Perturbation analysis of one constraint",
     response_model=SensitivityResult,
     responses={**ok(examples.SENSITIVITY_RESULT), **_ERRORS},
@@ -103,6 +116,8 @@ async def sensitivity(request: Request) -> Response:
 
 @v1.post(
     "/family",
+    operation_id="family",
+    tags=["operations"],
     summary="Reproductions at several obstacle confidence levels",
     response_model=FamilyResult,
     responses={**ok(examples.FAMILY_RESULT), **_ERRORS},
@@ -115,6 +130,8 @@ async def family(request: Request) -> Response:
 
 @v1.get(
     "/limits",
+    operation_id="getLimits",
+    tags=["operations"],
     summary="The limits this service enforces",
     response_model=Limits,
     responses={**ok(examples.LIMITS), **problem_responses(401)},
@@ -126,6 +143,7 @@ async def limits(request: Request) -> Response:
 
 @health.get(
     "/healthz",
+    operation_id="getHealth",
     summary="Liveness (never waits for the solver)",
     response_model=Health,
     responses=ok(examples.HEALTH),
@@ -137,6 +155,7 @@ async def healthz(request: Request) -> Response:
 
 @health.get(
     "/readyz",
+    operation_id="getReadiness",
     summary="Readiness: every solver worker up and the store reachable",
     response_model=Health,
     responses={**ok(examples.HEALTH), 503: {"model": Health, "description": "Not ready yet."}},
@@ -154,6 +173,7 @@ async def readyz(request: Request) -> Response:
 
 @health.get(
     "/metrics",
+    operation_id="getMetrics",
     summary="Prometheus metrics",
     response_class=Response,
     responses={

@@ -44,6 +44,8 @@ async def _run(call: Callable[[], Outcome], created: bool = False) -> Response:
 
 @v1.post(
     "/skills",
+    operation_id="createSkill",
+    tags=["skills"],
     status_code=201,
     summary="Create a skill",
     response_model=Skill,
@@ -58,6 +60,8 @@ async def create_skill(request: Request, idempotency_key: IdempotencyKey = None)
 
 @v1.get(
     "/skills",
+    operation_id="listSkills",
+    tags=["skills"],
     summary="List skills (newest first, paginated)",
     response_model=SkillPage,
     responses={**ok(examples.SKILL_PAGE), **problem_responses(401, 422)},
@@ -69,6 +73,8 @@ async def list_skills(request: Request, offset: Offset = 0, limit: Limit = 50) -
 
 @v1.get(
     "/skills/{skill_id}",
+    operation_id="getSkill",
+    tags=["skills"],
     summary="Get a skill",
     response_model=Skill,
     responses={**ok(examples.SKILL_RESULT), **problem_responses(401, 404, 422)},
@@ -80,6 +86,8 @@ async def get_skill(request: Request, skill_id: SkillId) -> Response:
 
 @v1.delete(
     "/skills/{skill_id}",
+    operation_id="deleteSkill",
+    tags=["skills"],
     status_code=204,
     summary="Delete a skill with its demonstrations and reproductions",
     response_class=Response,
@@ -95,6 +103,8 @@ async def delete_skill(request: Request, skill_id: SkillId) -> Response:
 
 @v1.post(
     "/skills/{skill_id}/demonstrations",
+    operation_id="addDemonstrations",
+    tags=["skills"],
     summary="Add demonstrations to a skill",
     responses={**ok(examples.DEMONSTRATIONS_ADDED), **problem_responses(401, 404, 413, 422)},
     openapi_extra=body_spec("Demonstration", examples.DEMO),
@@ -107,6 +117,8 @@ async def add_demonstrations(request: Request, skill_id: SkillId) -> Response:
 
 @v1.post(
     "/skills/{skill_id}/reproduce",
+    operation_id="reproduceSkill",
+    tags=["skills"],
     status_code=201,
     summary="Reproduce a skill and store the result",
     description="The body holds the rest of a Problem (constraints, obstacles, ...); its fields "
@@ -127,6 +139,8 @@ async def reproduce_skill(
 
 @v1.get(
     "/skills/{skill_id}/reproductions",
+    operation_id="listReproductions",
+    tags=["skills"],
     summary="List a skill's stored reproductions (newest first, paginated)",
     response_model=ReproductionPage,
     responses={**ok(examples.REPRODUCTION_PAGE), **problem_responses(401, 404, 422)},
@@ -143,6 +157,8 @@ async def list_reproductions(
 
 @v1.get(
     "/skills/{skill_id}/reproductions/{reproduction_id}",
+    operation_id="getReproduction",
+    tags=["skills"],
     summary="Get one stored reproduction",
     response_model=StoredReproduction,
     responses={**ok(examples.STORED), **problem_responses(401, 404, 422)},
