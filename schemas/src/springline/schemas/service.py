@@ -139,6 +139,9 @@ class PoolStatus(OpenModel):
     workers: int
     busy: int
     queued: int
+    up: int | None = Field(
+        default=None, description="Workers warmed up and taking requests (the rest starting)."
+    )
 
 
 class Health(OpenModel):

@@ -2,23 +2,33 @@
 
 from __future__ import annotations
 
-import logging
 import sys
+from typing import TYPE_CHECKING
 
-import uvicorn
+from . import forkserver
 
-from .http import create_app
-from .runtime import Runtime
-from .settings import Settings
-from .startup import StartupError, bind_http
+if TYPE_CHECKING:
+    from .settings import Settings
 
 
 def main(settings: Settings | None = None) -> None:
     """Run the service until interrupted (settings from the environment by default).
 
-    The HTTP socket, the store and zenoh come up before uvicorn starts, so each start-up
-    failure raises one `StartupError` (the caller prints it and exits with its code).
+    The fork server starts first, importing the engine while this process imports its web,
+    store and zenoh stacks. The HTTP socket, the store and zenoh come up before uvicorn
+    starts, so each start-up failure raises one `StartupError` (the caller prints it and
+    exits with its code).
     """
+    forkserver.start()
+    import logging
+
+    import uvicorn
+
+    from .http import create_app
+    from .runtime import Runtime
+    from .settings import Settings
+    from .startup import bind_http
+
     settings = settings if settings is not None else Settings()
     logging.basicConfig(
         level=settings.log_level.upper(), format="%(levelname)s %(name)s: %(message)s"
@@ -44,6 +54,8 @@ def main(settings: Settings | None = None) -> None:
 
 
 if __name__ == "__main__":
+    from .startup import StartupError
+
     try:
         main()
     except StartupError as exc:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import multiprocessing as mp
 import queue
 import threading
 import time
@@ -31,7 +30,15 @@ from multiprocessing.process import BaseProcess
 from springline.schemas.errors import INTERNAL
 from springline.schemas.service import Limits, PoolStatus
 
-from .app.problems import OVERLOADED, UNAVAILABLE, OperationError, Outcome, outcome_for
+from . import forkserver
+from .app.problems import (
+    OVERLOADED,
+    UNAVAILABLE,
+    OperationError,
+    Outcome,
+    outcome_for,
+    timeout_problem,
+)
 from .worker import READY, Request, decode_answer, encode_request, worker_main
 
 log = logging.getLogger("springline.service.pool")
@@ -83,8 +90,7 @@ class SolverPool:
         self._closed = False
         # A fork server imports the engine once; workers (and replacements for killed ones)
         # fork from it, single-threaded, in milliseconds.
-        self._ctx = mp.get_context("forkserver")
-        self._ctx.set_forkserver_preload(["springline.service.app.operations"])
+        self._ctx = forkserver.context()
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -144,9 +150,15 @@ class SolverPool:
         """True once every worker process answers."""
         return self._up == self.workers and not self._closed
 
+    @property
+    def serving(self) -> bool:
+        """True once a worker answers: solves are served (the queue holds what the workers
+        still starting cannot take yet)."""
+        return self._up > 0 and not self._closed
+
     def status(self) -> PoolStatus:
         """Workers, busy workers and queued requests."""
-        return PoolStatus(workers=self.workers, busy=self._busy, queued=self._queued)
+        return PoolStatus(workers=self.workers, busy=self._busy, queued=self._queued, up=self._up)
 
     @property
     def queue_depth(self) -> int:
@@ -334,9 +346,9 @@ def _stop(proc: BaseProcess, conn: Connection) -> None:
 
 
 def _timeout(limit: float) -> Outcome:
-    from springline.engine import SolverTimeoutError
-
-    return outcome_for(SolverTimeoutError(f"the solve ran past its time limit of {limit:g} s"))
+    # the document of the engine's SolverTimeoutError, without importing the engine here
+    doc = timeout_problem(f"the solve ran past its time limit of {limit:g} s")
+    return Outcome(doc.status, doc.model_dump_json(exclude_none=True).encode())
 
 
 def _unavailable(detail: str) -> Outcome:

@@ -100,8 +100,10 @@ class Runtime:
             self.store.close()
 
     def health(self, *, check_store: bool = False) -> Health:
-        """The process's health; `ready` needs every worker up (and the store, when checked)."""
-        ready = self.pool.ready
+        """The process's health; `ready` needs a warm worker, the zenoh front end when it is on
+        (and the store, when checked): from then on solves are answered at once, over HTTP
+        and zenoh; `pool.up` says how many workers are warm."""
+        ready = self.pool.serving and (self.zenoh is not None or not self.settings.zenoh)
         store_ok = None
         if check_store and self.store is not None:
             store_ok = self.store.ping()

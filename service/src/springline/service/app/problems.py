@@ -3,16 +3,11 @@
 from __future__ import annotations
 
 import logging
+import sys
 from dataclasses import dataclass
 
 from pydantic import ValidationError
 
-from springline.engine import (
-    InfeasibleError,
-    InvalidProblemError,
-    SolverFailedError,
-    SolverTimeoutError,
-)
 from springline.schemas import ErrorItem, ProblemDocument, validation_problem
 from springline.schemas.errors import (
     INFEASIBLE,
@@ -91,30 +86,9 @@ def problem_for(exc: BaseException) -> ProblemDocument:
         return exc.problem
     if isinstance(exc, ValidationError):
         return validation_problem(exc)
-    if isinstance(exc, InvalidProblemError):
-        items = [ErrorItem(loc=list(loc), msg=msg) for loc, msg in exc.errors]
-        return ProblemDocument(
-            type=INVALID, title="Invalid input", status=422, detail=str(exc), errors=items
-        )
-    if isinstance(exc, InfeasibleError):
-        return ProblemDocument(
-            type=INFEASIBLE,
-            title="Infeasible problem",
-            status=422,
-            detail=exc.detail,
-            constraints=list(exc.constraints),
-        )
-    if isinstance(exc, SolverTimeoutError):
-        return ProblemDocument(
-            type=TIMEOUT,
-            title="Solver time limit reached",
-            status=503,
-            detail=str(exc) or "the solve ran past its time limit",
-        )
-    if isinstance(exc, SolverFailedError):
-        return ProblemDocument(
-            type=SOLVER_FAILED, title="Solver failed", status=500, detail=str(exc)
-        )
+    engine_doc = _engine_problem(exc)
+    if engine_doc is not None:
+        return engine_doc
     if isinstance(exc, NotImplementedError):
         return ProblemDocument(
             type=NOT_IMPLEMENTED, title="Not implemented", status=501, detail=str(exc)
@@ -123,6 +97,45 @@ def problem_for(exc: BaseException) -> ProblemDocument:
     return ProblemDocument(
         type=INTERNAL, title="Internal error", status=500, detail=type(exc).__name__
     )
+
+
+def timeout_problem(detail: str) -> ProblemDocument:
+    """503 `timeout`: the solve ran past its time limit."""
+    return ProblemDocument(
+        type=TIMEOUT,
+        title="Solver time limit reached",
+        status=503,
+        detail=detail or "the solve ran past its time limit",
+    )
+
+
+def _engine_problem(exc: BaseException) -> ProblemDocument | None:
+    """The document of an engine error, None for any other exception. The engine is not
+    imported for this: an instance of its errors exists only once its module is loaded (the
+    service's front end never loads it, its workers and the CLI do)."""
+    errors = sys.modules.get("springline.engine.errors")
+    if errors is None:
+        return None
+    if isinstance(exc, errors.InvalidProblemError):
+        items = [ErrorItem(loc=list(loc), msg=msg) for loc, msg in exc.errors]
+        return ProblemDocument(
+            type=INVALID, title="Invalid input", status=422, detail=str(exc), errors=items
+        )
+    if isinstance(exc, errors.InfeasibleError):
+        return ProblemDocument(
+            type=INFEASIBLE,
+            title="Infeasible problem",
+            status=422,
+            detail=exc.detail,
+            constraints=list(exc.constraints),
+        )
+    if isinstance(exc, errors.SolverTimeoutError):
+        return timeout_problem(str(exc))
+    if isinstance(exc, errors.SolverFailedError):
+        return ProblemDocument(
+            type=SOLVER_FAILED, title="Solver failed", status=500, detail=str(exc)
+        )
+    return None
 
 
 def outcome_for(exc: BaseException) -> Outcome:

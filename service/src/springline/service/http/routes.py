@@ -156,7 +156,7 @@ async def healthz(request: Request) -> Response:
 @health.get(
     "/readyz",
     operation_id="getReadiness",
-    summary="Readiness: every solver worker up and the store reachable",
+    summary="Readiness: a solver worker warm, zenoh up and the store reachable",
     response_model=Health,
     responses={**ok(examples.HEALTH), 503: {"model": Health, "description": "Not ready yet."}},
 )
