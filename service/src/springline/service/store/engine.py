@@ -7,6 +7,9 @@ from typing import Any
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 
+CONNECT_TIMEOUT = 5
+"""Seconds to wait for a PostgreSQL server to accept a connection."""
+
 
 def normalize_url(url: str) -> str:
     """Accept `postgresql://` and `postgres://` DSNs and use the psycopg 3 driver for them."""
@@ -21,7 +24,15 @@ def make_engine(url: str) -> Engine:
     url = normalize_url(url)
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite":
-        return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+        # a database host that does not answer fails in seconds (libpq waits for ever by
+        # default), so `serve` can say so instead of hanging
+        return create_engine(
+            url,
+            pool_pre_ping=True,
+            pool_size=10,
+            max_overflow=20,
+            connect_args={"connect_timeout": CONNECT_TIMEOUT},
+        )
     engine = create_engine(url, connect_args={"timeout": 30, "check_same_thread": False})
 
     @event.listens_for(engine, "connect")
