@@ -47,6 +47,10 @@ def main(settings: Settings | None = None) -> None:
         access_log=False,
         timeout_graceful_shutdown=10,
     )
+    host, port = sock.getsockname()[:2]
+    logging.getLogger("springline.service").info(
+        "HTTP on http://%s:%d", f"[{host}]" if ":" in host else host, port
+    )
     try:
         uvicorn.Server(config).run(sockets=[sock])
     finally:
