@@ -14,6 +14,10 @@ then the same query again. Printed per round, then as medians:
 - `zenoh first`: the first query's wall time minus its own solve time (the `solver` timings
   in its answer), i.e. what a query pays for coming first; `zenoh again`: the same for the
   second query, the baseline;
+- `front cpu` and `solver cpu`: CPU seconds (user + system, from /proc) that the service
+  process and its fork server with the workers had spent when it said ready: what the start
+  costs whatever the machine's load (on 2 idle cores the two run side by side, so ready
+  comes after about the larger of them);
 - `import engine`: `python -c "import springline.engine"` in the same round, the least a
   solver process costs before it can answer (the ratio `ready / import engine` says how
   much more than that the service needs).
@@ -61,6 +65,28 @@ def _import_engine(env: dict[str, str]) -> float:
     return time.perf_counter() - started
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of one process (Linux /proc), 0 when it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children(pid: int) -> list[int]:
+    """Every descendant of a process (Linux /proc)."""
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            kids = [int(k) for k in (task / "children").read_text().split()]
+        except OSError:
+            continue
+        for kid in kids:
+            out += [kid, *_children(kid)]
+    return out
+
+
 def _solve_ms(result: Any) -> float:
     solver = result.solver
     return float(getattr(solver, "setup_ms", 0.0) or 0.0) + float(solver.solve_ms or 0.0)
@@ -96,6 +122,8 @@ def one_round(workers: int | None, env_extra: dict[str, str]) -> dict[str, float
                     http_at = now
                 if status == 200:
                     ready_at = now
+                    front_cpu = _cpu_s(proc.pid)
+                    solver_cpu = sum(_cpu_s(kid) for kid in _children(proc.pid))
                 else:
                     time.sleep(0.01)
         t = time.perf_counter()
@@ -118,6 +146,8 @@ def one_round(workers: int | None, env_extra: dict[str, str]) -> dict[str, float
     return {
         "http_s": http_at,
         "ready_s": ready_at,
+        "front_cpu_s": front_cpu,
+        "solver_cpu_s": solver_cpu,
         "zenoh_session_s": session_s,
         "zenoh_first_overhead_ms": laps[0],
         "zenoh_again_overhead_ms": laps[1],
