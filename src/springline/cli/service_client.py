@@ -23,6 +23,7 @@ UrlOpt = Annotated[
     list[str] | None,
     typer.Option(
         "--url",
+        metavar="URL",
         help="Service base URL (repeat for several instances; default: $SPRINGLINE_URL "
         f"or {DEFAULT_URL}).",
     ),
@@ -34,17 +35,25 @@ ConnectOpt = Annotated[
     list[str] | None,
     typer.Option(
         "--connect",
+        metavar="ENDPOINT",
         help=f"zenoh endpoint to connect to (repeat; implies --zenoh; default: {DEFAULT_ZENOH}).",
     ),
 ]
-ModeOpt = Annotated[str, typer.Option("--mode", help="zenoh mode: peer or client (a router).")]
+ModeOpt = Annotated[
+    str, typer.Option("--mode", metavar="MODE", help="zenoh mode: peer or client (a router).")
+]
 TokenOpt = Annotated[
     str | None,
     typer.Option(
-        "--token", help="Bearer token for HTTP (better: $SPRINGLINE_TOKEN).", show_default=False
+        "--token",
+        metavar="TOKEN",
+        help="Bearer token for HTTP (better: $SPRINGLINE_TOKEN).",
+        show_default=False,
     ),
 ]
-TimeoutOpt = Annotated[float, typer.Option("--timeout", help="Seconds to wait for an answer.")]
+TimeoutOpt = Annotated[
+    float, typer.Option("--timeout", metavar="SECONDS", help="Seconds to wait for an answer.")
+]
 
 
 class Target:

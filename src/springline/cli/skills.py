@@ -34,11 +34,14 @@ app = typer.Typer(
     rich_markup_mode=None,
 )
 
-SkillId = Annotated[str, typer.Argument(help="The skill's id (sk...).", show_default=False)]
+SkillId = Annotated[
+    str, typer.Argument(metavar="SKILL_ID", help="The skill's id (sk...).", show_default=False)
+]
 KeyOpt = Annotated[
     str | None,
     typer.Option(
         "--idempotency-key",
+        metavar="KEY",
         help="Send this key: the same command again stores once (default: a fresh key).",
         show_default=False,
     ),
@@ -76,14 +79,18 @@ def create(
     file: Annotated[
         str,
         typer.Argument(
+            metavar="FILE",
             help="JSON SkillCreate (name, demonstrations, defaults, description), or - for "
-            "standard input; a bare list is taken as the demonstrations."
+            "standard input; a bare list is taken as the demonstrations.",
         ),
     ],
     name: Annotated[
-        str | None, typer.Option(help="The skill's name (overrides the file's).")
+        str | None,
+        typer.Option(metavar="NAME", help="The skill's name (overrides the file's)."),
     ] = None,
-    description: Annotated[str | None, typer.Option(help="Its description.")] = None,
+    description: Annotated[
+        str | None, typer.Option(metavar="TEXT", help="Its description.")
+    ] = None,
     idempotency_key: KeyOpt = None,
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
@@ -113,8 +120,10 @@ def create(
 
 @app.command("list")
 def list_(
-    offset: Annotated[int, typer.Option(min=0, help="Skip this many (newest first).")] = 0,
-    limit: Annotated[int, typer.Option(min=1, max=500, help="Page size.")] = 50,
+    offset: Annotated[
+        int, typer.Option(min=0, metavar="N", help="Skip this many (newest first).")
+    ] = 0,
+    limit: Annotated[int, typer.Option(min=1, max=500, metavar="N", help="Page size.")] = 50,
     every: Annotated[bool, typer.Option("--all", help="Every skill, page after page.")] = False,
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
@@ -168,6 +177,7 @@ def reproduce(
     file: Annotated[
         str | None,
         typer.Argument(
+            metavar="FILE",
             help="JSON ProblemParameters overriding the skill's defaults (constraints, "
             "obstacles, ...), or - for standard input; none: the defaults.",
             show_default=False,
