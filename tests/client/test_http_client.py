@@ -167,3 +167,18 @@ def test_idempotency_key_header_is_sent() -> None:
     assert seen[0].headers["Idempotency-Key"] == "abc"
     assert seen[0].headers["Authorization"] == "Bearer tok"
     assert json.loads(seen[0].content) == {}
+
+
+def test_ready_returns_the_health_of_a_service_not_ready_yet() -> None:
+    """`/readyz` answers 503 with a Health while starting: `ready()` returns it, unretried."""
+    calls: list[str] = []
+    starting = {"status": "starting", "ready": False, "instance": "i1", "version": "0"}
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        calls.append(request.url.path)
+        return httpx.Response(503, json=starting)
+
+    c = sdk.Client("http://svc", transport=httpx.MockTransport(handler), backoff=0)
+    state = c.ready()
+    assert isinstance(state, sdk.Health) and not state.ready and state.status == "starting"
+    assert calls == ["/readyz"]

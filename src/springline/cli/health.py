@@ -1,6 +1,7 @@
 """CLI command: `springline health`, a running service's state over HTTP or zenoh.
 
-Prints the service's Health (`/healthz`, or the zenoh `health` key) as JSON; with `--all`
+Prints the service's Health (`/healthz`, with `--ready` `/readyz`, which also checks the
+store; over zenoh the `health` key) as JSON; with `--all`
 the Health of every instance (each `--url`, or every live zenoh instance) as a list. Exit 0
 when every instance answered (and, with `--ready`, is ready), 13 when one is not ready, 9
 when one did not answer.
@@ -51,12 +52,12 @@ def health(
 
     where = target(url, zenoh, connect, mode, token, timeout)
     if not every:
-        state = call(where, lambda c: c.health(), retries=0)
+        state = call(where, lambda c: _state(c, ready), retries=0)
         emit(state)
         if ready and not state.ready:
             raise typer.Exit(EXIT_NOT_READY)
         return
-    states = _every(where)
+    states = _every(where, ready)
     emit(states)
     if any("error" in s for s in states) or not states:
         raise typer.Exit(EXIT_UNREACHABLE)
@@ -64,7 +65,14 @@ def health(
         raise typer.Exit(EXIT_NOT_READY)
 
 
-def _every(where: Target) -> list[dict[str, Any]]:
+def _state(client: Any, ready: bool) -> Any:
+    """The Health: over HTTP with `ready` the `/readyz` one (store checked too)."""
+    if ready and hasattr(client, "ready"):
+        return client.ready()
+    return client.health()
+
+
+def _every(where: Target, ready: bool) -> list[dict[str, Any]]:
     """The health of each instance, or `{"url"|"instance", "error"}` for one that did not
     answer."""
     import springline.client as sdk
@@ -73,7 +81,7 @@ def _every(where: Target) -> list[dict[str, Any]]:
 
     def one(name: str, key: str, client: Any) -> None:
         try:
-            state = client.health().model_dump(mode="json", exclude_none=True)
+            state = _state(client, ready).model_dump(mode="json", exclude_none=True)
             out.append({key: name, **state})
         except sdk.SpringlineError as exc:
             out.append({key: name, "error": str(exc) or type(exc).__name__})

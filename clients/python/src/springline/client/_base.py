@@ -58,6 +58,8 @@ class Call(Generic[T]):
     headers: dict[str, str] = field(default_factory=dict)
     idempotent: bool = True
     expect_empty: bool = False
+    accept: tuple[int, ...] = ()
+    """Error statuses whose body is the result all the same (`/readyz`: 503 with a Health)."""
 
     def decode(self, body: bytes) -> T:
         """The typed result of a successful answer."""
@@ -128,6 +130,9 @@ class BaseClient:
 
     def _health(self) -> Call[Health]:
         return Call("GET", "/healthz", "health", Health)
+
+    def _ready(self) -> Call[Health]:
+        return Call("GET", "/readyz", "health", Health, accept=(503,))
 
     # -- skills -----------------------------------------------------------------------------------
 
@@ -235,7 +240,7 @@ class BaseClient:
     @staticmethod
     def _answer(call: Call[T], status: int, body: bytes) -> T:
         """The typed result, or the exception for the problem document."""
-        if status >= 400:
+        if status >= 400 and status not in call.accept:
             raise error_for(problem_from_bytes(status, body))
         if call.expect_empty:
             return None  # type: ignore[return-value]

@@ -87,10 +87,11 @@ class _HTTPBase(BaseClient):
         return attempts.after_failure(base)
 
     def _after_status(
-        self, attempts: Attempts, base: str, response: httpx.Response
+        self, call: Call[Any], attempts: Attempts, base: str, response: httpx.Response
     ) -> float | None:
         """The wait before the next try after a retryable answer, None to return it."""
-        if not self._retryable_status(response.status_code, response.content):
+        status = response.status_code
+        if status in call.accept or not self._retryable_status(status, response.content):
             attempts.rotation.answered(base)
             return None
         return attempts.after_failure(base, down=False)
@@ -138,7 +139,7 @@ class Client(_HTTPBase):
                 if wait is None:
                     raise _transport_error(exc) from exc
             else:
-                wait = self._after_status(attempts, base, response)
+                wait = self._after_status(call, attempts, base, response)
                 if wait is None:
                     return self._answer(call, response.status_code, response.content)
             time.sleep(wait)
@@ -164,6 +165,10 @@ class Client(_HTTPBase):
     def health(self) -> Health:
         """The service's `/healthz`."""
         return self._send(self._health())
+
+    def ready(self) -> Health:
+        """The service's `/readyz`: `ready` also checks the store (never raises for 503)."""
+        return self._send(self._ready())
 
     # -- skills -----------------------------------------------------------------------------------
 
@@ -258,7 +263,7 @@ class AsyncClient(_HTTPBase):
                 if wait is None:
                     raise _transport_error(exc) from exc
             else:
-                wait = self._after_status(attempts, base, response)
+                wait = self._after_status(call, attempts, base, response)
                 if wait is None:
                     return self._answer(call, response.status_code, response.content)
             await asyncio.sleep(wait)
@@ -284,6 +289,10 @@ class AsyncClient(_HTTPBase):
     async def health(self) -> Health:
         """The service's `/healthz`."""
         return await self._send(self._health())
+
+    async def ready(self) -> Health:
+        """The service's `/readyz`: `ready` also checks the store (never raises for 503)."""
+        return await self._send(self._ready())
 
     async def create_skill(
         self,
