@@ -59,7 +59,9 @@ class ServiceProcess:
     command = (sys.executable, "-m", "springline.service")
     """The process to run (a subclass may run `springline serve` instead)."""
 
-    def __init__(self, *, startup_timeout: float = 60.0, **settings: Any) -> None:
+    def __init__(
+        self, *, startup_timeout: float = 60.0, every_worker: bool = True, **settings: Any
+    ) -> None:
         self.port = settings.pop("port", None) or free_port()
         self.zenoh_port = settings.pop("zenoh_port", None) or free_port()
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
@@ -70,6 +72,7 @@ class ServiceProcess:
         settings.setdefault("log_level", "warning")
         self.settings = settings
         self.startup_timeout = startup_timeout
+        self.every_worker = every_worker
         self.proc: subprocess.Popen[bytes] | None = None
 
     @property
@@ -96,15 +99,19 @@ class ServiceProcess:
         return env
 
     def start(self) -> ServiceProcess:
-        """Start the process and wait for `/readyz`."""
+        """Start the process and wait for `/readyz` (ready once one worker is warm), then,
+        with `every_worker`, until every worker is up (`pool.up`), as the tests expect."""
         self.proc = subprocess.Popen(list(self.command), env=self.env(), start_new_session=True)
         deadline = time.monotonic() + self.startup_timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
                 raise RuntimeError(f"service exited with {self.proc.returncode} during startup")
             try:
-                if httpx.get(self.url + "/readyz", timeout=1.0).status_code == 200:
-                    return self
+                ready = httpx.get(self.url + "/readyz", timeout=1.0)
+                if ready.status_code == 200:
+                    pool = ready.json().get("pool") or {}
+                    if not self.every_worker or pool.get("up", 0) >= pool.get("workers", 0):
+                        return self
             except httpx.HTTPError:
                 pass
             time.sleep(0.05)

@@ -35,7 +35,8 @@ def _idle(url: str) -> dict[str, Any]:
     health = httpx.get(url + "/healthz").json()
     while time.monotonic() < deadline:
         health = httpx.get(url + "/healthz").json()
-        if health["pool"]["busy"] == 0 and health["ready"]:
+        pool = health["pool"]
+        if pool["busy"] == 0 and health["ready"] and pool["up"] == pool["workers"]:
             break
         time.sleep(0.05)
     return health

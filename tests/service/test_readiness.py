@@ -12,7 +12,7 @@ def test_zenoh_answers_as_soon_as_ready() -> None:
     """`ServiceProcess.start` returns at the first 200 from /readyz: a zenoh client opened
     right then finds the service and has its query solved; the health says how many
     workers are warm."""
-    with ServiceProcess(workers=2) as svc:
+    with ServiceProcess(workers=2, every_worker=False) as svc:
         with sdk.ZenohClient([svc.zenoh_endpoint], retries=0) as z:
             result = z.reproduce(sample_problem(20))
             state = z.health()
