@@ -292,7 +292,10 @@ def test_every_exit_code_is_documented() -> None:
     codes = _exit_codes()
     from springline.schemas import errors
 
-    assert {(n, v) for n, v in vars(errors).items() if n.startswith("EXIT_")} <= codes
+    named = {
+        (n, v) for n, v in vars(errors).items() if n.startswith("EXIT_") and isinstance(v, int)
+    }
+    assert named <= codes
     rows = _rows(_section("Exit codes"))
     documented = {(_ticked(r[1])[0], int(r[0])) for r in rows if _ticked(r[1])}
     assert codes - documented == set(), "in the code, missing from docs/api.md"

@@ -142,6 +142,17 @@ def serve(
         except TopologyError as exc:
             typer.echo(f"springline serve: zenoh_{exc.field}: {exc}", err=True)
             raise typer.Exit(2) from None
-    from springline.service.__main__ import main
+    _run(settings)
 
-    main(settings)
+
+def _run(settings: object) -> None:
+    """Serve; a start-up failure (store, HTTP port, zenoh) is one line and its exit code
+    (`springline.schemas.errors.EXIT_CODES`)."""
+    from springline.service.__main__ import main
+    from springline.service.startup import StartupError
+
+    try:
+        main(settings)  # type: ignore[arg-type]
+    except StartupError as exc:
+        typer.echo(f"springline serve: {exc}", err=True)
+        raise typer.Exit(exc.code) from None

@@ -14,6 +14,7 @@ from .memory import pin_mmap_threshold
 from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
+from .startup import store_error, zenoh_error
 from .store import SkillStore
 
 if TYPE_CHECKING:
@@ -50,29 +51,50 @@ class Runtime:
         self.skills: SkillService | None = None
         self.zenoh: ZenohFrontEnd | None = None
         self.version = _version()
+        self.started = False
 
     def start(self) -> Runtime:
         """Start the pool (its workers come up in the background), open the store and the
-        zenoh session."""
+        zenoh session; once only. A store or zenoh that cannot start raises `StartupError`
+        (everything started so far stopped again)."""
+        if self.started:
+            return self
+        self.started = True
         pin_mmap_threshold()  # large request bodies are given back when freed
         # the event loop waits no longer than this for the GIL while a store or feeder
         # thread copies a large document (Python's default: 5 ms)
         sys.setswitchinterval(0.001)
         self.pool.start()
         self.metrics.track_pool(self.pool)
-        self.store = SkillStore(self.settings.store)
+        try:
+            self._open()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _open(self) -> None:
+        """The store, then the zenoh front end."""
+        try:
+            self.store = SkillStore(self.settings.store)
+        except Exception as exc:
+            raise store_error(self.settings.store, exc) from exc
         self.skills = skills = SkillService(self.store, self.pool.run, self.limits)
         if self.settings.zenoh:
             from .zenoh_front import ZenohFrontEnd  # zenoh loads only when it is on
 
-            self.zenoh = ZenohFrontEnd(
+            front = ZenohFrontEnd(
                 self.settings,
                 pool=self.pool,
                 skills=skills,
                 metrics=self.metrics,
                 health=self.health,
-            ).start()
-        return self
+            )
+            try:
+                self.zenoh = front.start()
+            except Exception as exc:
+                front.close()
+                raise zenoh_error(exc, self.settings.zenoh_config) from exc
 
     def close(self) -> None:
         """Stop everything (zenoh first, so no new query arrives)."""
@@ -84,8 +106,10 @@ class Runtime:
             self.store.close()
 
     def health(self, *, check_store: bool = False) -> Health:
-        """The process's health; `ready` needs every worker up (and the store, when checked)."""
-        ready = self.pool.ready
+        """The process's health; `ready` needs a warm worker, the zenoh front end when it is on
+        (and the store, when checked): from then on solves are answered at once, over HTTP
+        and zenoh; `pool.up` says how many workers are warm."""
+        ready = self.pool.serving and (self.zenoh is not None or not self.settings.zenoh)
         store_ok = None
         if check_store and self.store is not None:
             store_ok = self.store.ping()

@@ -19,7 +19,16 @@ from .disconnect import unless_abandoned
 from .errors import outcome_response
 
 v1 = APIRouter(prefix="/v1", dependencies=[Depends(require_token)])
-health = APIRouter()
+health = APIRouter(tags=["health"])
+
+TAGS = [
+    {"name": "operations", "description": "Solve a problem, analyse a constraint's "
+     "perturbation, reproduce at several confidence levels; the limits in force."},
+    {"name": "skills", "description": "The skill store: skills (demonstrations with default "
+     "parameters) and their stored reproductions."},
+    {"name": "health", "description": "Liveness, readiness and Prometheus metrics."},
+]  # fmt: skip
+"""The OpenAPI tags, in the order the docs show them (each route names one)."""
 
 
 def problem_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
@@ -79,6 +88,8 @@ _ERRORS = problem_responses(401, 413, 422, 503)
 
 @v1.post(
     "/reproduce",
+    operation_id="reproduce",
+    tags=["operations"],
     summary="Solve a problem",
     description="Reproduce the demonstrations under the constraints: the reproduction, every "
     "dual, the confidence and the clearance.",
@@ -93,6 +104,8 @@ async def reproduce(request: Request) -> Response:
 
 @v1.post(
     "/sensitivity",
+    operation_id="sensitivity",
+    tags=["operations"],
     summary="Perturbation analysis of one constraint",
     response_model=SensitivityResult,
     responses={**ok(examples.SENSITIVITY_RESULT), **_ERRORS},
@@ -105,6 +118,8 @@ async def sensitivity(request: Request) -> Response:
 
 @v1.post(
     "/family",
+    operation_id="family",
+    tags=["operations"],
     summary="Reproductions at several obstacle confidence levels",
     response_model=FamilyResult,
     responses={**ok(examples.FAMILY_RESULT), **_ERRORS},
@@ -117,6 +132,8 @@ async def family(request: Request) -> Response:
 
 @v1.get(
     "/limits",
+    operation_id="getLimits",
+    tags=["operations"],
     summary="The limits this service enforces",
     response_model=Limits,
     responses={**ok(examples.LIMITS), **problem_responses(401)},
@@ -129,6 +146,7 @@ async def limits(request: Request) -> Response:
 @health.head("/healthz", include_in_schema=False)  # load balancers probe with HEAD
 @health.get(
     "/healthz",
+    operation_id="getHealth",
     summary="Liveness (never waits for the solver)",
     response_model=Health,
     responses=ok(examples.HEALTH),
@@ -141,7 +159,8 @@ async def healthz(request: Request) -> Response:
 @health.head("/readyz", include_in_schema=False)
 @health.get(
     "/readyz",
-    summary="Readiness: every solver worker up and the store reachable",
+    operation_id="getReadiness",
+    summary="Readiness: a solver worker warm, zenoh up and the store reachable",
     response_model=Health,
     responses={**ok(examples.HEALTH), 503: {"model": Health, "description": "Not ready yet."}},
 )
@@ -158,6 +177,7 @@ async def readyz(request: Request) -> Response:
 
 @health.get(
     "/metrics",
+    operation_id="getMetrics",
     summary="Prometheus metrics",
     response_class=Response,
     responses={
