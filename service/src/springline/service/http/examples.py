@@ -43,8 +43,8 @@ REPRODUCTION: dict[str, Any] = {
     "pruned": ["obstacle:box:3"],
     "confidence": 0.5,
     "clearance": 0.012,
-    "solver": {"name": "osqp", "status": "optimal", "iterations": 75, "setup_ms": 0.4,
-               "solve_ms": 0.3, "rounds": 1},
+    "solver": {"name": "interior-point", "status": "optimal", "iterations": 14,
+               "setup_ms": 0.0, "solve_ms": 0.9, "rounds": 1, "kkt_residual": 2.1e-15},
 }  # fmt: skip
 
 INVALID: dict[str, Any] = {
