@@ -9,6 +9,7 @@ app's own document; the requests go to a real service process with a token.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Iterator
 
 import pytest
@@ -21,6 +22,10 @@ from service_support import ServiceProcess
 from springline.service.http import create_app
 from springline.service.settings import Settings
 
+EXAMPLES = int(os.environ.get("SPRINGLINE_FUZZ_EXAMPLES", "30"))
+"""Examples per route: 30 in the suite (derandomized: the same cases every run); a long,
+random campaign with e.g. `SPRINGLINE_FUZZ_EXAMPLES=1000 uv run pytest tests/service/
+test_schemathesis.py` (the issue's 10 minutes)."""
 LIMITS = {"max_nodes": 200, "max_points": 2000, "max_samples": 20, "time_limit": 20}
 TOKEN = "fuzz-token-0123456789"
 load_all_checks()
@@ -65,7 +70,10 @@ def test_api_refuses_cleanly(operation, fuzzed_service: ServiceProcess) -> None:
 
     @given(case=operation.as_strategy())
     @settings(
-        max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
+        max_examples=EXAMPLES,
+        deadline=None,
+        suppress_health_check=list(HealthCheck),
+        derandomize=EXAMPLES == 30,
     )
     def run(case) -> None:
         case.call_and_validate(
