@@ -143,7 +143,7 @@ def test_the_recording_of_the_demo_is_typed_and_complete(demo) -> None:
     out, _, report = demo
     (path,) = sorted((out / "recording").glob("*.mcap"))
     store = get_typestore(Stores.ROS2_JAZZY)
-    prefix = "/springline/v1/robots/jaco2/"
+    prefix = "/springline/jaco2/"  # ROS-style topics: /springline/<robot>/<key>
     types = {
         "joint_state": "sensor_msgs/msg/JointState",
         "joint_command": "sensor_msgs/msg/JointState",

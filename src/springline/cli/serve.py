@@ -142,6 +142,12 @@ def serve(
         except TopologyError as exc:
             typer.echo(f"springline serve: zenoh_{exc.field}: {exc}", err=True)
             raise typer.Exit(2) from None
+        except Exception as exc:  # zenoh refused the file or an endpoint: one line, its code
+            from springline.service.startup import zenoh_error
+
+            failure = zenoh_error(exc, settings.zenoh_config)
+            typer.echo(f"springline serve: {failure}", err=True)
+            raise typer.Exit(failure.code) from None
     _run(settings)
 
 

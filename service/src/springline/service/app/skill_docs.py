@@ -100,8 +100,13 @@ def prepare_skill(payload: bytes, limits: Limits) -> Prepared:
     if errors:
         raise _too_large(errors)
     defaults = create.defaults.set_fields()
+    checked = {**defaults, "demonstrations": create.demonstrations}
+    if "nodes" not in defaults and len(create.demonstrations[0].points) < 3:
+        # N defaults to the first demonstration's length: under 3, every reproduce must set
+        # `nodes`, and nothing in the defaults is at fault
+        checked["nodes"] = 3
     try:
-        problem = Problem.model_validate({**defaults, "demonstrations": create.demonstrations})
+        problem = Problem.model_validate(checked)
     except ValidationError as exc:
         found = [(_in_skill(tuple(e["loc"])), str(e["msg"])) for e in exc.errors()]
         loc, msg = found[0]
