@@ -43,6 +43,9 @@ def test_refusals(zclient: sdk.ZenohClient, problem: dict[str, Any]) -> None:
 
 
 def test_instances_and_no_service(zclient: sdk.ZenohClient, problem: dict[str, Any]) -> None:
+    # services() says who is alive now: on a loaded machine a 1 s lease can lapse and the
+    # token come back a moment later
+    assert zclient.wait_for_service(timeout=10)
     (instance,) = zclient.services()
     pinned = sdk.ZenohClient(session=zclient.session, instance=instance, wait=0)
     assert pinned.health().instance == instance

@@ -280,7 +280,10 @@ class SolverPool:
             if self._closed:
                 refusal: Outcome | None = _unavailable("the service is shutting down")
             elif not task.future.set_running_or_notify_cancel():
-                return None  # its caller has gone
+                # its caller has gone: cancelled between the queue and here, after `_dropped`
+                # found it taken (so not counted there)
+                self.abandoned += 1
+                return None
             else:
                 refusal = None
                 slot.task = task
