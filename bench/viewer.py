@@ -170,8 +170,9 @@ def time_start(cmd: list[str], port: int, names: set[str], timeout: float = 60.0
 
 
 def box_problem(nodes: int) -> Problem:
-    """2-D: an arc over a box, pulled down by a via point (tests/viewer/problems.py's scene,
-    at `nodes` nodes)."""
+    """2-D: an arc over a box, pulled down by a via point so that nodes near the box are
+    critical and every level of the family differs (tests/viewer/problems.py's scene, at
+    `nodes` nodes)."""
     from springline.schemas import Problem
 
     x = np.linspace(0, 2, 30)
@@ -180,8 +181,8 @@ def box_problem(nodes: int) -> Problem:
         {
             "demonstrations": [{"points": np.c_[x, y].tolist()}],
             "nodes": nodes,
-            "stretch": 2.0,
-            "bend": 4.0,
+            "stretch": 2.0 * nodes / 40,  # weights grow with the nodes: at any resolution the
+            "bend": 4.0 * (nodes / 40) ** 2,  # via pulls the arc onto the box (critical nodes)
             "constraints": [
                 {"id": "start", "node": 0, "center": [0.0, 0.0]},
                 {"id": "via", "node": 7 * nodes // 40, "center": [0.45, -0.05], "radius": 0.03},
