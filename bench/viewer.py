@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
@@ -36,6 +35,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from viewer_live import decode, free_port  # the websocket reading of bench/viewer_live.py
 
 if TYPE_CHECKING:
     from websockets.sync.client import ClientConnection
@@ -70,24 +70,6 @@ CAMERA = __import__("msgspec").msgpack.encode(
 )
 """The camera message viser's client sends on connecting (the server registers the client,
 and runs GUI callbacks for it, only after this)."""
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def decode(frame: bytes) -> list[dict]:
-    """The messages of one viser websocket frame (see viser.infra's wire format)."""
-    import msgspec
-    import zstandard
-
-    size = int.from_bytes(frame[:8], "little")
-    compressed = int.from_bytes(frame[8:16], "little")
-    inner = zstandard.ZstdDecompressor().decompress(frame[16 : 16 + compressed], size)
-    return msgspec.msgpack.decode(inner)["messages"]
-
 
 def connect_until_up(port: int, deadline: float) -> ClientConnection:
     """Connect to viser's websocket as its client does, retrying until the server answers."""
