@@ -71,6 +71,7 @@ CAMERA = __import__("msgspec").msgpack.encode(
 """The camera message viser's client sends on connecting (the server registers the client,
 and runs GUI callbacks for it, only after this)."""
 
+
 def connect_until_up(port: int, deadline: float) -> ClientConnection:
     """Connect to viser's websocket as its client does, retrying until the server answers."""
     import viser
