@@ -116,6 +116,15 @@ def test_the_confidence_colours_are_on_the_screen(looked_at: tuple[Path, Page]) 
     assert _count_near(px, figures.FREE.astype(int), tol=6) > 100, "no free node"
 
 
+def test_the_sweep_chart_is_drawn(looked_at: tuple[Path, Page]) -> None:
+    """After "Compute p*(u)": the panel's uPlot chart draws p*(u) (blue) and its lower
+    bound (orange, dashed) in their colours."""
+    shot, _ = looked_at
+    px = _pixels(shot)
+    assert _count_near(px, np.array([31, 119, 180]), tol=20) > 80, "no p*(u) curve"
+    assert _count_near(px, np.array([255, 127, 14]), tol=25) > 40, "no lower bound"
+
+
 def test_nothing_is_fetched_from_outside(looked_at: tuple[Path, Page]) -> None:
     _, page = looked_at
     assert page.requests, "no request was recorded"

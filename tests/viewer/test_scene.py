@@ -89,8 +89,18 @@ def test_sweep_on_demand_matches_the_engine(box_view: Viewer) -> None:
         SensitivityRequest(problem=box_problem(), constraint="via", samples=20)
     )
     assert sweep.u_upper == pytest.approx(ref.u_upper, abs=1e-12)
-    assert box_view.sweep_image.visible
-    assert box_view.sweep_image.image.shape[2] == 3
+    chart = box_view.sweep_plot  # viser's uPlot chart: u, p*(u), lower bound, u_upper line
+    assert chart is not None and len(chart.data) == len(chart.series) == 4
+    u, p, lb, line = chart.data
+    curve = ~np.isnan(p)
+    np.testing.assert_array_equal(u[curve], [s.u for s in sweep.samples])
+    np.testing.assert_array_equal(p[curve], [s.objective for s in sweep.samples])
+    np.testing.assert_array_equal(lb[curve], [s.lower_bound for s in sweep.samples])
+    assert np.all(np.isnan(lb[~curve])) and np.sum(~np.isnan(line)) == 2
+    np.testing.assert_array_equal(u[~np.isnan(line)], [sweep.u_upper] * 2)
+    assert np.nanmin(line) < np.nanmin(p) < np.nanmax(p) < np.nanmax(line)
+    assert np.all(np.diff(u) >= 0)  # uPlot's x values ascend
+    assert tuple(chart.scales["y"]["range"]) == (np.nanmin(line), np.nanmax(line))
     assert f"u_upper = {ref.u_upper:.4g}" in box_view.sweep_text.content
 
 
@@ -180,3 +190,41 @@ def test_a_click_on_a_ball_shows_its_id_dual_and_confidence(box_view: Viewer) ->
     assert not box_view.handles["/constraint_labels/goal"].visible
     assert box_view.dropdown.value == "via"
     box_view.labels_box.value = True
+
+
+def test_the_confidence_scale_is_matplotlibs_viridis() -> None:
+    """The viewer looks colours up in its own copy of viridis (matplotlib costs ~0.8 s at
+    start): every confidence gets the colour matplotlib's colormap gives it."""
+    from matplotlib import colormaps
+
+    conf = np.r_[np.linspace(0.0, 1.0, 4001), -0.5, 1.5]
+    expected = (colormaps["viridis"](np.clip(conf, 0, 1))[:, :3] * 255).round().astype(np.uint8)
+    np.testing.assert_array_equal(figures.confidence_colours(conf), expected)
+    assert np.all(figures.confidence_colours(np.array([np.nan])) == figures.FREE)
+
+
+def test_the_first_part_needs_no_solve_and_finish_draws_the_rest(
+    server: viser.ViserServer,
+) -> None:
+    """`Viewer(server, problem)` draws the demonstrations, obstacles and grey constraint
+    balls (ids only) before any reproduction exists; `finish` draws the reproduction in
+    the same places a whole Scene gets it, and adds the family's slider."""
+    from springline.viewer.solving import compute
+
+    problem = box_problem()
+    view = Viewer(server, problem, title="two steps")
+    assert {"/demonstrations/0", "/obstacles/box", "/constraints/via"} <= set(view.handles)
+    assert "/reproduction/nodes" not in view.handles and not hasattr(view, "slider")
+    assert view.handles["/constraint_labels/via"].text == "via"
+    np.testing.assert_array_equal(view.handles["/constraints/via"].color, figures.FREE)
+    family = compute(problem, None, LEVELS)
+    assert sorted(family) == LEVELS
+    view.finish(family)
+    rep = engine.solve(problem)
+    np.testing.assert_allclose(
+        view.handles["/critical"].points[:, :2],
+        np.asarray(rep.reproduction)[view.critical_nodes(rep)],
+        atol=1e-6,
+    )
+    assert "λ=" in view.handles["/constraint_labels/via"].text
+    assert view.levels == LEVELS and view.dropdown.value == "via"

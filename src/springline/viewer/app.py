@@ -5,6 +5,10 @@ as grey lines, the reproduction with every node coloured by its confidence, each
 constraint as its ball with a label (id, dual, confidence), obstacles with the critical
 nodes marked; its GUI panel sweeps p*(u) of a chosen constraint on demand and switches
 between the family's reproductions over the obstacle confidence.
+
+It can be built in two steps, so that a page sees the scene's first part while the solve
+runs: `Viewer(server, problem)` draws what needs no solve (demonstrations, obstacles,
+constraint balls, the panel), `finish(family)` the rest.
 """
 
 from __future__ import annotations
@@ -18,7 +22,6 @@ import viser
 from springline.schemas import (
     BoxObstacle,
     ConstraintResult,
-    FamilyRequest,
     Problem,
     Reproduction,
     SensitivityRequest,
@@ -37,6 +40,7 @@ from .geometry import (
     scene_scale,
 )
 from .load import Scene
+from .solving import family_of
 
 DEMO_COLOUR = (90, 90, 90)
 OBSTACLE_COLOUR = (150, 150, 160)
@@ -60,19 +64,24 @@ class Viewer:
     def __init__(
         self,
         server: viser.ViserServer,
-        scene: Scene,
+        scene: Scene | Problem,
         levels: list[float] | None = None,
         *,
         title: str = "",
+        solved_here: bool = True,
     ) -> None:
+        """A Scene is drawn whole (its family at `levels` computed here); a Problem only
+        as far as it needs no solve (`solved_here` says where its reproduction will come
+        from): `finish` draws the rest."""
         self.server = server
-        self.problem: Problem = scene.problem
+        self.problem: Problem = scene if isinstance(scene, Problem) else scene.problem
         self.emb = embedding(self.problem)
         self.handles: dict[str, viser.SceneNodeHandle] = {}
         self.level = self.problem.obstacle_confidence
-        self.family = self._family(scene.reproduction, levels or [])
-        self.levels = sorted(self.family)
+        self.family: dict[float, Reproduction] = {}
+        self.levels: list[float] = []
         self.sweep: SensitivityResult | None = None
+        self.sweep_plot: viser.GuiUplotHandle | None = None
         self.selected_id: str | None = None
         self._lock = threading.Lock()
         demo_points = np.vstack(
@@ -88,22 +97,31 @@ class Viewer:
         self._camera(demo_points)
         self._draw_demonstrations()
         self._draw_obstacles()
-        self._build_gui(title, scene.solved_here)
+        self._build_gui(title, solved_here if isinstance(scene, Problem) else scene.solved_here)
+        self._draw_constraints(None)  # grey, ids only: coloured once there is a reproduction
+        if isinstance(scene, Scene):
+            self.finish(family_of(self.problem, scene.reproduction, levels or []))
+
+    def finish(self, family: dict[float, Reproduction]) -> None:
+        """Draw the reproduction at the problem's own level and add the family's slider;
+        `family` maps levels to reproductions and holds the problem's own level."""
+        self.family = dict(family)
+        self.levels = sorted(self.family)
+        if hasattr(self, "dropdown"):
+            self.dropdown.value = self._most_binding() or self.dropdown.value
+        with self._level_folder:
+            if len(self.levels) > 1:
+                self.slider = self._level_slider()
+
+                @self.slider.on_update
+                def _(_event: object) -> None:
+                    self.show(self.level_of(self.slider.value))
+            else:
+                why = "no obstacles" if not self.problem.obstacles else "one level"
+                self.server.gui.add_markdown(f"_{why}: σ_s = {self.level:g}_")
         self.show(self.level)
 
     # -- data -------------------------------------------------------------------------
-
-    def _family(self, rep: Reproduction, levels: list[float]) -> dict[float, Reproduction]:
-        """The reproduction at the problem's own level, plus the family at `levels` (only
-        when there are obstacles: the level changes nothing otherwise)."""
-        out = {self.level: rep}
-        others = sorted({float(v) for v in levels} - {self.level})
-        if self.problem.obstacles and others:
-            from springline import engine
-
-            fam = engine.family(FamilyRequest(problem=self.problem, levels=others))
-            out.update(zip(others, fam.reproductions, strict=True))
-        return out
 
     @property
     def reproduction(self) -> Reproduction:
@@ -238,8 +256,8 @@ class Viewer:
     def _point_results(self, rep: Reproduction) -> dict[str, ConstraintResult]:
         return {c.id: c for c in rep.constraints if c.kind == "point"}
 
-    def _draw_constraints(self, rep: Reproduction) -> None:
-        results = self._point_results(rep)
+    def _draw_constraints(self, rep: Reproduction | None) -> None:
+        results = self._point_results(rep) if rep is not None else {}
         for c in self.problem.constraints:
             res = results.get(c.id)
             dims = c.dims if c.dims is not None else list(range(self.problem.dim))
@@ -280,7 +298,7 @@ class Viewer:
         id, dual, u_upper and confidence in the panel, its label shown, and (`pick`) the
         p*(u) panel set to it."""
         c = next(c for c in self.problem.constraints if c.id == cid)
-        res = self._point_results(self.reproduction).get(cid)
+        res = self._point_results(self.reproduction).get(cid) if self.family else None
         text = f"**{cid}** (node {c.node}): " + (
             "no result"
             if res is None
@@ -334,8 +352,8 @@ class Viewer:
         gui = self.server.gui
         source = "solved by the viewer" if solved_here else "reproduction from the file"
         gui.add_markdown(f"**Springline** {title}  \n_{source}_")
-        self._summary = gui.add_markdown("")
-        gui.add_image(figures.colour_bar(), label="confidence scale", format="png")
+        self._summary = gui.add_markdown("_solving…_" if solved_here else "")
+        gui.add_html(figures.colour_bar_html())
         self.selected = gui.add_markdown("_click a constraint's ball: its id, dual, confidence_")
         self.labels_box = gui.add_checkbox(
             "constraint labels", initial_value=len(self.problem.constraints) <= LABELS_MAX
@@ -348,16 +366,11 @@ class Viewer:
                     handle.visible = self.labels_box.value
 
         point_ids = [c.id for c in self.problem.constraints]
-        with gui.add_folder("Perturbation p*(u)"):
+        with gui.add_folder("Perturbation p*(u)") as self._sweep_folder:
             if point_ids:
-                self.dropdown = gui.add_dropdown(
-                    "constraint", point_ids, initial_value=self._most_binding() or point_ids[0]
-                )
+                self.dropdown = gui.add_dropdown("constraint", point_ids)
                 self.sweep_button = gui.add_button("Compute p*(u)")
                 self.sweep_text = gui.add_markdown("")
-                self.sweep_image = gui.add_image(
-                    np.full((10, 10, 3), 255, dtype=np.uint8), format="png", visible=False
-                )
 
                 @self.sweep_button.on_click
                 def _(_event: object) -> None:
@@ -372,16 +385,7 @@ class Viewer:
                         self.sweep_button.disabled = False
             else:
                 gui.add_markdown("_no point constraints_")
-        with gui.add_folder("Obstacle confidence σ_s"):
-            if len(self.levels) > 1:
-                self.slider = self._level_slider()
-
-                @self.slider.on_update
-                def _(_event: object) -> None:
-                    self.show(self.level_of(self.slider.value))
-            else:
-                why = "no obstacles" if not self.problem.obstacles else "one level"
-                gui.add_markdown(f"_{why}: σ_s = {self.level:g}_")
+        self._level_folder = gui.add_folder("Obstacle confidence σ_s")  # filled by `finish`
         with gui.add_folder("Constraints", expand_by_default=False):
             self._table = gui.add_markdown("")
 
@@ -433,8 +437,20 @@ class Viewer:
             )
         )
         self.sweep = sweep
-        self.sweep_image.image = figures.sweep_plot(sweep)
-        self.sweep_image.visible = True
+        data, series, y_range = figures.sweep_chart(sweep)
+        scales = {"x": {"time": False}, "y": {"auto": False, "range": y_range}}
+        if self.sweep_plot is None:
+            with self._sweep_folder:
+                self.sweep_plot = self.server.gui.add_uplot(
+                    data,
+                    series,
+                    aspect=1.3,
+                    scales=scales,
+                    axes=({"label": "perturbation u"}, {"label": "p*(u)"}),
+                )
+        else:
+            self.sweep_plot.data, self.sweep_plot.series = data, series
+            self.sweep_plot.scales = scales
         upper = "–" if sweep.u_upper is None else f"{sweep.u_upper:.4g}"
         self.sweep_text.content = (
             f"`{constraint}` at σ_s = {self.level:g}: λ = {sweep.dual0:.4g}, "
