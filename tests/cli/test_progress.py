@@ -1,6 +1,7 @@
 """Progress on long work as a person sees it: `springline sensitivity` and `family` with
-standard error on a terminal (a pseudo-terminal) say what runs and how long it took; piped,
-or with --quiet, standard error stays empty; the result on standard output is the same."""
+standard error on a terminal (a pseudo-terminal) say what runs, the samples (levels) done
+out of how many, and how long it took; piped, or with --quiet, standard error stays empty;
+the result on standard output is the same."""
 
 from __future__ import annotations
 
@@ -27,11 +28,11 @@ PROBLEM = {
 REQUESTS = {
     "sensitivity": (
         {"problem": PROBLEM, "constraint": "via", "samples": 40},
-        ("sweeping p*(u) of 'via': 40 samples", "40 samples of 'via' in"),
+        ("sweeping p*(u) of 'via': 40 samples", "40/40 samples", "40 samples of 'via' in"),
     ),
     "family": (
         {"problem": PROBLEM, "levels": [0.0, 0.5, 1.0]},
-        ("family: 3 obstacle confidence levels", "3 levels in"),
+        ("family: 3 obstacle confidence levels", "3/3 levels", "3 levels in"),
     ),
 }
 
@@ -64,11 +65,11 @@ def on_terminal(args: list[str]) -> tuple[str, str]:
 
 @pytest.mark.parametrize("command", sorted(REQUESTS))
 def test_progress_on_a_terminal_and_silence_elsewhere(command: str, tmp_path: Path) -> None:
-    request, (doing, done) = REQUESTS[command]
+    request, (doing, count, done) = REQUESTS[command]
     path = tmp_path / "request.json"
     path.write_text(json.dumps(request))
     out, shown = on_terminal(springline(command, str(path)))
-    assert doing in shown and done in shown, shown
+    assert doing in shown and count in shown and done in shown, shown
     piped = subprocess.run(springline(command, str(path)), capture_output=True, text=True)
     assert piped.returncode == 0 and piped.stderr == ""
     quiet_out, quiet_shown = on_terminal(springline(command, str(path), "--quiet"))

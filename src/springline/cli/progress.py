@@ -1,5 +1,6 @@
 """Progress on long work, drawn with rich on standard error: a spinner with the elapsed time
-for one step, a bar for counted work. Silent when standard error is not a terminal or with
+for one step, a bar for counted work (samples of a sweep, levels of a family, an
+execution's progress). Silent when standard error is not a terminal or with
 --quiet, so pipes and logs only ever get the result.
 
 rich is imported only when something is drawn (`springline --help` stays fast).
@@ -45,25 +46,33 @@ class Reporter:
             self.console.print(done.format(seconds=time.perf_counter() - t0))
 
     @contextlib.contextmanager
-    def bar(self, text: str, total: float, **fields: str) -> Iterator[Any]:
-        """A progress bar: the block gets `update(completed, description=..., **fields)`
-        (a no-op when silent). `fields` name extra columns shown after the bar."""
+    def bar(
+        self, text: str, total: float, *, count: str = "", done: str = "", **fields: str
+    ) -> Iterator[Any]:
+        """A progress bar: the block gets `update(completed, description=..., total=...,
+        **fields)` (a no-op when silent). `count` names the unit of work ("samples"): the
+        bar then shows `done/total <count>`; `fields` name extra columns shown after it;
+        `done` is printed at the end as for `step`."""
         if not self.enabled:
             yield lambda *_a, **_k: None
             return
         from rich.progress import (
             BarColumn,
+            MofNCompleteColumn,
             Progress,
             TaskProgressColumn,
             TextColumn,
             TimeElapsedColumn,
         )
 
+        counted = [MofNCompleteColumn(), TextColumn(count)] if count else []
         extra = [TextColumn(f"{name} {{task.fields[{name}]}}") for name in fields]
+        t0 = time.perf_counter()
         with Progress(
             TextColumn("{task.description}"),
-            BarColumn(),
+            BarColumn(bar_width=20),
             TaskProgressColumn(),
+            *counted,
             *extra,
             TimeElapsedColumn(),
             console=self.console,
@@ -74,3 +83,5 @@ class Reporter:
                 progress.update(task, completed=completed, **values)
 
             yield update
+        if done:
+            self.console.print(done.format(seconds=time.perf_counter() - t0))

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import IO, Annotated
 
 import typer
 
@@ -29,8 +30,9 @@ TimeLimit = Annotated[
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress on standard error.")]
 
 
-def _work(operation: str, payload: bytes) -> tuple[str, str]:
-    """What a sweep or family request asks for, in words: (while running, when done)."""
+def _work(operation: str, payload: bytes) -> tuple[str, str, str, int]:
+    """What a sweep or family request asks for, in words: (while running, when done, the
+    unit counted, how many: the engine's count replaces it once it is set up)."""
     try:
         body = json.loads(payload)
     except ValueError:
@@ -41,19 +43,41 @@ def _work(operation: str, payload: bytes) -> tuple[str, str]:
         return (
             f"sweeping p*(u) of {body.get('constraint', '?')!r}: {n} samples",
             f"{n} samples of {body.get('constraint', '?')!r} in {{seconds:.2f}} s",
+            "samples",
+            n if isinstance(n, int) else 0,
         )
     levels = body.get("levels")
     n = len(levels) if isinstance(levels, list) else "the"
-    return f"family: {n} obstacle confidence levels", f"{n} levels in {{seconds:.2f}} s"
+    return (
+        f"family: {n} obstacle confidence levels",
+        f"{n} levels in {{seconds:.2f}} s",
+        "levels",
+        n if isinstance(n, int) else 0,
+    )
 
 
-def _run_reported(operation: str, payload: bytes, time_limit: float | None, quiet: bool) -> str:
-    """`run` with a spinner and the elapsed time on a terminal (silent otherwise)."""
+def _run_reported(
+    operation: str,
+    payload: bytes,
+    time_limit: float | None,
+    quiet: bool,
+    stream: IO[str] | None = None,
+) -> str:
+    """`run` with a bar of the samples (levels) done and the elapsed time on a terminal,
+    fed by the engine's progress callback (silent otherwise: no callback at all)."""
     from .progress import Reporter
 
-    doing, done = _work(operation, payload)
-    with Reporter(quiet).step(doing, done):
+    reporter = Reporter(quiet, stream)
+    if not reporter.enabled:
         return run(operation, payload, time_limit)
+    doing, done, unit, total = _work(operation, payload)
+    with reporter.bar(doing, total or None, count=unit, done=done) as update:
+        return run(
+            operation,
+            payload,
+            time_limit,
+            progress=lambda d, t: update(d, total=t),
+        )
 
 
 def _read(path: str) -> bytes:
@@ -84,15 +108,21 @@ def _quiet() -> None:
     logging.getLogger("springline.service").addHandler(logging.NullHandler())
 
 
-def run(operation: str, payload: bytes, time_limit: float | None = None) -> str:
+def run(
+    operation: str,
+    payload: bytes,
+    time_limit: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> str:
     """Validate, run and serialise one operation exactly as REST and zenoh do (the service's
-    application layer); a refusal exits with its problem document and exit code."""
+    application layer); a refusal exits with its problem document and exit code.
+    `progress` is the engine's progress callback (sensitivity and family)."""
     from springline.schemas import ProblemDocument
     from springline.schemas.errors import exit_code
     from springline.service.app.operations import answer
 
     _quiet()
-    out = answer(operation, payload, time_limit=time_limit)  # type: ignore[arg-type]
+    out = answer(operation, payload, time_limit=time_limit, progress=progress)  # type: ignore[arg-type]
     if not out.ok:
         doc = ProblemDocument.model_validate_json(out.body)
         _refuse(doc.model_dump(exclude_none=True), exit_code(doc))
@@ -132,15 +162,15 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     def sensitivity(file: FileArg, time_limit: TimeLimit = None, quiet: Quiet = False) -> None:
-        """Perturbation sweep of one constraint (a SensitivityRequest); progress on a
-        terminal's standard error."""
+        """Perturbation sweep of one constraint (a SensitivityRequest); on a terminal's
+        standard error, a bar of the samples done (computed here by the engine)."""
         payload = _read(file)
         typer.echo(_run_reported(COMMANDS["sensitivity"], payload, time_limit, quiet))
 
     @app.command()
     def family(file: FileArg, time_limit: TimeLimit = None, quiet: Quiet = False) -> None:
-        """Reproductions at several obstacle confidence levels (a FamilyRequest); progress
-        on a terminal's standard error."""
+        """Reproductions at several obstacle confidence levels (a FamilyRequest); on a
+        terminal's standard error, a bar of the levels done (computed here by the engine)."""
         payload = _read(file)
         typer.echo(_run_reported(COMMANDS["family"], payload, time_limit, quiet))
 

@@ -8,9 +8,11 @@ The public API takes and returns the schema models:
     solve(problem) -> Reproduction
     sensitivity(request) -> SensitivityResult
     family(request) -> FamilyResult
+
+`sensitivity` and `family` take an optional `progress(done, total)` callback (`Progress`).
 """
 
-from .api import family, sensitivity, solve
+from .api import Progress, family, sensitivity, solve
 from .errors import (
     EngineError,
     IllConditionedError,
@@ -25,6 +27,7 @@ __all__ = [
     "IllConditionedError",
     "InfeasibleError",
     "InvalidProblemError",
+    "Progress",
     "SolverFailedError",
     "SolverTimeoutError",
     "family",

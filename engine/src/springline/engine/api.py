@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -29,6 +30,10 @@ from .conditioning import certified
 from .model import Compiled
 from .reproduce import Reproducer, State, confidence
 from .scaling import Scaling
+
+Progress = Callable[[int, int], None]
+"""A progress callback: `(done, total)`, samples of a sweep or levels of a family, called
+as they are done (from the calling thread; keep it cheap, it runs inside the sweep)."""
 
 
 def compile_problem(
@@ -204,18 +209,24 @@ def solve(problem: Problem, *, time_limit: float | None = None) -> Reproduction:
 
 
 def sensitivity(
-    request: SensitivityRequest, *, time_limit: float | None = None
+    request: SensitivityRequest,
+    *,
+    time_limit: float | None = None,
+    progress: Progress | None = None,
 ) -> SensitivityResult:
     """Sweep the perturbation of one point constraint (set up once, warm-started; in unit
-    size, refused as ill-conditioned when it cannot be certified)."""
+    size, refused as ill-conditioned when it cannot be certified). `progress` hears
+    `(samples done, samples)`: (0, n) once set up, then as the path is read."""
     ends = [abs(u) for u in (request.u_min, request.u_max) if isinstance(u, float)]
     with certified(request.problem):
         scaling, rep = _in_unit_size(request.problem, _deadline(time_limit), ends)
-        out = _sensitivity(scaling.sensitivity_request(request, rep.c.problem), rep)
+        out = _sensitivity(scaling.sensitivity_request(request, rep.c.problem), rep, progress)
     return scaling.sensitivity(out)
 
 
-def _sensitivity(request: SensitivityRequest, rep: Reproducer) -> SensitivityResult:
+def _sensitivity(
+    request: SensitivityRequest, rep: Reproducer, progress: Progress | None = None
+) -> SensitivityResult:
     problem = request.problem
     c = rep.c
     k = next(i for i, con in enumerate(problem.constraints) if con.id == request.constraint)
@@ -235,7 +246,9 @@ def _sensitivity(request: SensitivityRequest, rep: Reproducer) -> SensitivityRes
     samples = []
     t0 = time.perf_counter()
     us = np.linspace(u_min, u_max, request.samples)
-    path = rep.sweep(k, state0, us)
+    if progress is not None:
+        progress(0, len(us))
+    path = rep.sweep(k, state0, us, progress)
     xs = np.stack([x for x, _ in path])
     objs = objectives(problem, c.demos, c.el.node_of, xs).tolist()
     reps = xs.tolist() if request.reproductions else [None] * len(path)
@@ -265,14 +278,25 @@ def _sensitivity(request: SensitivityRequest, rep: Reproducer) -> SensitivityRes
     )
 
 
-def family(request: FamilyRequest, *, time_limit: float | None = None) -> FamilyResult:
+def family(
+    request: FamilyRequest,
+    *,
+    time_limit: float | None = None,
+    progress: Progress | None = None,
+) -> FamilyResult:
     """Reproductions at several obstacle confidence levels (set up once, warm-started; in
-    unit size, refused as ill-conditioned when they cannot be certified)."""
+    unit size, refused as ill-conditioned when they cannot be certified). `progress`
+    hears `(levels done, levels)`: (0, n) once set up, then after each level."""
     problem = request.problem
+    total = len(request.levels)
     with certified(problem):
         scaling, rep = _in_unit_size(problem, _deadline(time_limit))
-        out = [
-            reproduction(rep, rep.reproduce(sigma=level), with_confidence=problem.confidence)
-            for level in request.levels
-        ]
+        out = []
+        for level in request.levels:
+            if progress is not None:
+                progress(len(out), total)
+            state = rep.reproduce(sigma=level)
+            out.append(reproduction(rep, state, with_confidence=problem.confidence))
+        if progress is not None:
+            progress(total, total)
     return scaling.family(FamilyResult(levels=list(request.levels), reproductions=out))

@@ -6,6 +6,7 @@ critical set; phase 2 holds the critical nodes to (1 - sigma_s) D_j (docs/engine
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -274,12 +275,26 @@ class Reproducer:
             state = self.perturb(grown, k, start)
         return None
 
-    def sweep(self, k: int, state: State, us: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    def sweep(
+        self,
+        k: int,
+        state: State,
+        us: np.ndarray,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> list[tuple[np.ndarray, float]]:
         """(x, dual) of point constraint k at each perturbation in `us`, everything else
         as in `state`: read off the exact piecewise-affine path (one KKT solve per piece),
         re-solving only the samples the path cannot certify (a pruned constraint needed
-        there, or a degenerate walk)."""
+        there, or a degenerate walk). `progress(done, len(us))` after each piece read and
+        each sample re-solved."""
         c = self.c
+        done = [0]
+
+        def tick(n: int) -> None:
+            done[0] += n
+            if progress is not None and n:
+                progress(done[0], len(us))
+
         s = c.point_specs[k]
         con = c.problem.constraints[k]
         u0 = con.perturbation
@@ -289,6 +304,7 @@ class Reproducer:
         for i, u in enumerate(us):
             if u == u0:
                 out[i] = (state.sol.x, state.sol.duals[s][0])
+                tick(1)
         start = state
         if (
             up
@@ -299,15 +315,23 @@ class Reproducer:
             start = self.perturb(state, k, u0 + PIN_OFFSET * c.scale)  # leave the pin
         for idx, origin, sign in ((up, start, 1.0), (down, state, -1.0)):
             if idx:
-                self._read_path(k, origin, us, idx, sign, out)
+                self._read_path(k, origin, us, idx, sign, out, tick)
         for i, u in enumerate(us):
             if out[i] is None:
                 st = self.perturb(state, k, float(u))
                 out[i] = (st.sol.x, st.sol.duals[s][0])
+                tick(1)
         return out  # type: ignore[return-value]
 
     def _read_path(
-        self, k: int, origin: State, us: np.ndarray, idx: list[int], sign: float, out: list
+        self,
+        k: int,
+        origin: State,
+        us: np.ndarray,
+        idx: list[int],
+        sign: float,
+        out: list,
+        tick: Callable[[int], None] = lambda _n: None,
     ) -> None:
         c = self.c
         s = c.point_specs[k]
@@ -351,11 +375,14 @@ class Reproducer:
                 X = X.reshape(len(t), c.d, c.n).transpose(0, 2, 1) + c.anchors
                 ys = piece.y[None, rows] + t[:, None] * piece.dy[None, rows]
                 duals = c.duals_along(s, enc, ys)
+                read = 0
                 for g, (_, i) in enumerate(group):
                     if c.shapes and not self._certified(X[g], origin.b, sol):
                         continue
                     out[i] = (X[g], float(duals[g]))
+                    read += 1
                 group.clear()
+                tick(read)
 
             for done, (step, i) in enumerate(steps):  # done: samples read before this one
                 while step > piece.s1:

@@ -74,18 +74,21 @@ def run_operation(
     *,
     limits: Limits | None = None,
     time_limit: float | None = None,
+    progress: engine.Progress | None = None,
 ) -> bytes:
     """Validate, solve and serialise one request; the JSON bytes of the result.
 
     `name` is `reproduce`, `sensitivity` or `family`. Raises `OperationError` (carrying the
     problem document) for every refusal, or the engine's own exceptions; `problem_for(exc)`
-    maps any of them to the one problem document.
+    maps any of them to the one problem document. `progress` (sensitivity and family
+    only) is the engine's progress callback.
     """
     if name not in OPERATIONS:
         raise KeyError(f"unknown operation {name!r} (one of {', '.join(OPERATIONS)})")
     request = parse_request(name, payload, limits)
     try:
-        result = OPERATIONS[name].run(request, time_limit=time_limit)
+        extra = {} if progress is None or name == "reproduce" else {"progress": progress}
+        result = OPERATIONS[name].run(request, time_limit=time_limit, **extra)
     except engine.InvalidProblemError as exc:
         if name == "reproduce":
             raise
@@ -108,9 +111,13 @@ def answer(
     *,
     limits: Limits | None = None,
     time_limit: float | None = None,
+    progress: engine.Progress | None = None,
 ) -> Outcome:
     """`run_operation` that never raises: the status and the result or problem bytes."""
     try:
-        return Outcome(200, run_operation(name, payload, limits=limits, time_limit=time_limit))
+        return Outcome(
+            200,
+            run_operation(name, payload, limits=limits, time_limit=time_limit, progress=progress),
+        )
     except Exception as exc:
         return outcome_for(exc)
