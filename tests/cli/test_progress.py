@@ -5,6 +5,7 @@ the result on standard output is the same."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import pty
@@ -81,3 +82,34 @@ def test_progress_on_a_terminal_and_silence_elsewhere(command: str, tmp_path: Pa
             for rep in result.get("reproductions", []):
                 rep.pop("solver", None)
         assert a.keys() == b.keys()
+
+
+class _Terminal(io.StringIO):
+    """A stream that says it is a terminal (rich then draws on it as on one)."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_the_reporter_draws_on_a_terminal_only() -> None:
+    """What every command's progress is made of (the demo's stage spinners, its execution
+    bar, the sweep's count): drawn on a terminal, nothing at all elsewhere or quiet."""
+    from springline.cli.progress import Reporter
+
+    for stream, quiet in ((io.StringIO(), False), (_Terminal(), True)):
+        reporter = Reporter(quiet, stream)
+        with reporter.step("starting the service…", "up in {seconds:.1f} s"):
+            pass
+        with reporter.bar("sweep", 10, count="samples", done="done") as update:
+            update(3)
+        assert not reporter.enabled and stream.getvalue() == ""
+    term = _Terminal()
+    reporter = Reporter(False, term)
+    with reporter.step("starting the service…", "up in {seconds:.1f} s"):
+        pass
+    with reporter.bar("sweeping", 10, count="samples", done="10 samples in {seconds:.2f} s") as up:
+        up(3)
+        up(10, total=10)
+    shown = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", term.getvalue())
+    assert reporter.enabled and "up in " in shown
+    assert "10/10 samples" in shown and "10 samples in " in shown, shown

@@ -72,9 +72,17 @@ def register(app: typer.Typer) -> None:
                 "folder (not with --service-url: record on that stack's bridge).",
             ),
         ] = None,
+        quiet: Annotated[
+            bool,
+            typer.Option(
+                "--quiet", "-q", help="No spinners for the stages, no bar on standard error."
+            ),
+        ] = False,
     ) -> None:
         """Service + bridge + mock robot on loopback (or a running stack: --service-url and
-        --connect), then the box-opening task end to end."""
+        --connect), then the box-opening task end to end. On a terminal's standard error: a
+        spinner for each stage (starting the stack, waiting for the robot, storing and
+        reproducing the skill) and a bar of the execution's progress and tracking error."""
         if (service_url is None) != (not connect):
             typer.echo("the demo takes --service-url and --connect together", err=True)
             raise typer.Exit(2)
@@ -90,6 +98,7 @@ def register(app: typer.Typer) -> None:
             attach=attach,
             robot_id=robot_id,
             record=record,
+            quiet=quiet,
         )
         raise typer.Exit(code)
 
@@ -232,10 +241,16 @@ def run_demo(
     attach: Attach | None = None,
     robot_id: str = "jaco2",
     record: Path | None = None,
+    quiet: bool = False,
 ) -> int:
     """Run the demo; 0 when the task ended `done`, 1 otherwise, 2 without the recordings.
-    With `record`, the demo's bridge writes its MCAP recording there."""
+    With `record`, the demo's bridge writes its MCAP recording there. Its stages show on a
+    terminal's standard error (`progress.Reporter`: silent piped or with `quiet`)."""
     import numpy as np
+
+    from .progress import Reporter
+
+    reporter = Reporter(quiet)
 
     from springline.engine.examples import DataMissing, recording
 
@@ -252,10 +267,11 @@ def run_demo(
     output.mkdir(parents=True, exist_ok=True)
     procs: dict[str, subprocess.Popen] = {}
     with ExitStack() as stack:
-        if attach is None:
-            base, session = _start_stack(stack, output, procs, q0, robot_id, record)
-        else:
-            base, session = _attach(stack, attach, procs)
+        with reporter.step("starting the service, the bridge and the mock robot…"):
+            if attach is None:
+                base, session = _start_stack(stack, output, procs, q0, robot_id, record)
+            else:
+                base, session = _attach(stack, attach, procs)
         states: list[dict[str, Any]] = []
         statuses: list[dict[str, Any]] = []
         prefix = f"springline/v1/robots/{robot_id}"
@@ -281,7 +297,8 @@ def run_demo(
                 f"springline/v1/alive/robot/{robot_id}",
             } <= alive and bool(states)
 
-        _wait("the bridge and the mock robot", robot_ready, 60.0, procs)
+        with reporter.step("waiting for the bridge and the mock robot…"):
+            _wait("the bridge and the mock robot", robot_ready, 60.0, procs)
         typer.echo(f"service on {base}, bridge and mock robot up; storing the skill")
         from springline.client import Client
         from springline.engine.examples import jaco_box_problem
@@ -289,7 +306,10 @@ def run_demo(
         paper = jaco_box_problem(confidence=sigma)  # 50 nodes, the paper's parameters
         nodes = np.asarray(paper.demonstrations[0].points, dtype=float)
         token = attach.token if attach is not None else None
-        with Client(base, timeout=120.0, token=token) as client:
+        with (
+            reporter.step("storing the skill, reproducing it on the service…"),
+            Client(base, timeout=120.0, token=token) as client,
+        ):
             skill = client.create_skill(
                 "box-opening",
                 [{"points": nodes.tolist()}],
@@ -320,9 +340,7 @@ def run_demo(
         typer.echo(
             f"executing {execution}: {len(plan['joint_path'])} waypoints, {plan['duration']:.1f} s"
         )
-        from .progress import Reporter  # a bar on a terminal's standard error, else silent
-
-        with Reporter().bar(execution, 1.0, error="-") as bar:
+        with reporter.bar(execution, 1.0, error="-") as bar:
             final = _follow(statuses, execution, timeout + plan["duration"], procs, bar)
     from .demo_report import DemoRun, summary
 
