@@ -99,6 +99,8 @@ def start(problem: Problem, rep: Reproduction | None, levels: list[float]) -> Pe
     )
     if (rep is not None and not needs_family) or not forks():
         return Pending(_done=compute(problem, rep, levels))
+    import numpy  # noqa: F401  (both sides need it: imported once, before the fork)
+
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child, args=(problem, rep, levels, child), daemon=True)
