@@ -98,9 +98,10 @@ class Viewer:
         self._draw_demonstrations()
         self._draw_obstacles()
         self._build_gui(title, solved_here if isinstance(scene, Problem) else scene.solved_here)
-        self._draw_constraints(None)  # grey, ids only: coloured once there is a reproduction
         if isinstance(scene, Scene):
             self.finish(family_of(self.problem, scene.reproduction, levels or []))
+        else:
+            self._draw_constraints(None)  # grey, ids only: coloured by `finish`
 
     def finish(self, family: dict[float, Reproduction]) -> None:
         """Draw the reproduction at the problem's own level and add the family's slider;
