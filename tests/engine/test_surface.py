@@ -15,7 +15,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 EXPECTED = {
     "EngineError", "IllConditionedError", "InfeasibleError", "InvalidProblemError",
-    "SolverFailedError", "SolverTimeoutError", "family", "sensitivity", "solve",
+    "Progress", "SolverFailedError", "SolverTimeoutError", "family", "sensitivity", "solve",
 }  # fmt: skip
 EXPECTED_QP = {
     "INF", "KKT_TOL", "QP", "ActiveSet", "FlatBlocks", "L1Block", "NodeLayout", "QPResult",
