@@ -66,6 +66,16 @@ class Pending:
     _conn: Any = None
     _proc: Any = None
 
+    @property
+    def forked(self) -> bool:
+        """Whether a child process computes it."""
+        return self._proc is not None
+
+    @property
+    def exitcode(self) -> int | None:
+        """The child's exit code once it has ended (None without a child, or running)."""
+        return None if self._proc is None else self._proc.exitcode
+
     def result(self) -> dict[float, Reproduction]:
         """The family by level (the problem's own level included); waits for the child and
         raises what it raised."""
