@@ -113,3 +113,29 @@ def test_the_reporter_draws_on_a_terminal_only() -> None:
     shown = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", term.getvalue())
     assert reporter.enabled and "up in " in shown
     assert "10/10 samples" in shown and "10 samples in " in shown, shown
+
+
+def test_a_refused_request_leaves_its_document_not_a_bar(tmp_path: Path) -> None:
+    """On a terminal, a refusal shows its problem document; the bar is erased, not left
+    stuck at 0/n, and the exit code is the refusal's."""
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({"problem": {**PROBLEM, "nodes": 2}, "constraint": "via"}))
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(springline("sensitivity", str(path)), stderr=slave)
+    os.close(slave)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        shown += chunk
+    assert proc.wait(timeout=120) == 2
+    os.close(master)
+    text = shown.decode(errors="replace")
+    assert '"status": 422' in text
+    last = text.rsplit('"status": 422', 1)[1]
+    # the bar's line erased (carriage return, erase line), then at most the cursor shown
+    assert re.search(r"\r\x1b\[2K(\x1b\[\?25h)?$", last), repr(last[-80:])

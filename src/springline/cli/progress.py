@@ -52,7 +52,7 @@ class Reporter:
         """A progress bar: the block gets `update(completed, description=..., total=...,
         **fields)` (a no-op when silent). `count` names the unit of work ("samples"): the
         bar then shows `done/total <count>`; `fields` name extra columns shown after it;
-        `done` is printed at the end as for `step`."""
+        `done` is printed at the end as for `step`. A block that raises leaves no bar."""
         if not self.enabled:
             yield lambda *_a, **_k: None
             return
@@ -82,6 +82,10 @@ class Reporter:
             def update(completed: float, **values: Any) -> None:
                 progress.update(task, completed=completed, **values)
 
-            yield update
+            try:
+                yield update
+            except BaseException:  # a refusal: its message, not a bar stuck short of the end
+                progress.update(task, visible=False)
+                raise
         if done:
             self.console.print(done.format(seconds=time.perf_counter() - t0))
