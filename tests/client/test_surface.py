@@ -14,7 +14,8 @@ EXPECTED = {
     "ProblemError", "Reproduction", "ReproductionPage", "RequestTimeout", "SensitivityRequest",
     "SensitivityResult", "ServerError", "ServiceUnavailableError", "Skill", "SkillPage",
     "SkillSummary", "SolverTimeoutError", "SpringlineError", "StoredReproduction",
-    "Subscription", "TransportError", "ZenohClient", "as_array", "demonstration", "error_for",
+    "Subscription", "TopologyError", "TransportError", "ZenohClient", "as_array", "demonstration",
+    "error_for",
 }  # fmt: skip
 
 
@@ -54,6 +55,15 @@ def test_tree() -> None:
     for cls in (sdk.ConnectError, sdk.RequestTimeout, sdk.NoServiceError):
         assert issubclass(cls, sdk.TransportError)
     assert not issubclass(sdk.TransportError, sdk.ProblemError)
+
+
+def test_a_bad_zenoh_mode_raises_the_exported_topology_error() -> None:
+    from springline.schemas.topology import TopologyError
+
+    assert sdk.TopologyError is TopologyError and issubclass(TopologyError, ValueError)
+    with pytest.raises(sdk.TopologyError) as info:
+        sdk.ZenohClient(["tcp/127.0.0.1:9"], mode="client", listen=["tcp/127.0.0.1:0"], wait=0)
+    assert info.value.field == "listen"
 
 
 def test_local_validation_carries_the_same_document() -> None:

@@ -50,8 +50,28 @@ def test_instances_and_no_service(zclient: sdk.ZenohClient, problem: dict[str, A
     pinned = sdk.ZenohClient(session=zclient.session, instance=instance, wait=0)
     assert pinned.health().instance == instance
     nobody = sdk.ZenohClient(session=zclient.session, instance="nobody", wait=0, retries=0)
-    with pytest.raises(sdk.NoServiceError):
+    with pytest.raises(sdk.NoServiceError) as info:
         nobody.reproduce(problem)
+    key = "springline/v1/instances/nobody/reproduce"
+    assert info.value.keys == [key] and info.value.endpoints == []
+    assert key in str(info.value) and "the given session" in str(info.value)
+    assert f"up to {nobody.timeout:g} s each" in str(info.value)
+
+
+def test_no_service_names_the_endpoints_keys_and_time(sdk_service: ServiceProcess) -> None:
+    # a client of the service that asks an instance nobody runs, retrying twice (idempotent)
+    where = sdk_service.zenoh_endpoint
+    with (
+        sdk.ZenohClient([where], instance="nobody", wait=0, retries=2, timeout=1.0) as z,
+        pytest.raises(sdk.NoServiceError) as info,
+    ):
+        z.limits()
+    err = info.value
+    assert err.endpoints == [where] and err.keys == ["springline/v1/instances/nobody/limits"] * 3
+    assert err.waited >= z.backoff * 3  # two backoffs, 0.1 s then 0.2 s
+    text = str(err)
+    assert f"over zenoh {where}" in text and "3 queries (up to 1 s each)" in text
+    assert f"in {err.waited:.2f} s" in text
 
 
 def test_skills_and_published_demonstrations(zclient: sdk.ZenohClient, problem: dict) -> None:

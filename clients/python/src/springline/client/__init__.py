@@ -28,6 +28,7 @@ from springline.schemas.service import (
     SkillSummary,
     StoredReproduction,
 )
+from springline.schemas.topology import TopologyError
 
 from ._arrays import as_array, demonstration
 from ._base import AUTO
@@ -85,6 +86,7 @@ __all__ = [
     "SpringlineError",
     "StoredReproduction",
     "Subscription",
+    "TopologyError",
     "TransportError",
     "ZenohClient",
     "as_array",

@@ -4,7 +4,7 @@
     ├── TransportError              the call did not complete
     │   ├── ConnectError            no connection to the service
     │   ├── RequestTimeout          no answer within the client's timeout
-    │   └── NoServiceError          zenoh: no service answered (none alive on the network)
+    │   └── NoServiceError          zenoh: no service answered (`.keys`, `.endpoints`, `.waited`)
     └── ProblemError                the service answered with a problem document (`.problem`)
         ├── InvalidInputError       422 invalid input (also 400)
         │   └── PayloadTooLargeError  413
@@ -15,6 +15,10 @@
         ├── SolverTimeoutError      503 whose type ends in `timeout`
         ├── ServiceUnavailableError 503 otherwise (overloaded, starting, shutting down)
         └── ServerError             500 and any other status
+
+A zenoh mode that cannot work with the endpoints raises `TopologyError` (a `ValueError`,
+from `springline.schemas.topology`, exported here too) before any call: a usage error, not a
+`SpringlineError`.
 
 `error_for(problem)` is the one place that maps a problem document (from HTTP or from a zenoh
 error reply) to its exception class.
@@ -42,7 +46,31 @@ class RequestTimeout(TransportError):
 
 
 class NoServiceError(TransportError):
-    """Zenoh: no queryable answered the key (no live service)."""
+    """Zenoh: no queryable answered the key (no live service reachable from the session).
+
+    `keys` are the keys queried (in order), `endpoints` where the session connects (empty
+    for a session the caller opened), `waited` the seconds the call spent trying and
+    `timeout` each query's limit."""
+
+    def __init__(
+        self,
+        keys: list[str],
+        endpoints: list[str],
+        waited: float,
+        timeout: float,
+    ) -> None:
+        self.keys = list(keys)
+        self.endpoints = list(endpoints)
+        self.waited = waited
+        self.timeout = timeout
+        tried = ", ".join(dict.fromkeys(self.keys))
+        where = "zenoh " + ", ".join(self.endpoints) if self.endpoints else "the given session"
+        count = len(self.keys)
+        super().__init__(
+            f"no service answered {tried} over {where}: {count} "
+            f"{'query' if count == 1 else 'queries'} (up to {timeout:g} s each) in "
+            f"{waited:.2f} s; is a service running and reachable from there?"
+        )
 
 
 class ProblemError(SpringlineError):

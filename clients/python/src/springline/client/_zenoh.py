@@ -63,6 +63,12 @@ def client_config(
     return cfg
 
 
+def _endpoints(cfg: zenoh.Config) -> list[str]:
+    """The connect endpoints of `cfg` (a per-mode table counts as none)."""
+    value = json.loads(cfg.get_json("connect/endpoints"))
+    return [str(e) for e in value] if isinstance(value, list) else []
+
+
 def _check_session(cfg: zenoh.Config, session: zenoh.Session) -> None:
     """Refuse (TopologyError) a peer session that reached a router."""
     connect = json.loads(cfg.get_json("connect/endpoints"))
@@ -126,8 +132,11 @@ class ZenohClient(BaseClient):
         self.instance = instance
         self.backoff = 0.1
         self._own = session is None
+        self.endpoints: list[str] = []
+        """Where this client's own session connects (empty for a session passed in)."""
         if session is None:
             cfg = client_config(connect, mode, listen, config_file)
+            self.endpoints = _endpoints(cfg)
             try:
                 session = zenoh.open(cfg)
             except zenoh.ZError as exc:
@@ -221,14 +230,17 @@ class ZenohClient(BaseClient):
         attempts = Attempts(
             self.instances, retries=self.retries, idempotent=call.idempotent, backoff=self.backoff
         )
+        started, tried = time.monotonic(), []
         while True:
             # no instance known (yet): the shared keys, which any instance answers
             instance = None if attempts.empty else attempts.next()
+            tried.append(self._key(call, instance))
             answer = self._query(call, instance)
             if answer is None:
                 wait = attempts.after_failure(instance or "")
                 if wait is None:
-                    raise NoServiceError(f"no service answered {self._key(call, instance)}")
+                    waited = time.monotonic() - started
+                    raise NoServiceError(tried, self.endpoints, waited, self.timeout)
             else:
                 wait = None
                 if self._retryable_status(*answer):
