@@ -4,10 +4,11 @@
     uv run python bench/cli.py --rounds 15
 
 Every figure is the median wall time of a fresh process (the console script, as a user
-runs it): `springline --help`, and `springline solve` on a 10-node problem (2-D, start,
-via point and goal, one sphere obstacle), beside `python -c pass`, `python -c "import
-numpy"` and `python -c "import springline.engine"` (what `solve` cannot avoid). Rounds
-run every command in turn, so the machine's slow and fast phases fall on all rows alike.
+runs it): `springline --help`, and `springline solve` on the README's example at 10 nodes
+(2-D, start, via point and goal, one sphere at confidence 0.5), beside `python -c pass`,
+`python -c "import numpy"` and `python -c "import springline.engine"` (what `solve` cannot
+avoid). Rounds run every command in turn, so the machine's slow and fast phases fall on all
+rows alike.
 
 Two set-ups:
 
@@ -32,25 +33,17 @@ import tempfile
 import time
 from pathlib import Path
 
-PROBLEM = {
-    "demonstrations": [
-        {
-            "points": [
-                [0.0, 0.0], [0.5, 0.35], [1.0, 0.6], [1.5, 0.78], [2.0, 0.85],
-                [2.5, 0.8], [3.0, 0.65], [3.5, 0.45], [4.0, 0.2], [4.5, 0.0],
-            ]
-        }
-    ],
-    "nodes": 10,
-    "stretch": 0.1,
-    "bend": 0.1,
-    "constraints": [
-        {"id": "start", "node": 0, "center": [0.0, 0.0]},
-        {"id": "via", "node": 5, "center": [2.5, 0.7], "radius": 0.02},
-        {"id": "goal", "node": -1, "center": [4.5, 0.0]},
-    ],
-    "obstacles": [{"id": "ball", "kind": "sphere", "center": [1.2, 0.95], "radius": 0.2}],
-}  # fmt: skip
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from support.problems import readme_example
+
+
+def small_problem() -> dict:
+    """The README's example at 10 nodes (its via point at node 5)."""
+    problem = readme_example()
+    problem["nodes"] = 10
+    problem["constraints"][1]["node"] = 5
+    return problem
+
 
 TARGETS = {"springline --help": 0.4, "springline solve (10 nodes)": 1.2}
 
@@ -93,7 +86,7 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="springline-bench-cli-") as tmp:
         problem = Path(tmp) / "problem.json"
-        problem.write_text(json.dumps(PROBLEM))
+        problem.write_text(json.dumps(small_problem()))
         base = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         setups = {
             "as here": dict(os.environ),

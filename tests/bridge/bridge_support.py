@@ -7,7 +7,6 @@ import functools
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -19,6 +18,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from support.net import endpoint as endpoint
+from support.net import free_port as free_port
 
 REPO = Path(__file__).resolve().parents[2]
 RECORDINGS = ("jaco_box_pushing.h5", "jaco_box_reaching.h5")
@@ -45,18 +46,6 @@ def read_recording(path: Path) -> Recording:
             np.array(f["joint_state_info/joint_positions"]),
             np.array(f["cartesian_info/positions"]),
         )
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free right now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def endpoint(port: int) -> str:
-    """The explicit zenoh endpoint of a loopback port."""
-    return f"tcp/127.0.0.1:{port}"
 
 
 def springline(*args: str) -> list[str]:

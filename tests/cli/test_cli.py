@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from support.problems import README_EXAMPLE, readme_example
 
 from springline.engine.examples import via_point_problem
 
@@ -103,19 +104,14 @@ def test_every_operation_has_a_command() -> None:
     assert sorted(COMMANDS.values()) == sorted(OPERATION_NAMES)
 
 
-README_EXAMPLE = {
-    "demonstrations": [{"points": [[0.0, 0.0], [0.5, 0.4], [1.0, 0.5], [1.5, 0.4], [2.0, 0.0]]}],
-    "nodes": 40,
-    "stretch": 0.1,
-    "bend": 0.1,
-    "constraints": [
-        {"id": "start", "node": 0, "center": [0.0, 0.0]},
-        {"id": "via", "node": 20, "center": [1.0, 0.3], "radius": 0.02},
-        {"id": "goal", "node": -1, "center": [2.0, 0.0]},
-    ],
-    "obstacles": [{"id": "ball", "kind": "sphere", "center": [1.5, 0.1], "radius": 0.15}],
-    "obstacle_confidence": 0.5,
-}
+def test_the_shared_readme_example_is_the_readmes() -> None:
+    import ast
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    literal = re.search(r"Problem\.model_validate\(\n(.*?)\n\)\n", text, flags=re.S)
+    assert literal, "README.md no longer builds its example with Problem.model_validate"
+    assert ast.literal_eval(literal.group(1)) == README_EXAMPLE
 
 
 @pytest.mark.parametrize(
@@ -130,7 +126,7 @@ README_EXAMPLE = {
 def test_extreme_values_exit_2_naming_the_field_without_a_traceback(
     path: tuple[str | int, ...], value: float
 ) -> None:
-    bad = json.loads(json.dumps(README_EXAMPLE))
+    bad = readme_example()
     target = bad
     for key in path[:-1]:
         target = target[key]

@@ -9,12 +9,10 @@ reproduction once (a retried write carries its Idempotency-Key).
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import textwrap
 import threading
-import uuid
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -23,6 +21,7 @@ from typing import Any
 import httpx
 import pytest
 from service_support import ServiceProcess, free_port, sample_problem
+from support.pg import fresh_database
 
 import springline.client as sdk
 
@@ -68,17 +67,8 @@ def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'shared.db'}"
         return
-    dsn = os.environ.get("SPRINGLINE_TEST_PG_DSN")
-    if not dsn:
-        pytest.skip("PostgreSQL needs SPRINGLINE_TEST_PG_DSN (scripts/ci-services.sh sets it)")
-    import psycopg
-
-    name = f"sl_{uuid.uuid4().hex[:12]}"
-    with psycopg.connect(dsn, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    yield f"{dsn.rpartition('/')[0]}/{name}"
-    with psycopg.connect(dsn, autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    with fresh_database() as url:
+        yield url
 
 
 ROUTER = textwrap.dedent(

@@ -11,24 +11,15 @@ from __future__ import annotations
 import copy
 import math
 import random
+import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
-T = TypeVar("T")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: bench/ imports us too
+from support.problems import README_EXAMPLE as README_EXAMPLE
 
-README_EXAMPLE: dict[str, Any] = {
-    "demonstrations": [{"points": [[0.0, 0.0], [0.5, 0.4], [1.0, 0.5], [1.5, 0.4], [2.0, 0.0]]}],
-    "nodes": 40,
-    "stretch": 0.1,
-    "bend": 0.1,
-    "constraints": [
-        {"id": "start", "node": 0, "center": [0.0, 0.0]},
-        {"id": "via", "node": 20, "center": [1.0, 0.3], "radius": 0.02},
-        {"id": "goal", "node": -1, "center": [2.0, 0.0]},
-    ],
-    "obstacles": [{"id": "ball", "kind": "sphere", "center": [1.5, 0.1], "radius": 0.15}],
-    "obstacle_confidence": 0.5,
-}
+T = TypeVar("T")
 
 MAX = 1.7976931348623157e308
 EXTREMES = (

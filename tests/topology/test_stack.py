@@ -9,13 +9,13 @@ every one a zenoh client of the router.
 from __future__ import annotations
 
 import json
-import os
 import socket
-import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 import pytest
+from support.pg import fresh_database
 from topology_support import (
     REPO,
     ROUTER_CONFIG,
@@ -30,7 +30,6 @@ from topology_support import (
     wait_ready,
 )
 
-PG_ENV = "SPRINGLINE_TEST_PG_DSN"
 ROUTER = "tcp/zenoh:7447"
 SHARED_DATA = REPO.parent / "shared" / "data"
 
@@ -45,22 +44,10 @@ def override(args: list[str], values: dict[str, str]) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def pg_url() -> str:
+def pg_url() -> Iterator[str]:
     """A fresh PostgreSQL database for the module (the two services share it)."""
-    import psycopg
-
-    dsn = os.environ.get(PG_ENV)
-    if not dsn:
-        if os.environ.get("SPRINGLINE_TEST_PG_REQUIRED"):
-            pytest.fail(f"{PG_ENV} is required here but not set")
-        pytest.skip(f"the stack needs PostgreSQL: {PG_ENV} (source scripts/ci-services.sh)")
-    name = f"sl_stack_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(dsn, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    base, _, _ = dsn.rpartition("/")
-    yield f"{base}/{name}"
-    with psycopg.connect(dsn, autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    with fresh_database("sl_stack") as url:
+        yield url
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -18,24 +17,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from support.net import endpoint as endpoint
+from support.net import free_port as free_port
 
 REPO = Path(__file__).resolve().parents[2]
 DOCKER = REPO / "docker"
 COMPOSE = DOCKER / "compose.yaml"
 ROUTER_CONFIG = DOCKER / "zenoh" / "router.json5"
 ALIVE = "springline/v1/alive"
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free right now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def endpoint(port: int) -> str:
-    """The explicit zenoh endpoint of a loopback port."""
-    return f"tcp/127.0.0.1:{port}"
 
 
 def springline(*args: str) -> list[str]:

@@ -5,12 +5,12 @@ and written by the Recorder (what `bridge --record` does, without the processes)
 from __future__ import annotations
 
 import json
-import socket
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from support.net import free_port as free_port
 
 from springline.bridge.model import RobotModel
 from springline.bridge.planner import plan_execution
@@ -26,12 +26,6 @@ class Recorded:
     reproduction: np.ndarray
     t: np.ndarray
     q: np.ndarray
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def tool_arc(model: RobotModel, n: int = 25) -> np.ndarray:
