@@ -5,8 +5,9 @@ One stack of real processes per topology (module fixture, shared by its tests), 
 jaco2 arms (`--robot-id`) whose processes run in different modes, so that every mode of every
 process is exercised in every topology:
 
-- direct: each bridge connects to the service (a peer), each robot to its bridge, the SDK to
-  the service, the CLI to a bridge; arm a: bridge default, robot client, CLI default; arm b:
+- direct: each bridge connects to the service (a peer), each robot to its bridge, the SDK and
+  the operator's commands (`health`, `skills`) to the service, the CLI (`execute`, `record`)
+  to a bridge; arm a: bridge default, robot client, CLI default; arm b:
   bridge, robot (listening) and CLI peers; the SDK at its default, peer and client.
 - router-gossip-on / router-gossip-off: every process connects to the router only; arms left
   and right: one of bridge and robot explicitly `--mode client`, the other at its default
@@ -44,6 +45,7 @@ from topology_support import (
 )
 
 import springline.client as sdk
+from springline.recording.recorder import topic_prefix
 
 CELLS: dict[str, dict[str, Any]] = {
     "direct": {
@@ -243,6 +245,34 @@ def test_the_cli_executes_a_stored_reproduction(stack: Stack, tmp_path: Path) ->
     assert result.returncode == 0, result.stderr
     status = final_status(result)
     assert status["state"] == "done" and status["robot"] == arm
+
+
+def test_the_operator_commands_at_their_default_mode_reach_the_service(
+    stack: Stack, tmp_path: Path
+) -> None:
+    # `--mode` left at auto: a client of the one endpoint, the service itself or the router
+    entry = ["--connect", stack.sdk_entry]
+    health = run_cli("health", "--ready", *entry, "--timeout", "30")
+    assert health.returncode == 0, health.stderr
+    assert json.loads(health.stdout)["instance"] == stack.instance
+    skill = tmp_path / "skill.json"
+    skill.write_text(json.dumps({"demonstrations": [{"points": [[0, 0], [1, 1], [2, 0]]}]}))
+    created = run_cli("skills", "create", str(skill), "--name", f"cli-{stack.cell}", *entry)
+    assert created.returncode == 0, created.stderr
+    listed = run_cli("skills", "list", "--all", *entry)
+    assert listed.returncode == 0, listed.stderr
+    assert json.loads(created.stdout)["id"] in {s["id"] for s in json.loads(listed.stdout)}
+
+
+def test_record_at_its_default_mode_records_an_arm(stack: Stack, tmp_path: Path) -> None:
+    arm = stack.arms[0]
+    out = tmp_path / "arm.mcap"
+    where = ["--connect", stack.cli_entries[arm], "--robot", arm, "--duration", "2"]
+    done = run_cli("record", "--out", str(out), *where)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert summary["file"] == str(out) and out.stat().st_size > 0
+    assert summary["messages"].get(f"{topic_prefix(arm)}/joint_state", 0) > 10, summary
 
 
 def test_an_unknown_stored_reproduction_is_the_services_404(stack: Stack, tmp_path: Path) -> None:

@@ -3,7 +3,7 @@ saying what to change; what is unreachable is named (a 503 naming the key, not a
 
 - a peer that reaches a router (gossip on or off): peers behind a router reach each other only
   when they can also connect directly, so every process refuses it (service, bridge, mock
-  robot, CLI, SDK);
+  robot, the CLI's execute, health, skills and record, SDK);
 - a client that listens, or that has nothing to connect to;
 - a stored reproduction that no service answers: 503 `no-service` naming the key.
 """
@@ -78,6 +78,9 @@ def test_a_peer_through_a_router_is_refused_by_every_process(router: str, tmp_pa
             "bridge": ["bridge", "--robot", "jaco2", *peer],
             "mock-robot": ["mock-robot", "--robot", "jaco2", *peer],
             "execute": ["execute", "-", *peer],
+            "health": ["health", *peer],
+            "skills": ["skills", "list", *peer],
+            "record": ["record", "--out", str(tmp_path / "r.mcap"), *peer],
         }
     )
     for name, (code, err) in results.items():

@@ -14,6 +14,7 @@ from typing import Annotated, Any
 import typer
 
 from .service_client import (
+    DEFAULT_MODE,
     ConnectOpt,
     ModeOpt,
     Target,
@@ -43,7 +44,7 @@ def health(
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: ModeOpt = DEFAULT_MODE,
     token: TokenOpt = None,
     timeout: TimeoutOpt = 10.0,
 ) -> None:

@@ -29,7 +29,14 @@ def record(
     listen: Annotated[
         list[str] | None, typer.Option("--listen", help="Zenoh endpoint to listen on (repeatable).")
     ] = None,
-    mode: Annotated[str, typer.Option("--mode", help="Zenoh mode: peer or client.")] = "peer",
+    mode: Annotated[
+        str,
+        typer.Option(
+            "--mode",
+            help="Zenoh mode: auto (a client of one --connect endpoint, the bridge or a router, "
+            "and no --listen; else a peer), peer or client.",
+        ),
+    ] = "auto",
     duration: Annotated[
         float | None, typer.Option("--duration", min=0.0, help="Stop after this long (s).")
     ] = None,
@@ -44,9 +51,10 @@ def record(
 
     from springline.bridge.zenoh_config import DEFAULT_BRIDGE_LISTEN, open_session
     from springline.recording.recorder import Recorder, default_path
+    from springline.schemas.topology import MODES
 
-    if mode not in ("peer", "client"):
-        typer.echo(f"--mode must be peer or client, got {mode!r}", err=True)
+    if mode not in MODES:
+        typer.echo(f"--mode must be auto, peer or client, got {mode!r}", err=True)
         raise typer.Exit(2)
     path = out if out.suffix == ".mcap" else default_path(out, robot)
     if listen is None and connect is None:

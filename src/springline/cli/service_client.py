@@ -39,8 +39,16 @@ ConnectOpt = Annotated[
         help=f"zenoh endpoint to connect to (repeat; implies --zenoh; default: {DEFAULT_ZENOH}).",
     ),
 ]
+DEFAULT_MODE = "auto"
+"""As every Springline process: a client of one --connect endpoint (a service or a router)."""
 ModeOpt = Annotated[
-    str, typer.Option("--mode", metavar="MODE", help="zenoh mode: peer or client (a router).")
+    str,
+    typer.Option(
+        "--mode",
+        metavar="MODE",
+        help="zenoh mode: auto (a client of one --connect endpoint, a service or a router; "
+        "else a peer), peer (direct connections only) or client.",
+    ),
 ]
 TokenOpt = Annotated[
     str | None,
@@ -109,7 +117,7 @@ def target(
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: ModeOpt = DEFAULT_MODE,
     token: TokenOpt = None,
     timeout: TimeoutOpt = 30.0,
 ) -> Target:
@@ -121,15 +129,29 @@ def target(
 @contextmanager
 def failures(where: Target) -> Iterator[None]:
     """Turn the SDK's exceptions into the CLI's output and exit codes: a refusal prints its
-    problem document on standard error (exit 2, 3, 4 or 1), no answer one line (exit 9)."""
+    problem document on standard error (exit 2, 3, 4 or 1), no answer one line (exit 9); a
+    zenoh mode that cannot work with the endpoints is invalid input (exit 2) naming the option."""
     import springline.client as sdk
-    from springline.schemas.errors import EXIT_UNREACHABLE, exit_code
+    from springline.schemas.errors import (
+        EXIT_INVALID,
+        EXIT_UNREACHABLE,
+        exit_code,
+        problem_document,
+    )
 
     try:
         yield
+    except sdk.TopologyError as exc:
+        detail = f"cannot open the zenoh session: {exc}"
+        doc = problem_document("invalid-input", detail, [exc.field])
+        typer.echo(doc.model_dump_json(exclude_none=True, indent=2), err=True)
+        raise typer.Exit(EXIT_INVALID) from None
     except sdk.ProblemError as exc:
         typer.echo(exc.problem.model_dump_json(exclude_none=True, indent=2), err=True)
         raise typer.Exit(exit_code(exc.problem)) from None
+    except sdk.NoServiceError as exc:  # it names the keys, the endpoints and the time
+        typer.echo(f"springline: {exc}", err=True)
+        raise typer.Exit(EXIT_UNREACHABLE) from None
     except sdk.TransportError as exc:
         typer.echo(f"springline: no service answered at {where.where}: {exc}", err=True)
         raise typer.Exit(EXIT_UNREACHABLE) from None

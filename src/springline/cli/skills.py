@@ -16,6 +16,7 @@ from typing import Annotated, Any
 import typer
 
 from .service_client import (
+    DEFAULT_MODE,
     ConnectOpt,
     ModeOpt,
     TimeoutOpt,
@@ -95,7 +96,7 @@ def create(
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: ModeOpt = DEFAULT_MODE,
     token: TokenOpt = None,
     timeout: TimeoutOpt = 30.0,
 ) -> None:
@@ -128,7 +129,7 @@ def list_(
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: ModeOpt = DEFAULT_MODE,
     token: TokenOpt = None,
     timeout: TimeoutOpt = 30.0,
 ) -> None:
@@ -146,7 +147,7 @@ def get(
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: ModeOpt = DEFAULT_MODE,
     token: TokenOpt = None,
     timeout: TimeoutOpt = 30.0,
 ) -> None:
@@ -161,7 +162,7 @@ def delete(
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: ModeOpt = DEFAULT_MODE,
     token: TokenOpt = None,
     timeout: TimeoutOpt = 30.0,
 ) -> None:
@@ -187,7 +188,7 @@ def reproduce(
     url: UrlOpt = None,
     zenoh: ZenohOpt = False,
     connect: ConnectOpt = None,
-    mode: ModeOpt = "peer",
+    mode: ModeOpt = DEFAULT_MODE,
     token: TokenOpt = None,
     timeout: TimeoutOpt = 60.0,
 ) -> None:
