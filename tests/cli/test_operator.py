@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 from service_support import ServiceProcess, free_port, sample_problem
+from support.pg import drop_database, fresh_database
 
-from springline.schemas.errors import EXIT_FAILED, EXIT_INVALID, EXIT_UNREACHABLE
+from springline.schemas.errors import EXIT_FAILED, EXIT_INVALID, EXIT_NOT_READY, EXIT_UNREACHABLE
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -87,6 +88,22 @@ def test_health_over_http_and_zenoh(cli_service: ServiceProcess) -> None:
     assert over_http["ready"] and over_http["instance"] == over_zenoh["instance"]
     every = _ok(springline("health", "--all", "--connect", cli_service.zenoh_endpoint))
     assert [s["instance"] for s in every] == [over_http["instance"]]
+
+
+def test_health_ready_checks_the_store_over_http_and_zenoh() -> None:
+    # a service on its own PostgreSQL database, which is then dropped under it
+    with fresh_database("sl_ready") as store, ServiceProcess(workers=1, store=store) as svc:
+        http, zenoh = ["--url", svc.url], ["--connect", svc.zenoh_endpoint]
+        for where in (http, zenoh):
+            assert _ok(springline("health", "--ready", *where))["ready"] is True
+        drop_database(store.rpartition("/")[2])
+        for where in (http, zenoh):
+            done = springline("health", "--ready", *where)
+            assert done.returncode == EXIT_NOT_READY, (where, done.stdout, done.stderr)
+            state = json.loads(done.stdout)
+            assert state["ready"] is False and state["status"] == "starting", state
+        alive = _ok(springline("health", *zenoh))  # liveness does not ask the store
+        assert alive["ready"] is True
 
 
 def test_no_service(cli_service: ServiceProcess) -> None:

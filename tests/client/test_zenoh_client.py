@@ -30,6 +30,8 @@ def test_operations(zclient: sdk.ZenohClient, sdk_service: ServiceProcess, probl
     assert len(zclient.family(problem=problem, levels=[0.5]).reproductions) == 1
     assert zclient.limits().max_nodes == 2000
     assert zclient.health().ready
+    ready = zclient.ready()  # health?ready: the store checked too, as /readyz
+    assert ready.ready and ready.store == "sqlite"
 
 
 def test_refusals(zclient: sdk.ZenohClient, problem: dict[str, Any]) -> None:

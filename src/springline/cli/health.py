@@ -1,10 +1,10 @@
 """CLI command: `springline health`, a running service's state over HTTP or zenoh.
 
-Prints the service's Health (`/healthz`, with `--ready` `/readyz`, which also checks the
-store; over zenoh the `health` key) as JSON; with `--all`
-the Health of every instance (each `--url`, or every live zenoh instance) as a list. Exit 0
-when every instance answered (and, with `--ready`, is ready), 13 when one is not ready, 9
-when one did not answer.
+Prints the service's Health as JSON: `/healthz`, or with `--ready` `/readyz`, which also
+checks the store (over zenoh the `health` key, with `--ready` `health?ready`, the store
+checked too); with `--all` the Health of every instance (each `--url`, or every live zenoh
+instance) as a list. Exit 0 when every instance answered (and, with `--ready`, is ready), 13
+when one is not ready, 9 when one did not answer.
 """
 
 from __future__ import annotations
@@ -67,10 +67,8 @@ def health(
 
 
 def _state(client: Any, ready: bool) -> Any:
-    """The Health: over HTTP with `ready` the `/readyz` one (store checked too)."""
-    if ready and hasattr(client, "ready"):
-        return client.ready()
-    return client.health()
+    """The Health; with `ready` the `/readyz` one (store checked too), over HTTP or zenoh."""
+    return client.ready() if ready else client.health()
 
 
 def _every(where: Target, ready: bool) -> list[dict[str, Any]]:

@@ -59,7 +59,7 @@ MAX_BACKLOG = 64
 
 class ZenohFrontEnd:
     """One zenoh session serving the service's keys until `close()`: solves go to `pool`,
-    skill operations to `skills`; `health` reports the process's state."""
+    skill operations to `skills`; `health(check_store=...)` reports the process's state."""
 
     def __init__(
         self,
@@ -68,7 +68,7 @@ class ZenohFrontEnd:
         pool: SolverPool,
         skills: SkillService,
         metrics: Metrics,
-        health: Callable[[], Health],
+        health: Callable[..., Health],
     ) -> None:
         self.settings = settings
         self.pool = pool
@@ -181,8 +181,27 @@ class ZenohFrontEnd:
         self._reply(query, Outcome(200, body), "limits", time.perf_counter())
 
     def _on_health(self, query: zenoh.Query) -> None:
-        body = self.health().model_dump_json(exclude_none=True).encode()
-        self._reply(query, Outcome(200, body), "health", time.perf_counter())
+        """`health`; `health?ready` is `/readyz`'s answer, the store checked too (on a store
+        thread: a ping may wait on the database)."""
+        started = time.perf_counter()
+        if "ready" not in query.parameters:
+            self._answer_health(query, started, check_store=False)
+        elif not self._backlog.acquire(blocking=False):
+            self._reply(query, _busy(), "health", started)
+        else:
+            try:
+                self._executor.submit(self._answer_health, query, started, check_store=True)
+            except RuntimeError:  # shutting down
+                self._backlog.release()
+                query.drop()
+
+    def _answer_health(self, query: zenoh.Query, started: float, *, check_store: bool) -> None:
+        try:
+            body = self.health(check_store=check_store).model_dump_json(exclude_none=True)
+            self._reply(query, Outcome(200, body.encode()), "health", started)
+        finally:
+            if check_store:
+                self._backlog.release()
 
     # -- skills ---------------------------------------------------------------------------------
 

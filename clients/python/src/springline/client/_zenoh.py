@@ -11,6 +11,7 @@ import json
 import threading
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from typing import Any, TypeVar
 
 import zenoh
@@ -272,6 +273,11 @@ class ZenohClient(BaseClient):
     def health(self) -> Health:
         """The answering service's health."""
         return self._send(self._health())
+
+    def ready(self) -> Health:
+        """The answering service's readiness, as `/readyz` answers it: `ready` also checks the
+        store (the query `health?ready`)."""
+        return self._send(replace(self._health(), params={"ready": "true"}))
 
     def create_skill(
         self,
