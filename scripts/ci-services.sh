@@ -7,6 +7,15 @@
 # stops the cluster and removes its directory when the sourcing shell exits. Any failure to
 # start is fatal: the PostgreSQL tests must run in CI.
 
+# apt-get update at most once per run (PostgreSQL and Chromium may both be missing).
+_sl_apt_install() {
+  if [ -z "${_SL_APT_UPDATED:-}" ]; then
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq >/dev/null || return 1
+    _SL_APT_UPDATED=1
+  fi
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null
+}
+
 _sl_pg_fail() {
   echo "ci-services: $*" >&2
   return 1 2>/dev/null || exit 1
@@ -30,9 +39,7 @@ _sl_pg_start() {
       _sl_pg_fail "PostgreSQL is not installed and this is not root (apt-get install postgresql)"
       return 1
     fi
-    DEBIAN_FRONTEND=noninteractive apt-get update -qq >/dev/null \
-      && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-        postgresql >/dev/null \
+    _sl_apt_install --no-install-recommends postgresql \
       || { _sl_pg_fail "apt-get install postgresql failed"; return 1; }
     bindir="$(_sl_pg_bindir)"
     [ -n "$bindir" ] || { _sl_pg_fail "no pg_ctl after installing postgresql"; return 1; }
@@ -98,7 +105,7 @@ _sl_chromium() {
     return 0
   fi
   echo "== installing Chromium from Debian packages (the viewer's browser tests)"
-  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
-    >/dev/null 2>&1 || echo "ci-services: Chromium could not be installed; browser tests skip" >&2
+  _sl_apt_install chromium >/dev/null 2>&1 \
+    || echo "ci-services: Chromium could not be installed; browser tests skip" >&2
 }
 _sl_chromium
