@@ -120,5 +120,6 @@ def test_subscribe_status(sdk_service: ServiceProcess) -> None:
 
 
 def test_connect_error() -> None:
+    # nothing listens there: a client gives up after its connect timeout (default 10 s)
     with pytest.raises(sdk.ConnectError):
-        sdk.ZenohClient(["tcp/127.0.0.1:9"], mode="client", wait=0)
+        sdk.ZenohClient(["tcp/127.0.0.1:9"], mode="client", wait=0, connect_timeout=0.5)

@@ -44,10 +44,12 @@ def client_config(
     mode: str = "auto",
     listen: list[str] | None = None,
     config_file: str | None = None,
+    connect_timeout: float | None = None,
 ) -> zenoh.Config:
     """The shared session defaults (`springline.schemas.topology`: explicit endpoints, gossip
-    on, multicast off; mode auto: a client, as it only connects), or a JSON5 file's config
-    with the endpoints given put over it. TopologyError: a mode that cannot work."""
+    on, multicast off; mode auto: a client, as it only connects; a client waits
+    `connect_timeout` s, default 10, for its endpoint), or a JSON5 file's config with the
+    endpoints given put over it. TopologyError: a mode that cannot work."""
     connect = connect or [DEFAULT_ENDPOINT]
     if config_file is not None:
         cfg = zenoh.Config.from_file(config_file)
@@ -58,8 +60,9 @@ def client_config(
             cfg.insert_json5("listen/endpoints", json.dumps(listen))
         return cfg
     resolved = resolve_mode(mode, listen or [], connect)
+    wait = {} if connect_timeout is None else {"connect_timeout_ms": int(connect_timeout * 1000)}
     cfg = zenoh.Config()
-    for key, value in session_settings(resolved, listen or [], connect).items():
+    for key, value in session_settings(resolved, listen or [], connect, **wait).items():
         cfg.insert_json5(key, json.dumps(value))
     return cfg
 
@@ -113,6 +116,9 @@ class ZenohClient(BaseClient):
         see `_instances.py`); with no instance known yet, to the shared keys.
     session : zenoh.Session, optional
         Reuse an open session (it is not closed by `close()`).
+    connect_timeout : float, optional
+        Seconds a client waits for its endpoint before `ConnectError` (default 10: a router
+        or service starting late).
     """
 
     def __init__(
@@ -128,6 +134,7 @@ class ZenohClient(BaseClient):
         retries: int = 2,
         validate: bool = True,
         wait: float = 5.0,
+        connect_timeout: float | None = None,
     ) -> None:
         super().__init__(timeout=timeout, retries=retries, validate=validate)
         self.instance = instance
@@ -136,7 +143,7 @@ class ZenohClient(BaseClient):
         self.endpoints: list[str] = []
         """Where this client's own session connects (empty for a session passed in)."""
         if session is None:
-            cfg = client_config(connect, mode, listen, config_file)
+            cfg = client_config(connect, mode, listen, config_file, connect_timeout)
             self.endpoints = _endpoints(cfg)
             try:
                 session = zenoh.open(cfg)
