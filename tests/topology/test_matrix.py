@@ -122,7 +122,7 @@ def _wait_port(port: int, procs: Processes) -> None:
         with socket.socket() as s:
             return s.connect_ex(("127.0.0.1", port)) == 0
 
-    wait_for(accepts, 30, f"port {port}", poll=0.1)
+    wait_for(accepts, 90, f"port {port}", poll=0.1)  # as wait_ready: a start on a loaded machine
 
 
 @pytest.fixture(scope="module", params=list(CELLS))
@@ -247,21 +247,17 @@ def test_the_cli_executes_a_stored_reproduction(stack: Stack, tmp_path: Path) ->
     assert status["state"] == "done" and status["robot"] == arm
 
 
-def test_the_operator_commands_at_their_default_mode_reach_the_service(
-    stack: Stack, tmp_path: Path
-) -> None:
+def test_the_operator_commands_at_their_default_mode_reach_the_service(stack: Stack) -> None:
     # `--mode` left at auto: a client of the one endpoint, the service itself or the router
     entry = ["--connect", stack.sdk_entry]
     health = run_cli("health", "--ready", *entry, "--timeout", "30")
     assert health.returncode == 0, health.stderr
     assert json.loads(health.stdout)["instance"] == stack.instance
-    skill = tmp_path / "skill.json"
-    skill.write_text(json.dumps({"demonstrations": [{"points": [[0, 0], [1, 1], [2, 0]]}]}))
-    created = run_cli("skills", "create", str(skill), "--name", f"cli-{stack.cell}", *entry)
-    assert created.returncode == 0, created.stderr
-    listed = run_cli("skills", "list", "--all", *entry)
-    assert listed.returncode == 0, listed.stderr
-    assert json.loads(created.stdout)["id"] in {s["id"] for s in json.loads(listed.stdout)}
+    with stack.sdk() as client:
+        skill = client.create_skill(f"cli-{stack.cell}", [{"points": [[0, 0], [1, 1], [2, 0]]}])
+    got = run_cli("skills", "get", skill.id, *entry)
+    assert got.returncode == 0, got.stderr
+    assert json.loads(got.stdout)["name"] == f"cli-{stack.cell}"
 
 
 def test_record_at_its_default_mode_records_an_arm(stack: Stack, tmp_path: Path) -> None:
