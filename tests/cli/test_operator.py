@@ -111,6 +111,10 @@ def test_no_service(cli_service: ServiceProcess) -> None:
     done = springline("health", "--url", nobody)
     assert done.returncode == EXIT_UNREACHABLE
     assert done.stderr.count("\n") == 1 and nobody in done.stderr
+    dead = f"tcp/127.0.0.1:{free_port()}"  # no zenoh there: a client gives up at --timeout
+    done = springline("health", "--connect", dead, "--timeout", "1")
+    assert done.returncode == EXIT_UNREACHABLE
+    assert done.stderr.count("\n") == 1 and dead in done.stderr
     mixed = springline("health", "--all", "--url", cli_service.url, "--url", nobody)
     assert mixed.returncode == EXIT_UNREACHABLE
     assert [("error" in s) for s in json.loads(mixed.stdout)] == [False, True]

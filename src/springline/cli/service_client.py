@@ -103,6 +103,7 @@ class Target:
                     mode=self.mode,
                     timeout=self.timeout,
                     wait=min(self.timeout, 5.0),
+                    connect_timeout=min(self.timeout, 10.0),
                     **options,
                 )
             else:
