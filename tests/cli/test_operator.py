@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 from service_support import ServiceProcess, free_port, sample_problem
+from support.pg import drop_database, fresh_database
 
-from springline.schemas.errors import EXIT_FAILED, EXIT_INVALID, EXIT_UNREACHABLE
+from springline.schemas.errors import EXIT_FAILED, EXIT_INVALID, EXIT_NOT_READY, EXIT_UNREACHABLE
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -89,11 +90,31 @@ def test_health_over_http_and_zenoh(cli_service: ServiceProcess) -> None:
     assert [s["instance"] for s in every] == [over_http["instance"]]
 
 
+def test_health_ready_checks_the_store_over_http_and_zenoh() -> None:
+    # a service on its own PostgreSQL database, which is then dropped under it
+    with fresh_database("sl_ready") as store, ServiceProcess(workers=1, store=store) as svc:
+        http, zenoh = ["--url", svc.url], ["--connect", svc.zenoh_endpoint]
+        for where in (http, zenoh):
+            assert _ok(springline("health", "--ready", *where))["ready"] is True
+        drop_database(store.rpartition("/")[2])
+        for where in (http, zenoh):
+            done = springline("health", "--ready", *where)
+            assert done.returncode == EXIT_NOT_READY, (where, done.stdout, done.stderr)
+            state = json.loads(done.stdout)
+            assert state["ready"] is False and state["status"] == "starting", state
+        alive = _ok(springline("health", *zenoh))  # liveness does not ask the store
+        assert alive["ready"] is True
+
+
 def test_no_service(cli_service: ServiceProcess) -> None:
     nobody = f"http://127.0.0.1:{free_port()}"
     done = springline("health", "--url", nobody)
     assert done.returncode == EXIT_UNREACHABLE
     assert done.stderr.count("\n") == 1 and nobody in done.stderr
+    dead = f"tcp/127.0.0.1:{free_port()}"  # no zenoh there: a client gives up at --timeout
+    done = springline("health", "--connect", dead, "--timeout", "1")
+    assert done.returncode == EXIT_UNREACHABLE
+    assert done.stderr.count("\n") == 1 and dead in done.stderr
     mixed = springline("health", "--all", "--url", cli_service.url, "--url", nobody)
     assert mixed.returncode == EXIT_UNREACHABLE
     assert [("error" in s) for s in json.loads(mixed.stdout)] == [False, True]

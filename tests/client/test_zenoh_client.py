@@ -30,6 +30,8 @@ def test_operations(zclient: sdk.ZenohClient, sdk_service: ServiceProcess, probl
     assert len(zclient.family(problem=problem, levels=[0.5]).reproductions) == 1
     assert zclient.limits().max_nodes == 2000
     assert zclient.health().ready
+    ready = zclient.ready()  # health?ready: the store checked too, as /readyz
+    assert ready.ready and ready.store == "sqlite"
 
 
 def test_refusals(zclient: sdk.ZenohClient, problem: dict[str, Any]) -> None:
@@ -50,8 +52,28 @@ def test_instances_and_no_service(zclient: sdk.ZenohClient, problem: dict[str, A
     pinned = sdk.ZenohClient(session=zclient.session, instance=instance, wait=0)
     assert pinned.health().instance == instance
     nobody = sdk.ZenohClient(session=zclient.session, instance="nobody", wait=0, retries=0)
-    with pytest.raises(sdk.NoServiceError):
+    with pytest.raises(sdk.NoServiceError) as info:
         nobody.reproduce(problem)
+    key = "springline/v1/instances/nobody/reproduce"
+    assert info.value.keys == [key] and info.value.endpoints == []
+    assert key in str(info.value) and "the given session" in str(info.value)
+    assert f"up to {nobody.timeout:g} s each" in str(info.value)
+
+
+def test_no_service_names_the_endpoints_keys_and_time(sdk_service: ServiceProcess) -> None:
+    # a client of the service that asks an instance nobody runs, retrying twice (idempotent)
+    where = sdk_service.zenoh_endpoint
+    with (
+        sdk.ZenohClient([where], instance="nobody", wait=0, retries=2, timeout=1.0) as z,
+        pytest.raises(sdk.NoServiceError) as info,
+    ):
+        z.limits()
+    err = info.value
+    assert err.endpoints == [where] and err.keys == ["springline/v1/instances/nobody/limits"] * 3
+    assert err.waited >= z.backoff * 3  # two backoffs, 0.1 s then 0.2 s
+    text = str(err)
+    assert f"over zenoh {where}" in text and "3 queries (up to 1 s each)" in text
+    assert f"in {err.waited:.2f} s" in text
 
 
 def test_skills_and_published_demonstrations(zclient: sdk.ZenohClient, problem: dict) -> None:
@@ -98,5 +120,6 @@ def test_subscribe_status(sdk_service: ServiceProcess) -> None:
 
 
 def test_connect_error() -> None:
+    # nothing listens there: a client gives up after its connect timeout (default 10 s)
     with pytest.raises(sdk.ConnectError):
-        sdk.ZenohClient(["tcp/127.0.0.1:9"], mode="client", wait=0)
+        sdk.ZenohClient(["tcp/127.0.0.1:9"], mode="client", wait=0, connect_timeout=0.5)

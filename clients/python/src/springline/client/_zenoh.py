@@ -11,6 +11,7 @@ import json
 import threading
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from typing import Any, TypeVar
 
 import zenoh
@@ -43,10 +44,12 @@ def client_config(
     mode: str = "auto",
     listen: list[str] | None = None,
     config_file: str | None = None,
+    connect_timeout: float | None = None,
 ) -> zenoh.Config:
     """The shared session defaults (`springline.schemas.topology`: explicit endpoints, gossip
-    on, multicast off; mode auto: a client, as it only connects), or a JSON5 file's config
-    with the endpoints given put over it. TopologyError: a mode that cannot work."""
+    on, multicast off; mode auto: a client, as it only connects; a client waits
+    `connect_timeout` s, default 10, for its endpoint), or a JSON5 file's config with the
+    endpoints given put over it. TopologyError: a mode that cannot work."""
     connect = connect or [DEFAULT_ENDPOINT]
     if config_file is not None:
         cfg = zenoh.Config.from_file(config_file)
@@ -57,10 +60,17 @@ def client_config(
             cfg.insert_json5("listen/endpoints", json.dumps(listen))
         return cfg
     resolved = resolve_mode(mode, listen or [], connect)
+    wait = {} if connect_timeout is None else {"connect_timeout_ms": int(connect_timeout * 1000)}
     cfg = zenoh.Config()
-    for key, value in session_settings(resolved, listen or [], connect).items():
+    for key, value in session_settings(resolved, listen or [], connect, **wait).items():
         cfg.insert_json5(key, json.dumps(value))
     return cfg
+
+
+def _endpoints(cfg: zenoh.Config) -> list[str]:
+    """The connect endpoints of `cfg` (a per-mode table counts as none)."""
+    value = json.loads(cfg.get_json("connect/endpoints"))
+    return [str(e) for e in value] if isinstance(value, list) else []
 
 
 def _check_session(cfg: zenoh.Config, session: zenoh.Session) -> None:
@@ -106,6 +116,9 @@ class ZenohClient(BaseClient):
         see `_instances.py`); with no instance known yet, to the shared keys.
     session : zenoh.Session, optional
         Reuse an open session (it is not closed by `close()`).
+    connect_timeout : float, optional
+        Seconds a client waits for its endpoint before `ConnectError` (default 10: a router
+        or service starting late).
     """
 
     def __init__(
@@ -121,13 +134,17 @@ class ZenohClient(BaseClient):
         retries: int = 2,
         validate: bool = True,
         wait: float = 5.0,
+        connect_timeout: float | None = None,
     ) -> None:
         super().__init__(timeout=timeout, retries=retries, validate=validate)
         self.instance = instance
         self.backoff = 0.1
         self._own = session is None
+        self.endpoints: list[str] = []
+        """Where this client's own session connects (empty for a session passed in)."""
         if session is None:
-            cfg = client_config(connect, mode, listen, config_file)
+            cfg = client_config(connect, mode, listen, config_file, connect_timeout)
+            self.endpoints = _endpoints(cfg)
             try:
                 session = zenoh.open(cfg)
             except zenoh.ZError as exc:
@@ -221,14 +238,17 @@ class ZenohClient(BaseClient):
         attempts = Attempts(
             self.instances, retries=self.retries, idempotent=call.idempotent, backoff=self.backoff
         )
+        started, tried = time.monotonic(), []
         while True:
             # no instance known (yet): the shared keys, which any instance answers
             instance = None if attempts.empty else attempts.next()
+            tried.append(self._key(call, instance))
             answer = self._query(call, instance)
             if answer is None:
                 wait = attempts.after_failure(instance or "")
                 if wait is None:
-                    raise NoServiceError(f"no service answered {self._key(call, instance)}")
+                    waited = time.monotonic() - started
+                    raise NoServiceError(tried, self.endpoints, waited, self.timeout)
             else:
                 wait = None
                 if self._retryable_status(*answer):
@@ -260,6 +280,11 @@ class ZenohClient(BaseClient):
     def health(self) -> Health:
         """The answering service's health."""
         return self._send(self._health())
+
+    def ready(self) -> Health:
+        """The answering service's readiness, as `/readyz` answers it: `ready` also checks the
+        store (the query `health?ready`)."""
+        return self._send(replace(self._health(), params={"ready": "true"}))
 
     def create_skill(
         self,
