@@ -190,7 +190,19 @@ class ZenohClient(BaseClient):
     # -- discovery --------------------------------------------------------------------------------
 
     def services(self, timeout: float = 2.0) -> list[str]:
-        """Instance ids of the live services (their liveliness tokens)."""
+        """Instance ids of the live services (their liveliness tokens), asked again until one
+        answers or `timeout` passes: just after the session opens, through a router, the
+        routes may not be there yet and a single ask comes back empty."""
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            out = self._alive_services(max(min(left, 0.5), 0.01))
+            if out or time.monotonic() >= deadline:
+                return out
+            time.sleep(0.05)
+
+    def _alive_services(self, timeout: float) -> list[str]:
+        """One liveliness ask for the services' tokens."""
         out = []
         for reply in self.session.liveliness().get(f"{PREFIX}/alive/service/*", timeout=timeout):
             if reply.ok is not None:
@@ -201,7 +213,7 @@ class ZenohClient(BaseClient):
         """Wait until at least one service (or `instance`) is alive; False on timeout."""
         deadline = time.monotonic() + timeout
         while True:
-            alive = self.services(timeout=0.5)
+            alive = self._alive_services(0.5)
             if (self.instance in alive) if self.instance else alive:
                 return True
             if time.monotonic() >= deadline:
