@@ -4,7 +4,8 @@ on a cubic spline through the plan's start and joint nodes, computed in the same
 50, 150 and 300 nodes of the same paths, the largest tool deviation at 1 kHz, planning time,
 streaming period jitter at 100 Hz, latency from execute to first command, resident memory.
 
-Usage: `uv run python bench/bridge.py [--seconds 10] [--load auto|engine|numpy|none]`.
+Usage: `uv run python bench/bridge.py [--seconds 10] [--load auto|engine|numpy|none]
+[--only kinematics|random|streaming]`.
 
 The streaming part starts a mock robot and a bridge as their own processes on loopback (zenoh
 peers, multicast off, explicit endpoints), executes a path, and reads the jitter the bridge
@@ -554,12 +555,18 @@ def main() -> None:
     parser.add_argument("--load", default="auto", choices=["auto", "engine", "numpy", "none"])
     parser.add_argument("--no-stream", action="store_true", help="skip the streaming part")
     parser.add_argument("--paths", type=int, default=1000, help="random paths to plan and check")
+    parser.add_argument(
+        "--only",
+        choices=["kinematics", "random", "streaming"],
+        help="run one part only (kinematics: FK, IK, durations against TOPP-RA, planning time)",
+    )
     args = parser.parse_args()
     rows: list[tuple[str, str, str | None]] = []
-    bench_kinematics(rows)
-    if args.paths:
+    if args.only in (None, "kinematics"):
+        bench_kinematics(rows)
+    if args.paths and args.only in (None, "random"):
         bench_random_paths(rows, args.paths)
-    if not args.no_stream:
+    if not args.no_stream and args.only in (None, "streaming"):
         bench_streaming(rows, args.seconds, args.load)
     width = max(len(r[0]) for r in rows)
     print(f"{'measure'.ljust(width)}  {'value':>12}  against target")

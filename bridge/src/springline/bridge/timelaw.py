@@ -68,7 +68,7 @@ class TimeLawOptions:
     cruise_rounds: int = 3
     loose_centripetal: float = 0.99
     loose_jerk: float = 0.86
-    tangential: float = 0.72
+    tangential: float = 0.95
     loose_merge: float = 0.33
     check_dt: float = 1e-3
     check_margin: float = 0.995
@@ -260,66 +260,102 @@ def _checked_motion(
     spline: BSpline, maxima: Maxima, limits: Limits, opts: TimeLawOptions
 ) -> PathMotion:
     """Near the limits, checked: loose shares per term, every joint's velocity, acceleration
-    and jerk computed exactly at every millisecond and at every phase start of the profile;
-    where one passes `check_margin` of its limit, the speed bound of that knot interval and
-    its neighbours is lowered by what the excess asks (square or cube root), and again."""
+    and jerk computed exactly at every millisecond and at every phase start of the profile.
+    Where one passes `check_margin` of its limit, the term that passes it is lowered in that
+    knot interval and its neighbours: the share of the acceleration (or jerk) limit left for
+    speeding up and slowing down when the tangential term q' s_ddot (or q' s_dddot) is the
+    larger part, else the speed bound, by what the excess asks (linearly, or by the square or
+    cube root), and again until no limit is passed."""
     knots, q1, q2, q3 = maxima
     with np.errstate(divide="ignore"):
         base = _speed_bounds(q1, q2, q3, limits, opts.loose_centripetal, opts.loose_jerk)
-        acc = np.min(opts.tangential * limits.acceleration / q1, axis=1)
-        jerk = np.min(opts.tangential * limits.jerk / q1, axis=1)
-    acc = np.where(np.isfinite(acc), acc, 1e3)
-    jerk = np.where(np.isfinite(jerk), jerk, 1e3)
-    scale = np.ones(len(base))
+        acc0 = np.min(limits.acceleration / q1, axis=1)
+        jerk0 = np.min(limits.jerk / q1, axis=1)
+    acc0 = np.where(np.isfinite(acc0), acc0, 1e3)
+    jerk0 = np.where(np.isfinite(jerk0), jerk0, 1e3)
+    n = len(base)
+    scale = np.ones(n)
+    share_a = np.full(n, opts.tangential)
+    share_j = np.full(n, opts.tangential)
     dt = 4 * opts.check_dt  # coarse while searching; the answer is checked at check_dt
     for _ in range(opts.check_rounds):
-        speed = base * scale
+        speed, acc, jerk = base * scale, acc0 * share_a, jerk0 * share_j
         sections = _sections(speed, opts.loose_merge)
         bounds = [
             (float(speed[a:b].min()), float(acc[a:b].min()), float(jerk[a:b].min()))
             for a, b in sections
         ]
         motion = _motion(spline, knots, sections, bounds)
-        passed, t, worst, by_jerk = _limit_ratios(motion, limits, dt, opts.check_margin)
-        if passed and dt == opts.check_dt:
+        check = _limit_check(motion, limits, dt, opts.check_margin)
+        if check is None and dt == opts.check_dt:
             return motion
-        if passed:
+        if check is None:
             dt = opts.check_dt
-            passed, t, worst, by_jerk = _limit_ratios(motion, limits, dt, opts.check_margin)
-            if passed:
+            check = _limit_check(motion, limits, dt, opts.check_margin)
+            if check is None:
                 return motion
-        bad = worst > opts.check_margin
-        cell = np.clip(
-            np.searchsorted(knots, motion.s(t[bad])[0], side="right") - 1, 0, len(base) - 1
-        )
-        need = np.where(
-            by_jerk[bad],
-            np.cbrt(opts.check_margin / worst[bad]),
-            np.sqrt(opts.check_margin / worst[bad]),
-        )
-        factor = np.ones(len(base))
-        np.minimum.at(factor, cell, np.minimum(need, 0.97))
-        factor = np.minimum(factor, np.minimum(np.r_[factor[1:], 1.0], np.r_[1.0, factor[:-1]]))
-        scale *= factor
+        s_bad, worst, term = check
+        cell = np.clip(np.searchsorted(knots, s_bad, side="right") - 1, 0, n - 1)
+        need = opts.check_margin / worst
+        for which, root, factor_of in (
+            (_SPEED_V, _linear, scale),
+            (_SPEED_A, np.sqrt, scale),
+            (_SPEED_J, np.cbrt, scale),
+            (_TANGENT_A, _linear, share_a),
+            (_TANGENT_J, _linear, share_j),
+        ):
+            pick = term == which
+            if not np.any(pick):
+                continue
+            step = root(need[pick])
+            factor = np.ones(n)
+            np.minimum.at(factor, cell[pick], np.minimum(step, 0.97))
+            factor = np.minimum(factor, np.minimum(np.r_[factor[1:], 1.0], np.r_[1.0, factor[:-1]]))
+            factor_of *= factor
     raise _NotConverged
 
 
-def _limit_ratios(
+def _linear(x: np.ndarray) -> np.ndarray:
+    """The factor a term that scales linearly needs (the velocity, a tangential share)."""
+    return x
+
+
+_SPEED_V, _SPEED_A, _SPEED_J, _TANGENT_A, _TANGENT_J = range(5)
+"""What a sample past a limit asks to lower: the speed (for the velocity, the centripetal
+acceleration or the curvature jerk terms) or the tangential share of acceleration or jerk."""
+
+
+def _limit_check(
     motion: PathMotion, limits: Limits, dt: float, margin: float
-) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
-    """Every `dt` and at every phase start: whether all joints stay within `margin` of each
-    limit, the times, the worst ratio to a limit at each, and whether the jerk is the worst."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Every `dt` and at every phase start: None when all joints stay within `margin` of each
+    limit, else, at the samples past it, the path parameter, the worst ratio to a limit and
+    which term to lower (`_SPEED_*` or `_TANGENT_*`)."""
     t = np.union1d(np.append(np.arange(0.0, motion.duration, dt), motion.duration), motion.breaks)
-    _, v, a, j = motion.evaluate(t)
-    ratio = np.stack(
-        [
-            (np.abs(v) / limits.velocity).max(axis=1),
-            (np.abs(a) / limits.acceleration).max(axis=1),
-            (np.abs(j) / limits.jerk).max(axis=1),
-        ]
-    )
+    s, sd, sdd, sddd = motion.s(t)
+    d1, d2, d3 = motion.d1(s), motion.d2(s), motion.d3(s)
+    tan_a = d1 * sdd[:, None]
+    nor_a = d2 * (sd**2)[:, None]
+    tan_j = d1 * sddd[:, None]
+    nor_j = d3 * (sd**3)[:, None] + 3 * d2 * (sd * sdd)[:, None]
+    rv = np.abs(d1 * sd[:, None]) / limits.velocity
+    ra = np.abs(tan_a + nor_a) / limits.acceleration
+    rj = np.abs(tan_j + nor_j) / limits.jerk
+    ratio = np.stack([rv.max(axis=1), ra.max(axis=1), rj.max(axis=1)])
     worst = ratio.max(axis=0)
-    return bool(worst.max() <= margin), t, worst, ratio[2] >= ratio[:2].max(axis=0)
+    bad = np.flatnonzero(worst > margin)
+    if len(bad) == 0:
+        return None
+    kind = np.argmax(ratio[:, bad], axis=0)  # 0 velocity, 1 acceleration, 2 jerk
+    ja, jj = np.argmax(ra[bad], axis=1), np.argmax(rj[bad], axis=1)
+    tangent_a = np.abs(tan_a[bad, ja]) > np.abs(nor_a[bad, ja])
+    tangent_j = np.abs(tan_j[bad, jj]) > np.abs(nor_j[bad, jj])
+    term = np.select(
+        [kind == 0, (kind == 1) & tangent_a, kind == 1, tangent_j],
+        [_SPEED_V, _TANGENT_A, _SPEED_A, _TANGENT_J],
+        _SPEED_J,
+    )
+    return s[bad], worst[bad], term
 
 
 def _bounded_motion(
