@@ -69,7 +69,7 @@ class TimeLawOptions:
     loose_centripetal: float = 0.99
     loose_jerk: float = 0.86
     tangential: float = 0.95
-    loose_merge: float = 0.33
+    loose_merge: float = 0.2
     check_dt: float = 1e-3
     check_margin: float = 0.995
     check_rounds: int = 25
@@ -403,10 +403,12 @@ def _motion(
     bounds: list[tuple[float, float, float]],
     w: np.ndarray | None = None,
 ) -> PathMotion:
-    """The profile through the sections: boundary speeds (unless given), then Ruckig."""
+    """The profile through the sections: boundary speeds (unless given), sections joined
+    where the speed keeps rising or falling across their boundary, then Ruckig."""
     edges = np.array([knots[a] for a, _ in sections] + [knots[-1]])
     if w is None:
         w = _boundary_speeds(np.diff(edges), bounds)
+    edges, w, bounds = _join_ramps(edges, w, bounds)
     profiles: list[Profile1D] = []
     t = 0.0
     for k, (vmax, amax, jmax) in enumerate(bounds):
@@ -414,6 +416,39 @@ def _motion(
         profiles.append(prof)
         t = float(prof.breaks[-1])
     return PathMotion(spline, profiles)
+
+
+def _join_ramps(
+    edges: np.ndarray, w: np.ndarray, bounds: list[tuple[float, float, float]]
+) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, float]]]:
+    """Join two neighbouring sections (under the lower of each bound) where the speed at
+    their boundary is below both speed bounds, and so set by what a ramp can reach: each
+    section ends at zero path acceleration, so a ramp across a boundary stops accelerating
+    there. Joined when one Ruckig profile through both is faster than the two."""
+    edges, w, bounds = list(edges), list(w), list(bounds)
+    times = [
+        _duration(edges[k], edges[k + 1], w[k], w[k + 1], *bounds[k]) for k in range(len(bounds))
+    ]
+    k = 1
+    while k < len(bounds):
+        (v0, a0, j0), (v1, a1, j1) = bounds[k - 1], bounds[k]
+        joined = (min(v0, v1), min(a0, a1), min(j0, j1))
+        if w[k] < (1 - 1e-6) * joined[0] and max(w[k - 1], w[k + 1]) <= joined[0]:
+            t = _duration(edges[k - 1], edges[k + 1], w[k - 1], w[k + 1], *joined)
+            if t < times[k - 1] + times[k]:
+                del edges[k], w[k], bounds[k], times[k]
+                bounds[k - 1], times[k - 1] = joined, t
+                continue
+        k += 1
+    return np.array(edges), np.array(w), bounds
+
+
+def _duration(
+    u0: float, u1: float, w0: float, w1: float, vmax: float, amax: float, jmax: float
+) -> float:
+    """Duration of Ruckig's profile for one section (inf when it cannot plan it)."""
+    traj = _ruckig(u0, u1, w0, w1, vmax, amax, jmax)
+    return math.inf if traj is None else float(traj.duration)
 
 
 def _speed_bounds(
@@ -481,17 +516,28 @@ def ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
 
 
 def _reach(v0: float, length: float, vmax: float, amax: float, jmax: float) -> float:
-    """Largest speed <= vmax that a section of `length` can change v0 into (either way)."""
-    if ramp_distance(v0, vmax, amax, jmax) <= length:
+    """Largest speed <= vmax that a section of `length` can change v0 into (either way): the
+    inverse of `ramp_distance` in closed form (a cubic below full acceleration, a quadratic
+    above)."""
+    if v0 >= vmax or ramp_distance(v0, vmax, amax, jmax) <= length:
         return vmax
-    lo, hi = min(v0, vmax), vmax
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        if ramp_distance(v0, mid, amax, jmax) <= length:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    if ramp_distance(v0, v0 + amax * amax / jmax, amax, jmax) >= length:
+        # (2 v0 + x^2) x / sqrt(jmax) = length with x = sqrt(dv): x^3 + 2 v0 x - c = 0
+        p, c = 2.0 * v0, length * math.sqrt(jmax)
+        d = math.sqrt((c / 2) ** 2 + (p / 3) ** 3)
+        x = math.cbrt(c / 2 + d) + math.cbrt(c / 2 - d)
+        dv = x * x
+    else:
+        # (v0 + dv / 2) (dv / amax + amax / jmax) = length, a quadratic in dv
+        qa, qb = 0.5 / amax, v0 / amax + 0.5 * amax / jmax
+        qc = v0 * amax / jmax - length
+        dv = (-qb + math.sqrt(qb * qb - 4 * qa * qc)) / (2 * qa)
+    v = min(v0 + max(dv, 0.0), vmax)
+    for _ in range(8):  # rounding: step back until the ramp fits
+        if v <= v0 or ramp_distance(v0, v, amax, jmax) <= length:
+            return v
+        v = v0 + (v - v0) * (1 - 1e-10)
+    return v0
 
 
 def _boundary_speeds(lengths: np.ndarray, bounds: list[tuple[float, float, float]]) -> np.ndarray:
@@ -523,17 +569,11 @@ def _section_profile(
     t0: float,
 ) -> Profile1D:
     """Ruckig in one dimension: from (u0, w0, 0) to (u1, w1, 0), never backwards."""
-    inp = ruckig.InputParameter(1)
-    inp.current_position, inp.current_velocity, inp.current_acceleration = [u0], [w0], [0.0]
-    inp.target_position, inp.target_velocity, inp.target_acceleration = [u1], [w1], [0.0]
-    inp.max_velocity, inp.min_velocity = [vmax], [0.0]
-    inp.max_acceleration, inp.max_jerk = [amax], [jmax]
-    traj = ruckig.Trajectory(1)
     try:
-        ok = _OTG.calculate(inp, traj) == ruckig.Result.Working
+        traj = _ruckig(u0, u1, w0, w1, vmax, amax, jmax, strict=True)
     except ruckig.RuckigError as exc:
         raise TimeLawError(k, f"section {k}: {exc}") from exc
-    if not ok:
+    if traj is None:
         raise TimeLawError(k, f"section {k}: Ruckig could not plan it")
     prof = traj.profiles[0][0]
     if prof.brake.duration > 0 or prof.accel.duration > 0:
@@ -550,6 +590,33 @@ def _section_profile(
         np.array(prof.a[:7])[idx],
         np.array(prof.j)[idx],
     )
+
+
+def _ruckig(
+    u0: float,
+    u1: float,
+    w0: float,
+    w1: float,
+    vmax: float,
+    amax: float,
+    jmax: float,
+    strict: bool = False,
+) -> ruckig.Trajectory | None:
+    """Ruckig's trajectory from (u0, w0, 0) to (u1, w1, 0) under the bounds, or None when it
+    finds none (Ruckig's own errors raise only when `strict`)."""
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [u0], [w0], [0.0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [u1], [w1], [0.0]
+    inp.max_velocity, inp.min_velocity = [vmax], [0.0]
+    inp.max_acceleration, inp.max_jerk = [amax], [jmax]
+    traj = ruckig.Trajectory(1)
+    try:
+        ok = _OTG.calculate(inp, traj) == ruckig.Result.Working
+    except ruckig.RuckigError:
+        if strict:
+            raise
+        return None
+    return traj if ok else None
 
 
 _OTG = ruckig.Ruckig(1)
