@@ -58,13 +58,13 @@ class PathOptions:
 
     max_spacing: float = 0.01
     min_spacing: float = 2e-5
-    budget: float = 0.7
+    budget: float = 0.8
     grid: int = 6
     max_rounds: int = 12
     ik_position_tol: float = 1e-8
     ik_rotation_tol: float = 1e-7
     posture_gain: float = 0.0
-    corner_cut: float = 0.6
+    corner_cut: float = 0.8
 
 
 class Polyline:
