@@ -409,10 +409,13 @@ def _motion(
     if w is None:
         w = _boundary_speeds(np.diff(edges), bounds)
     edges, w, bounds = _join_ramps(edges, w, bounds)
+    acc = _boundary_accelerations(edges, w, bounds)
     profiles: list[Profile1D] = []
     t = 0.0
     for k, (vmax, amax, jmax) in enumerate(bounds):
-        prof = _section_profile(k, edges[k], edges[k + 1], w[k], w[k + 1], vmax, amax, jmax, t)
+        prof = _section_profile(
+            k, edges[k], edges[k + 1], w[k], w[k + 1], vmax, amax, jmax, t, acc[k], acc[k + 1]
+        )
         profiles.append(prof)
         t = float(prof.breaks[-1])
     return PathMotion(spline, profiles)
@@ -443,11 +446,51 @@ def _join_ramps(
     return np.array(edges), np.array(w), bounds
 
 
+ACCELERATION_STEPS = (1.0, 0.5, 0.25)
+"""Fractions of the lower acceleration bound tried at a section boundary crossed while
+speeding up or slowing down."""
+
+
+def _boundary_accelerations(
+    edges: np.ndarray, w: np.ndarray, bounds: list[tuple[float, float, float]]
+) -> np.ndarray:
+    """Path acceleration at each section boundary (zero at both ends): where the speed keeps
+    rising (or falling) across a boundary, the largest of `ACCELERATION_STEPS` x the lower
+    acceleration bound (negative when falling) with which Ruckig plans both neighbours (no
+    brake phase) and their time shrinks; zero elsewhere, a boundary at a time, in order."""
+    n = len(bounds)
+    acc = np.zeros(n + 1)
+    times = [_duration(edges[k], edges[k + 1], w[k], w[k + 1], *bounds[k]) for k in range(n)]
+    for k in range(1, n):
+        rising = w[k - 1] < w[k] < bounds[k][0] * (1 - 1e-6)
+        falling = w[k + 1] < w[k] < bounds[k - 1][0] * (1 - 1e-6)
+        if rising == falling:
+            continue
+        sign = 1.0 if rising else -1.0
+        top = min(bounds[k - 1][1], bounds[k][1])
+        for f in ACCELERATION_STEPS:
+            a = sign * f * top
+            t0 = _duration(edges[k - 1], edges[k], w[k - 1], w[k], *bounds[k - 1], acc[k - 1], a)
+            t1 = _duration(edges[k], edges[k + 1], w[k], w[k + 1], *bounds[k], a, 0.0)
+            if t0 + t1 < times[k - 1] + times[k] - 1e-9:
+                acc[k], times[k - 1], times[k] = a, t0, t1
+                break
+    return acc
+
+
 def _duration(
-    u0: float, u1: float, w0: float, w1: float, vmax: float, amax: float, jmax: float
+    u0: float,
+    u1: float,
+    w0: float,
+    w1: float,
+    vmax: float,
+    amax: float,
+    jmax: float,
+    a0: float = 0.0,
+    a1: float = 0.0,
 ) -> float:
     """Duration of Ruckig's profile for one section (inf when it cannot plan it)."""
-    traj = _ruckig(u0, u1, w0, w1, vmax, amax, jmax)
+    traj = _ruckig(u0, u1, w0, w1, vmax, amax, jmax, a0, a1)
     return math.inf if traj is None else float(traj.duration)
 
 
@@ -567,10 +610,12 @@ def _section_profile(
     amax: float,
     jmax: float,
     t0: float,
+    a0: float = 0.0,
+    a1: float = 0.0,
 ) -> Profile1D:
-    """Ruckig in one dimension: from (u0, w0, 0) to (u1, w1, 0), never backwards."""
+    """Ruckig in one dimension: from (u0, w0, a0) to (u1, w1, a1), never backwards."""
     try:
-        traj = _ruckig(u0, u1, w0, w1, vmax, amax, jmax, strict=True)
+        traj = _ruckig(u0, u1, w0, w1, vmax, amax, jmax, a0, a1, strict=True)
     except ruckig.RuckigError as exc:
         raise TimeLawError(k, f"section {k}: {exc}") from exc
     if traj is None:
@@ -600,13 +645,15 @@ def _ruckig(
     vmax: float,
     amax: float,
     jmax: float,
+    a0: float = 0.0,
+    a1: float = 0.0,
     strict: bool = False,
 ) -> ruckig.Trajectory | None:
-    """Ruckig's trajectory from (u0, w0, 0) to (u1, w1, 0) under the bounds, or None when it
-    finds none (Ruckig's own errors raise only when `strict`)."""
+    """Ruckig's trajectory from (u0, w0, a0) to (u1, w1, a1) under the bounds, or None when it
+    finds none or only through a brake phase (Ruckig's own errors raise only when `strict`)."""
     inp = ruckig.InputParameter(1)
-    inp.current_position, inp.current_velocity, inp.current_acceleration = [u0], [w0], [0.0]
-    inp.target_position, inp.target_velocity, inp.target_acceleration = [u1], [w1], [0.0]
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [u0], [w0], [a0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [u1], [w1], [a1]
     inp.max_velocity, inp.min_velocity = [vmax], [0.0]
     inp.max_acceleration, inp.max_jerk = [amax], [jmax]
     traj = ruckig.Trajectory(1)
@@ -616,6 +663,9 @@ def _ruckig(
         if strict:
             raise
         return None
+    if ok and not strict:
+        prof = traj.profiles[0][0]
+        ok = prof.brake.duration <= 0 and prof.accel.duration <= 0
     return traj if ok else None
 
 
