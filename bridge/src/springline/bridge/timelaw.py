@@ -7,17 +7,20 @@ acceleration q' s_ddot + q'' s_dot^2, jerk q' s_dddot + 3 q'' s_dot s_ddot + q''
 with the exact maxima of |q'|, |q''|, |q'''| over each knot interval (q is piecewise cubic).
 Intervals of similar speed bound are merged into sections; forward and backward passes
 choose the speed at each section boundary (with the exact distance a jerk-limited change of
-speed needs), and Ruckig plans each section state to state in one dimension (community
-edition; its waypoints need a cloud service). Rest at both ends; the duration depends on the
-path's geometry, not on how densely it was sampled. Position limits are checked on the
-path's exact extrema.
+speed needs); two sections are joined where the speed at their boundary is below both speed
+bounds (a ramp runs across it) and one profile through both is faster; a boundary crossed
+while the speed keeps rising or falling gets a non-zero path acceleration; and Ruckig plans
+each section state to state in one dimension (community edition; its waypoints need a cloud
+service). Rest at both ends; the duration depends on the path's geometry, not on how densely
+it was sampled. Position limits are checked on the path's exact extrema.
 
 Two laws share that machinery. The checked law (tried first) gives each section loose
-bounds, computes every joint's velocity, acceleration and jerk exactly at every millisecond
-and at every phase start, and lowers the speed bound where a limit would be passed, until
-none is. The bounded law (its fallback) derives each section's bounds from the triangle
-inequality with fixed shares of each limit per term, so every limit holds at every instant
-by construction; it is slower.
+bounds (near all of each limit for speeding up and slowing down), computes every joint's
+velocity, acceleration and jerk exactly at every millisecond and at every phase start, and
+where a limit would be passed lowers the term that passes it in that knot interval (the
+tangential share, or the speed bound), until none is. The bounded law (its fallback)
+derives each section's bounds from the triangle inequality with fixed shares of each limit
+per term, so every limit holds at every instant by construction; it is slower.
 """
 
 from __future__ import annotations
@@ -54,7 +57,8 @@ class TimeLawOptions:
     that keeps its speed may give the curvature terms up to `cruise_centripetal` and
     `cruise_jerk` instead (`cruise_rounds` passes over the sections). Those are the shares of
     the bounded law; the checked law (tried first) takes `loose_*` shares for the speed bound
-    and `tangential` of each acceleration and jerk limit for speeding up and slowing down,
+    and starts from `tangential` of each acceleration and jerk limit for speeding up and
+    slowing down (lowered per knot interval where the check finds that term past a limit),
     merges at `loose_merge`, and checks the result every `check_dt` against `check_margin` of
     each limit, for at most `check_rounds` rounds.
     """
