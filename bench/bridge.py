@@ -224,6 +224,7 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
     plan_ms: dict[int, list[float]] = {}
     strays: dict[int, list[float]] = {}
     owns: dict[int, list[float]] = {}
+    paths: dict[int, list[float]] = {}  # TOPP-RA on the plan's own path / on the baseline's
     for name, shape in shapes.items():
         for n in (10, 50, 150, 300):
             pts = shape(n)
@@ -243,6 +244,8 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
                 rows.append((f"  {name} {n} nodes: TOPP-RA found no profile", "", None))
                 continue
             ratios.setdefault(n, []).append(plan.duration / ref)
+            if np.isfinite(own):
+                paths.setdefault(n, []).append(own / ref)
             strays.setdefault(n, []).append(stray)
             durations[name, n] = plan.duration
             worst_dev = max(worst_dev, plan.max_path_deviation)
@@ -261,6 +264,14 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
                 (
                     f"  duration / TOPP-RA on the plan's own path, {n} nodes: median (max)",
                     f"{np.median(owns[n]):.3f} ({np.max(owns[n]):.3f})",
+                    None,
+                )
+            )
+        if paths.get(n):
+            rows.append(
+                (
+                    f"  TOPP-RA on the plan's own path / on the baseline, {n} nodes: median (max)",
+                    f"{np.median(paths[n]):.3f} ({np.max(paths[n]):.3f})",
                     None,
                 )
             )

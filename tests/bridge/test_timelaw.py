@@ -14,7 +14,13 @@ from springline.bridge.kinematics import BatchFK, rotation_angles
 from springline.bridge.model import RobotModel, quaternion_xyzw
 from springline.bridge.path import PathOptions
 from springline.bridge.planner import PlanningError, plan_execution
-from springline.bridge.timelaw import TimeLawError, plan_motion, spline_extrema
+from springline.bridge.timelaw import (
+    TimeLawError,
+    _reach,
+    plan_motion,
+    ramp_distance,
+    spline_extrema,
+)
 from springline.schemas.robot import ExecuteRequest
 
 MODEL = RobotModel("jaco2")
@@ -218,3 +224,24 @@ def test_spline_extrema_are_exact_and_limits_refuse() -> None:
     bad[4:8, 1] = MODEL.limits.lower[1] - 0.05  # four in a row: the spline follows them
     with pytest.raises(TimeLawError, match="joint 2"):
         plan_motion(BSpline(knots, bad, 3), MODEL.limits)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.floats(0.0, 0.3),
+    st.floats(1e-6, 0.2),
+    st.floats(1e-3, 0.5),
+    st.floats(1e-2, 2.0),
+    st.floats(5e-2, 10.0),
+)
+def test_the_reachable_speed_is_the_largest_whose_ramp_fits(v0, length, vmax, amax, jmax) -> None:
+    # the closed form inverts `ramp_distance`: its ramp fits the section, a faster one does not
+    v = _reach(v0, length, vmax, amax, jmax)
+    assert v <= vmax
+    if v0 >= vmax:
+        assert v == vmax
+        return
+    assert v >= v0
+    assert ramp_distance(v0, v, amax, jmax) <= length
+    if v < vmax:
+        assert ramp_distance(v0, v + 1e-6 * max(v, 1e-3), amax, jmax) > length

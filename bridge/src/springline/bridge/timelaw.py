@@ -571,8 +571,8 @@ def _reach(v0: float, length: float, vmax: float, amax: float, jmax: float) -> f
     if ramp_distance(v0, v0 + amax * amax / jmax, amax, jmax) >= length:
         # (2 v0 + x^2) x / sqrt(jmax) = length with x = sqrt(dv): x^3 + 2 v0 x - c = 0
         p, c = 2.0 * v0, length * math.sqrt(jmax)
-        d = math.sqrt((c / 2) ** 2 + (p / 3) ** 3)
-        x = math.cbrt(c / 2 + d) + math.cbrt(c / 2 - d)
+        big = math.cbrt(c / 2 + math.sqrt((c / 2) ** 2 + (p / 3) ** 3))
+        x = big - p / (3 * big)  # Cardano, the second cube root as -p / (3 big): no cancellation
         dv = x * x
     else:
         # (v0 + dv / 2) (dv / amax + amax / jmax) = length, a quadratic in dv
@@ -584,7 +584,11 @@ def _reach(v0: float, length: float, vmax: float, amax: float, jmax: float) -> f
         if v <= v0 or ramp_distance(v0, v, amax, jmax) <= length:
             return v
         v = v0 + (v - v0) * (1 - 1e-10)
-    return v0
+    lo, hi = v0, v  # not expected: bisection, as before the closed form
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ramp_distance(v0, mid, amax, jmax) <= length else (lo, mid)
+    return lo
 
 
 def _boundary_speeds(lengths: np.ndarray, bounds: list[tuple[float, float, float]]) -> np.ndarray:
