@@ -338,22 +338,23 @@ def _limit_check(
     t = np.union1d(np.append(np.arange(0.0, motion.duration, dt), motion.duration), motion.breaks)
     s, sd, sdd, sddd = motion.s(t)
     d1, d2, d3 = motion.d1(s), motion.d2(s), motion.d3(s)
-    tan_a = d1 * sdd[:, None]
-    nor_a = d2 * (sd**2)[:, None]
-    tan_j = d1 * sddd[:, None]
-    nor_j = d3 * (sd**3)[:, None] + 3 * d2 * (sd * sdd)[:, None]
-    rv = np.abs(d1 * sd[:, None]) / limits.velocity
-    ra = np.abs(tan_a + nor_a) / limits.acceleration
-    rj = np.abs(tan_j + nor_j) / limits.jerk
-    ratio = np.stack([rv.max(axis=1), ra.max(axis=1), rj.max(axis=1)])
-    worst = ratio.max(axis=0)
+    sd2, sdsdd = sd * sd, 3 * sd * sdd
+    # ratios to the limits, (samples, velocity / acceleration / jerk, joint): one reduction
+    ratio = np.empty((len(t), 3, d1.shape[1]))
+    ratio[:, 0] = np.abs(d1 * sd[:, None]) / limits.velocity
+    ratio[:, 1] = np.abs(d2 * sd2[:, None] + d1 * sdd[:, None]) / limits.acceleration
+    jerk = d3 * (sd2 * sd)[:, None] + d2 * sdsdd[:, None] + d1 * sddd[:, None]
+    ratio[:, 2] = np.abs(jerk) / limits.jerk
+    flat = ratio.reshape(len(t), -1)
+    which = np.argmax(flat, axis=1)
+    worst = flat[np.arange(len(t)), which]
     bad = np.flatnonzero(worst > margin)
     if len(bad) == 0:
         return None
-    kind = np.argmax(ratio[:, bad], axis=0)  # 0 velocity, 1 acceleration, 2 jerk
-    ja, jj = np.argmax(ra[bad], axis=1), np.argmax(rj[bad], axis=1)
-    tangent_a = np.abs(tan_a[bad, ja]) > np.abs(nor_a[bad, ja])
-    tangent_j = np.abs(tan_j[bad, jj]) > np.abs(nor_j[bad, jj])
+    kind, joint = np.divmod(which[bad], d1.shape[1])  # kind: 0 velocity, 1 acceleration, 2 jerk
+    q1, q2, q3 = d1[bad, joint], d2[bad, joint], d3[bad, joint]
+    tangent_a = np.abs(q1 * sdd[bad]) > np.abs(q2 * sd2[bad])
+    tangent_j = np.abs(q1 * sddd[bad]) > np.abs(q3 * sd2[bad] * sd[bad] + q2 * sdsdd[bad])
     term = np.select(
         [kind == 0, (kind == 1) & tangent_a, kind == 1, tangent_j],
         [_SPEED_V, _TANGENT_A, _SPEED_A, _TANGENT_J],
