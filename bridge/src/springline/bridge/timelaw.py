@@ -71,7 +71,7 @@ class TimeLawOptions:
     cruise_jerk: float = 0.9
     cruise_rounds: int = 3
     loose_centripetal: float = 0.99
-    loose_jerk: float = 0.86
+    loose_jerk: float = 0.97
     tangential: float = 0.95
     loose_merge: float = 0.2
     check_dt: float = 1e-3
