@@ -4,7 +4,8 @@ on a cubic spline through the plan's start and joint nodes, computed in the same
 50, 150 and 300 nodes of the same paths, the largest tool deviation at 1 kHz, planning time,
 streaming period jitter at 100 Hz, latency from execute to first command, resident memory.
 
-Usage: `uv run python bench/bridge.py [--seconds 10] [--load auto|engine|numpy|none]`.
+Usage: `uv run python bench/bridge.py [--seconds 10] [--load auto|engine|numpy|none]
+[--only kinematics|random|streaming]`.
 
 The streaming part starts a mock robot and a bridge as their own processes on loopback (zenoh
 peers, multicast off, explicit endpoints), executes a path, and reads the jitter the bridge
@@ -223,6 +224,7 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
     plan_ms: dict[int, list[float]] = {}
     strays: dict[int, list[float]] = {}
     owns: dict[int, list[float]] = {}
+    paths: dict[int, list[float]] = {}  # TOPP-RA on the plan's own path / on the baseline's
     for name, shape in shapes.items():
         for n in (10, 50, 150, 300):
             pts = shape(n)
@@ -242,6 +244,8 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
                 rows.append((f"  {name} {n} nodes: TOPP-RA found no profile", "", None))
                 continue
             ratios.setdefault(n, []).append(plan.duration / ref)
+            if np.isfinite(own):
+                paths.setdefault(n, []).append(own / ref)
             strays.setdefault(n, []).append(stray)
             durations[name, n] = plan.duration
             worst_dev = max(worst_dev, plan.max_path_deviation)
@@ -260,6 +264,14 @@ def bench_kinematics(rows: list[tuple[str, str, float | None]]) -> None:
                 (
                     f"  duration / TOPP-RA on the plan's own path, {n} nodes: median (max)",
                     f"{np.median(owns[n]):.3f} ({np.max(owns[n]):.3f})",
+                    None,
+                )
+            )
+        if paths.get(n):
+            rows.append(
+                (
+                    f"  TOPP-RA on the plan's own path / on the baseline, {n} nodes: median (max)",
+                    f"{np.median(paths[n]):.3f} ({np.max(paths[n]):.3f})",
                     None,
                 )
             )
@@ -554,12 +566,18 @@ def main() -> None:
     parser.add_argument("--load", default="auto", choices=["auto", "engine", "numpy", "none"])
     parser.add_argument("--no-stream", action="store_true", help="skip the streaming part")
     parser.add_argument("--paths", type=int, default=1000, help="random paths to plan and check")
+    parser.add_argument(
+        "--only",
+        choices=["kinematics", "random", "streaming"],
+        help="run one part only (kinematics: FK, IK, durations against TOPP-RA, planning time)",
+    )
     args = parser.parse_args()
     rows: list[tuple[str, str, str | None]] = []
-    bench_kinematics(rows)
-    if args.paths:
+    if args.only in (None, "kinematics"):
+        bench_kinematics(rows)
+    if args.paths and args.only in (None, "random"):
         bench_random_paths(rows, args.paths)
-    if not args.no_stream:
+    if not args.no_stream and args.only in (None, "streaming"):
         bench_streaming(rows, args.seconds, args.load)
     width = max(len(r[0]) for r in rows)
     print(f"{'measure'.ljust(width)}  {'value':>12}  against target")

@@ -7,17 +7,20 @@ acceleration q' s_ddot + q'' s_dot^2, jerk q' s_dddot + 3 q'' s_dot s_ddot + q''
 with the exact maxima of |q'|, |q''|, |q'''| over each knot interval (q is piecewise cubic).
 Intervals of similar speed bound are merged into sections; forward and backward passes
 choose the speed at each section boundary (with the exact distance a jerk-limited change of
-speed needs), and Ruckig plans each section state to state in one dimension (community
-edition; its waypoints need a cloud service). Rest at both ends; the duration depends on the
-path's geometry, not on how densely it was sampled. Position limits are checked on the
-path's exact extrema.
+speed needs); two sections are joined where the speed at their boundary is below both speed
+bounds (a ramp runs across it) and one profile through both is faster; a boundary crossed
+while the speed keeps rising or falling gets a non-zero path acceleration; and Ruckig plans
+each section state to state in one dimension (community edition; its waypoints need a cloud
+service). Rest at both ends; the duration depends on the path's geometry, not on how densely
+it was sampled. Position limits are checked on the path's exact extrema.
 
 Two laws share that machinery. The checked law (tried first) gives each section loose
-bounds, computes every joint's velocity, acceleration and jerk exactly at every millisecond
-and at every phase start, and lowers the speed bound where a limit would be passed, until
-none is. The bounded law (its fallback) derives each section's bounds from the triangle
-inequality with fixed shares of each limit per term, so every limit holds at every instant
-by construction; it is slower.
+bounds (near all of each limit for speeding up and slowing down), computes every joint's
+velocity, acceleration and jerk exactly at every millisecond and at every phase start, and
+where a limit would be passed lowers the term that passes it in that knot interval (the
+tangential share, or the speed bound), until none is. The bounded law (its fallback)
+derives each section's bounds from the triangle inequality with fixed shares of each limit
+per term, so every limit holds at every instant by construction; it is slower.
 """
 
 from __future__ import annotations
@@ -54,7 +57,8 @@ class TimeLawOptions:
     that keeps its speed may give the curvature terms up to `cruise_centripetal` and
     `cruise_jerk` instead (`cruise_rounds` passes over the sections). Those are the shares of
     the bounded law; the checked law (tried first) takes `loose_*` shares for the speed bound
-    and `tangential` of each acceleration and jerk limit for speeding up and slowing down,
+    and starts from `tangential` of each acceleration and jerk limit for speeding up and
+    slowing down (lowered per knot interval where the check finds that term past a limit),
     merges at `loose_merge`, and checks the result every `check_dt` against `check_margin` of
     each limit, for at most `check_rounds` rounds.
     """
@@ -67,9 +71,9 @@ class TimeLawOptions:
     cruise_jerk: float = 0.9
     cruise_rounds: int = 3
     loose_centripetal: float = 0.99
-    loose_jerk: float = 0.86
-    tangential: float = 0.72
-    loose_merge: float = 0.33
+    loose_jerk: float = 0.97
+    tangential: float = 0.95
+    loose_merge: float = 0.2
     check_dt: float = 1e-3
     check_margin: float = 0.995
     check_rounds: int = 25
@@ -260,66 +264,103 @@ def _checked_motion(
     spline: BSpline, maxima: Maxima, limits: Limits, opts: TimeLawOptions
 ) -> PathMotion:
     """Near the limits, checked: loose shares per term, every joint's velocity, acceleration
-    and jerk computed exactly at every millisecond and at every phase start of the profile;
-    where one passes `check_margin` of its limit, the speed bound of that knot interval and
-    its neighbours is lowered by what the excess asks (square or cube root), and again."""
+    and jerk computed exactly at every millisecond and at every phase start of the profile.
+    Where one passes `check_margin` of its limit, the term that passes it is lowered in that
+    knot interval and its neighbours: the share of the acceleration (or jerk) limit left for
+    speeding up and slowing down when the tangential term q' s_ddot (or q' s_dddot) is the
+    larger part, else the speed bound, by what the excess asks (linearly, or by the square or
+    cube root), and again until no limit is passed."""
     knots, q1, q2, q3 = maxima
     with np.errstate(divide="ignore"):
         base = _speed_bounds(q1, q2, q3, limits, opts.loose_centripetal, opts.loose_jerk)
-        acc = np.min(opts.tangential * limits.acceleration / q1, axis=1)
-        jerk = np.min(opts.tangential * limits.jerk / q1, axis=1)
-    acc = np.where(np.isfinite(acc), acc, 1e3)
-    jerk = np.where(np.isfinite(jerk), jerk, 1e3)
-    scale = np.ones(len(base))
+        acc0 = np.min(limits.acceleration / q1, axis=1)
+        jerk0 = np.min(limits.jerk / q1, axis=1)
+    acc0 = np.where(np.isfinite(acc0), acc0, 1e3)
+    jerk0 = np.where(np.isfinite(jerk0), jerk0, 1e3)
+    n = len(base)
+    scale = np.ones(n)
+    share_a = np.full(n, opts.tangential)
+    share_j = np.full(n, opts.tangential)
     dt = 4 * opts.check_dt  # coarse while searching; the answer is checked at check_dt
     for _ in range(opts.check_rounds):
-        speed = base * scale
+        speed, acc, jerk = base * scale, acc0 * share_a, jerk0 * share_j
         sections = _sections(speed, opts.loose_merge)
         bounds = [
             (float(speed[a:b].min()), float(acc[a:b].min()), float(jerk[a:b].min()))
             for a, b in sections
         ]
         motion = _motion(spline, knots, sections, bounds)
-        passed, t, worst, by_jerk = _limit_ratios(motion, limits, dt, opts.check_margin)
-        if passed and dt == opts.check_dt:
+        check = _limit_check(motion, limits, dt, opts.check_margin)
+        if check is None and dt == opts.check_dt:
             return motion
-        if passed:
+        if check is None:
             dt = opts.check_dt
-            passed, t, worst, by_jerk = _limit_ratios(motion, limits, dt, opts.check_margin)
-            if passed:
+            check = _limit_check(motion, limits, dt, opts.check_margin)
+            if check is None:
                 return motion
-        bad = worst > opts.check_margin
-        cell = np.clip(
-            np.searchsorted(knots, motion.s(t[bad])[0], side="right") - 1, 0, len(base) - 1
-        )
-        need = np.where(
-            by_jerk[bad],
-            np.cbrt(opts.check_margin / worst[bad]),
-            np.sqrt(opts.check_margin / worst[bad]),
-        )
-        factor = np.ones(len(base))
-        np.minimum.at(factor, cell, np.minimum(need, 0.97))
-        factor = np.minimum(factor, np.minimum(np.r_[factor[1:], 1.0], np.r_[1.0, factor[:-1]]))
-        scale *= factor
+        s_bad, worst, term = check
+        cell = np.clip(np.searchsorted(knots, s_bad, side="right") - 1, 0, n - 1)
+        need = opts.check_margin / worst
+        for which, root, factor_of in (
+            (_SPEED_V, _linear, scale),
+            (_SPEED_A, np.sqrt, scale),
+            (_SPEED_J, np.cbrt, scale),
+            (_TANGENT_A, _linear, share_a),
+            (_TANGENT_J, _linear, share_j),
+        ):
+            pick = term == which
+            if not np.any(pick):
+                continue
+            step = root(need[pick])
+            factor = np.ones(n)
+            np.minimum.at(factor, cell[pick], np.minimum(step, 0.97))
+            factor = np.minimum(factor, np.minimum(np.r_[factor[1:], 1.0], np.r_[1.0, factor[:-1]]))
+            factor_of *= factor
     raise _NotConverged
 
 
-def _limit_ratios(
+def _linear(x: np.ndarray) -> np.ndarray:
+    """The factor a term that scales linearly needs (the velocity, a tangential share)."""
+    return x
+
+
+_SPEED_V, _SPEED_A, _SPEED_J, _TANGENT_A, _TANGENT_J = range(5)
+"""What a sample past a limit asks to lower: the speed (for the velocity, the centripetal
+acceleration or the curvature jerk terms) or the tangential share of acceleration or jerk."""
+
+
+def _limit_check(
     motion: PathMotion, limits: Limits, dt: float, margin: float
-) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
-    """Every `dt` and at every phase start: whether all joints stay within `margin` of each
-    limit, the times, the worst ratio to a limit at each, and whether the jerk is the worst."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Every `dt` and at every phase start: None when all joints stay within `margin` of each
+    limit, else, at the samples past it, the path parameter, the worst ratio to a limit and
+    which term to lower (`_SPEED_*` or `_TANGENT_*`)."""
     t = np.union1d(np.append(np.arange(0.0, motion.duration, dt), motion.duration), motion.breaks)
-    _, v, a, j = motion.evaluate(t)
-    ratio = np.stack(
-        [
-            (np.abs(v) / limits.velocity).max(axis=1),
-            (np.abs(a) / limits.acceleration).max(axis=1),
-            (np.abs(j) / limits.jerk).max(axis=1),
-        ]
+    s, sd, sdd, sddd = motion.s(t)
+    d1, d2, d3 = motion.d1(s), motion.d2(s), motion.d3(s)
+    sd2, sdsdd = sd * sd, 3 * sd * sdd
+    # ratios to the limits, (samples, velocity / acceleration / jerk, joint): one reduction
+    ratio = np.empty((len(t), 3, d1.shape[1]))
+    ratio[:, 0] = np.abs(d1 * sd[:, None]) / limits.velocity
+    ratio[:, 1] = np.abs(d2 * sd2[:, None] + d1 * sdd[:, None]) / limits.acceleration
+    jerk = d3 * (sd2 * sd)[:, None] + d2 * sdsdd[:, None] + d1 * sddd[:, None]
+    ratio[:, 2] = np.abs(jerk) / limits.jerk
+    flat = ratio.reshape(len(t), -1)
+    which = np.argmax(flat, axis=1)
+    worst = flat[np.arange(len(t)), which]
+    bad = np.flatnonzero(worst > margin)
+    if len(bad) == 0:
+        return None
+    kind, joint = np.divmod(which[bad], d1.shape[1])  # kind: 0 velocity, 1 acceleration, 2 jerk
+    q1, q2, q3 = d1[bad, joint], d2[bad, joint], d3[bad, joint]
+    tangent_a = np.abs(q1 * sdd[bad]) > np.abs(q2 * sd2[bad])
+    tangent_j = np.abs(q1 * sddd[bad]) > np.abs(q3 * sd2[bad] * sd[bad] + q2 * sdsdd[bad])
+    term = np.select(
+        [kind == 0, (kind == 1) & tangent_a, kind == 1, tangent_j],
+        [_SPEED_V, _TANGENT_A, _SPEED_A, _TANGENT_J],
+        _SPEED_J,
     )
-    worst = ratio.max(axis=0)
-    return bool(worst.max() <= margin), t, worst, ratio[2] >= ratio[:2].max(axis=0)
+    return s[bad], worst[bad], term
 
 
 def _bounded_motion(
@@ -367,17 +408,95 @@ def _motion(
     bounds: list[tuple[float, float, float]],
     w: np.ndarray | None = None,
 ) -> PathMotion:
-    """The profile through the sections: boundary speeds (unless given), then Ruckig."""
+    """The profile through the sections: boundary speeds (unless given), sections joined
+    where the speed keeps rising or falling across their boundary, then Ruckig."""
     edges = np.array([knots[a] for a, _ in sections] + [knots[-1]])
     if w is None:
         w = _boundary_speeds(np.diff(edges), bounds)
+    edges, w, bounds = _join_ramps(edges, w, bounds)
+    acc = _boundary_accelerations(edges, w, bounds)
     profiles: list[Profile1D] = []
     t = 0.0
     for k, (vmax, amax, jmax) in enumerate(bounds):
-        prof = _section_profile(k, edges[k], edges[k + 1], w[k], w[k + 1], vmax, amax, jmax, t)
+        prof = _section_profile(
+            k, edges[k], edges[k + 1], w[k], w[k + 1], vmax, amax, jmax, t, acc[k], acc[k + 1]
+        )
         profiles.append(prof)
         t = float(prof.breaks[-1])
     return PathMotion(spline, profiles)
+
+
+def _join_ramps(
+    edges: np.ndarray, w: np.ndarray, bounds: list[tuple[float, float, float]]
+) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, float]]]:
+    """Join two neighbouring sections (under the lower of each bound) where the speed at
+    their boundary is below both speed bounds, and so set by what a ramp can reach: each
+    section ends at zero path acceleration, so a ramp across a boundary stops accelerating
+    there. Joined when one Ruckig profile through both is faster than the two."""
+    edges, w, bounds = list(edges), list(w), list(bounds)
+    times = [
+        _duration(edges[k], edges[k + 1], w[k], w[k + 1], *bounds[k]) for k in range(len(bounds))
+    ]
+    k = 1
+    while k < len(bounds):
+        (v0, a0, j0), (v1, a1, j1) = bounds[k - 1], bounds[k]
+        joined = (min(v0, v1), min(a0, a1), min(j0, j1))
+        if w[k] < (1 - 1e-6) * joined[0] and max(w[k - 1], w[k + 1]) <= joined[0]:
+            t = _duration(edges[k - 1], edges[k + 1], w[k - 1], w[k + 1], *joined)
+            if t < times[k - 1] + times[k]:
+                del edges[k], w[k], bounds[k], times[k]
+                bounds[k - 1], times[k - 1] = joined, t
+                continue
+        k += 1
+    return np.array(edges), np.array(w), bounds
+
+
+ACCELERATION_STEPS = (1.0, 0.5, 0.25)
+"""Fractions of the lower acceleration bound tried at a section boundary crossed while
+speeding up or slowing down."""
+
+
+def _boundary_accelerations(
+    edges: np.ndarray, w: np.ndarray, bounds: list[tuple[float, float, float]]
+) -> np.ndarray:
+    """Path acceleration at each section boundary (zero at both ends): where the speed keeps
+    rising (or falling) across a boundary, the largest of `ACCELERATION_STEPS` x the lower
+    acceleration bound (negative when falling) with which Ruckig plans both neighbours (no
+    brake phase) and their time shrinks; zero elsewhere, a boundary at a time, in order."""
+    n = len(bounds)
+    acc = np.zeros(n + 1)
+    times = [_duration(edges[k], edges[k + 1], w[k], w[k + 1], *bounds[k]) for k in range(n)]
+    for k in range(1, n):
+        rising = w[k - 1] < w[k] < bounds[k][0] * (1 - 1e-6)
+        falling = w[k + 1] < w[k] < bounds[k - 1][0] * (1 - 1e-6)
+        if rising == falling:
+            continue
+        sign = 1.0 if rising else -1.0
+        top = min(bounds[k - 1][1], bounds[k][1])
+        for f in ACCELERATION_STEPS:
+            a = sign * f * top
+            t0 = _duration(edges[k - 1], edges[k], w[k - 1], w[k], *bounds[k - 1], acc[k - 1], a)
+            t1 = _duration(edges[k], edges[k + 1], w[k], w[k + 1], *bounds[k], a, 0.0)
+            if t0 + t1 < times[k - 1] + times[k] - 1e-9:
+                acc[k], times[k - 1], times[k] = a, t0, t1
+                break
+    return acc
+
+
+def _duration(
+    u0: float,
+    u1: float,
+    w0: float,
+    w1: float,
+    vmax: float,
+    amax: float,
+    jmax: float,
+    a0: float = 0.0,
+    a1: float = 0.0,
+) -> float:
+    """Duration of Ruckig's profile for one section (inf when it cannot plan it)."""
+    traj = _ruckig(u0, u1, w0, w1, vmax, amax, jmax, a0, a1)
+    return math.inf if traj is None else float(traj.duration)
 
 
 def _speed_bounds(
@@ -445,16 +564,31 @@ def ramp_distance(v0: float, v1: float, amax: float, jmax: float) -> float:
 
 
 def _reach(v0: float, length: float, vmax: float, amax: float, jmax: float) -> float:
-    """Largest speed <= vmax that a section of `length` can change v0 into (either way)."""
-    if ramp_distance(v0, vmax, amax, jmax) <= length:
+    """Largest speed <= vmax that a section of `length` can change v0 into (either way): the
+    inverse of `ramp_distance` in closed form (a cubic below full acceleration, a quadratic
+    above)."""
+    if v0 >= vmax or ramp_distance(v0, vmax, amax, jmax) <= length:
         return vmax
-    lo, hi = min(v0, vmax), vmax
-    for _ in range(50):
+    if ramp_distance(v0, v0 + amax * amax / jmax, amax, jmax) >= length:
+        # (2 v0 + x^2) x / sqrt(jmax) = length with x = sqrt(dv): x^3 + 2 v0 x - c = 0
+        p, c = 2.0 * v0, length * math.sqrt(jmax)
+        big = math.cbrt(c / 2 + math.sqrt((c / 2) ** 2 + (p / 3) ** 3))
+        x = big - p / (3 * big)  # Cardano, the second cube root as -p / (3 big): no cancellation
+        dv = x * x
+    else:
+        # (v0 + dv / 2) (dv / amax + amax / jmax) = length, a quadratic in dv
+        qa, qb = 0.5 / amax, v0 / amax + 0.5 * amax / jmax
+        qc = v0 * amax / jmax - length
+        dv = (-qb + math.sqrt(qb * qb - 4 * qa * qc)) / (2 * qa)
+    v = min(v0 + max(dv, 0.0), vmax)
+    for _ in range(8):  # rounding: step back until the ramp fits
+        if v <= v0 or ramp_distance(v0, v, amax, jmax) <= length:
+            return v
+        v = v0 + (v - v0) * (1 - 1e-10)
+    lo, hi = v0, v  # not expected: bisection, as before the closed form
+    for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if ramp_distance(v0, mid, amax, jmax) <= length:
-            lo = mid
-        else:
-            hi = mid
+        lo, hi = (mid, hi) if ramp_distance(v0, mid, amax, jmax) <= length else (lo, mid)
     return lo
 
 
@@ -485,19 +619,15 @@ def _section_profile(
     amax: float,
     jmax: float,
     t0: float,
+    a0: float = 0.0,
+    a1: float = 0.0,
 ) -> Profile1D:
-    """Ruckig in one dimension: from (u0, w0, 0) to (u1, w1, 0), never backwards."""
-    inp = ruckig.InputParameter(1)
-    inp.current_position, inp.current_velocity, inp.current_acceleration = [u0], [w0], [0.0]
-    inp.target_position, inp.target_velocity, inp.target_acceleration = [u1], [w1], [0.0]
-    inp.max_velocity, inp.min_velocity = [vmax], [0.0]
-    inp.max_acceleration, inp.max_jerk = [amax], [jmax]
-    traj = ruckig.Trajectory(1)
+    """Ruckig in one dimension: from (u0, w0, a0) to (u1, w1, a1), never backwards."""
     try:
-        ok = _OTG.calculate(inp, traj) == ruckig.Result.Working
+        traj = _ruckig(u0, u1, w0, w1, vmax, amax, jmax, a0, a1, strict=True)
     except ruckig.RuckigError as exc:
         raise TimeLawError(k, f"section {k}: {exc}") from exc
-    if not ok:
+    if traj is None:
         raise TimeLawError(k, f"section {k}: Ruckig could not plan it")
     prof = traj.profiles[0][0]
     if prof.brake.duration > 0 or prof.accel.duration > 0:
@@ -514,6 +644,38 @@ def _section_profile(
         np.array(prof.a[:7])[idx],
         np.array(prof.j)[idx],
     )
+
+
+def _ruckig(
+    u0: float,
+    u1: float,
+    w0: float,
+    w1: float,
+    vmax: float,
+    amax: float,
+    jmax: float,
+    a0: float = 0.0,
+    a1: float = 0.0,
+    strict: bool = False,
+) -> ruckig.Trajectory | None:
+    """Ruckig's trajectory from (u0, w0, a0) to (u1, w1, a1) under the bounds, or None when it
+    finds none or only through a brake phase (Ruckig's own errors raise only when `strict`)."""
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [u0], [w0], [a0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [u1], [w1], [a1]
+    inp.max_velocity, inp.min_velocity = [vmax], [0.0]
+    inp.max_acceleration, inp.max_jerk = [amax], [jmax]
+    traj = ruckig.Trajectory(1)
+    try:
+        ok = _OTG.calculate(inp, traj) == ruckig.Result.Working
+    except ruckig.RuckigError:
+        if strict:
+            raise
+        return None
+    if ok and not strict:
+        prof = traj.profiles[0][0]
+        ok = prof.brake.duration <= 0 and prof.accel.duration <= 0
+    return traj if ok else None
 
 
 _OTG = ruckig.Ruckig(1)
