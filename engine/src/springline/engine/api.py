@@ -102,48 +102,14 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
         )
     pruned: list[str] = []
     critical_ids: list[str] = []
+    duals = [np.asarray([r["dual"] for r in results], dtype=float)]
     if c.shapes:
-        off = np.abs(x[:, c.odims] - c.anchors[:, c.odims]).sum(axis=1)
-        included = np.zeros(len(c.specs), dtype=bool)
-        included[list(sol.included)] = True
-        tight = 1e-7 * max(c.scale, 1e-12)
-        for k in range(len(c.shapes)):
-            oid = p.obstacles[k].id
-            specs_k = c.obstacle_specs[k]
-            inc = included[specs_k]
-            pruned.extend(f"obstacle:{oid}:{j}" for j in np.flatnonzero(~inc).tolist())
-            radius = c.radii[specs_k]
-            u_all = state.b[specs_k] - radius
-            value_all = off - radius
-            active_all = value_all >= u_all - tight
-            for j in np.flatnonzero(inc).tolist():
-                s = int(specs_k[j])
-                dual, unique = sol.duals[s]
-                crit = s in state.critical
-                cid = f"obstacle:{oid}:{j}"
-                if crit:
-                    critical_ids.append(cid)
-                    shaping.append(state.sigma)
-                results.append(
-                    {
-                        "id": cid,
-                        "kind": "obstacle",
-                        "node": j,
-                        "dual": dual,
-                        "active": bool(active_all[j]),
-                        "value": float(value_all[j]),
-                        "radius": float(radius[j]),
-                        "perturbation": float(u_all[j]),
-                        "dual_unique": unique,
-                        "critical": crit,
-                        "confidence": state.sigma if crit else 0.0,
-                        "obstacle": oid,
-                    }
-                )
+        results.extend(_obstacle_results(rep, state, pruned, critical_ids, shaping, duals))
     clearance = None
     if c.shapes:
         clearance = max(0.0, geometry.polyline_clearance(c.shapes, x[:, c.odims]))
-    _finite(x, sum(en.values()), *(r["dual"] for r in results))
+    _finite(x, sum(en.values()))
+    _finite(np.concatenate(duals))
     qp = sol.qp
     return Reproduction.model_validate(
         {
@@ -175,6 +141,79 @@ def reproduction(rep: Reproducer, state: State, *, with_confidence: bool) -> Rep
             ],
         }
     )
+
+
+def _obstacle_results(
+    rep: Reproducer,
+    state: State,
+    pruned: list[str],
+    critical_ids: list[str],
+    shaping: list[float],
+    duals: list[np.ndarray],
+) -> list[dict]:
+    """The result of every obstacle constraint present, obstacle by obstacle and node by
+    node, its columns computed as arrays (a problem of N nodes has up to N per obstacle);
+    adds the ids of the pruned ones and the critical ones, the critical set's shaping
+    confidences and the duals (for the finiteness check)."""
+    c = rep.c
+    sol = state.sol
+    x = sol.x
+    st = sol.structure
+    off = np.abs(x[:, c.odims] - c.anchors[:, c.odims]).sum(axis=1)
+    position = np.full(len(c.specs), -1, dtype=np.int64)  # of each spec in the structure
+    position[st.spec_array] = np.arange(len(st.spec_array))
+    critical = np.zeros(len(c.specs), dtype=bool)
+    critical[list(state.critical)] = True
+    tight = 1e-7 * max(c.scale, 1e-12)
+    sigma = state.sigma
+    out: list[dict] = []
+    for k, o in enumerate(c.problem.obstacles):
+        oid = o.id
+        specs_k = c.obstacle_specs[k]
+        pos = position[specs_k]
+        pruned.extend(f"obstacle:{oid}:{j}" for j in np.flatnonzero(pos < 0).tolist())
+        nodes = np.flatnonzero(pos >= 0)
+        s = specs_k[nodes]
+        radius = c.radii[s]
+        u = state.b[s] - radius
+        value = off[nodes] - radius
+        active = value >= u - tight
+        crit = critical[s].tolist()
+        dual = sol.dual_values[pos[nodes]]
+        duals.append(dual)
+        ids = [f"obstacle:{oid}:{j}" for j in nodes.tolist()]
+        chosen = [cid for cid, cr in zip(ids, crit, strict=True) if cr]
+        critical_ids.extend(chosen)
+        shaping.extend([sigma] * len(chosen))
+        out.extend(
+            {
+                "id": cid,
+                "kind": "obstacle",
+                "node": j,
+                "dual": d,
+                "active": a,
+                "value": v,
+                "radius": r,
+                "perturbation": p,
+                "dual_unique": un,
+                "critical": cr,
+                "confidence": sigma if cr else 0.0,
+                "obstacle": oid,
+            }
+            for cid, j, d, a, v, r, p, un, cr in zip(
+                ids,
+                nodes.tolist(),
+                dual.tolist(),
+                active.tolist(),
+                value.tolist(),
+                radius.tolist(),
+                u.tolist(),
+                sol.dual_unique[pos[nodes]].tolist(),
+                crit,
+                strict=True,
+            )
+        )
+    return out
 
 
 def _finite(x: np.ndarray, *values: float) -> None:

@@ -90,6 +90,30 @@ class HalfSpace:
     g: float
 
 
+class RowRanges(Sequence[np.ndarray]):
+    """The rows of each spec position, as views of one arange made on access (a structure
+    of N obstacle constraints would otherwise hold N small arrays it rarely reads)."""
+
+    def __init__(self, rows: np.ndarray, start: np.ndarray, width: np.ndarray) -> None:
+        self.rows = rows
+        self.start = start.tolist()
+        self.stop = (start + width).tolist()
+
+    def __len__(self) -> int:
+        return len(self.start)
+
+    @overload
+    def __getitem__(self, i: int) -> np.ndarray: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[np.ndarray]: ...
+
+    def __getitem__(self, i: int | slice) -> np.ndarray | list[np.ndarray]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        return self.rows[self.start[i] : self.stop[i]]
+
+
 @dataclass
 class Structure:
     """The constraint rows of one structure, with bounds affine in each spec's b."""
@@ -97,8 +121,8 @@ class Structure:
     qp: QP
     specs: list[int]  # indices into Compiled.specs, in row order
     encodings: list[str]
-    spec_rows: list[np.ndarray]  # rows whose multiplier matters for each spec
-    spec_all: list[np.ndarray]  # every row of each spec (for infeasibility certificates)
+    spec_rows: RowRanges  # rows whose multiplier matters for each spec
+    spec_all: RowRanges  # every row of each spec (for infeasibility certificates)
     halfspaces: list[HalfSpace]
     hs_rows: np.ndarray
     l_const: np.ndarray
@@ -110,18 +134,25 @@ class Structure:
     dual_starts: np.ndarray  # where each spec's rows start in dual_rows
     dual_kind: np.ndarray  # 0: l1 sum row, 1: pinned L1 (smallest multiplier), 2: sum
     block_of: np.ndarray  # index into qp.blocks of each l1-encoded spec position, else -1
+    spec_array: np.ndarray  # `specs` as an array (ascending: points, then obstacles)
 
-    def duals(self, y: np.ndarray, b: np.ndarray) -> dict[int, tuple[float, bool]]:
-        """Dual (and whether it is unique) of every spec present, from the row multipliers."""
+    def dual_arrays(self, y: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Dual of every spec present and whether it is unique, from the row multipliers
+        (arrays in the order of `specs`)."""
         if not self.specs:
-            return {}
+            return np.zeros(0), np.zeros(0, dtype=bool)
         a = np.abs(y[self.dual_rows])
         total = np.add.reduceat(a, self.dual_starts)
         top = np.maximum.reduceat(a, self.dual_starts)
         first = y[self.dual_rows[self.dual_starts]]
         kind = self.dual_kind
         dual = np.where(kind == 0, np.maximum(first, 0.0), np.where(kind == 1, top, total))
-        unique = (kind == 0) | (b[np.asarray(self.specs)] > 0)
+        unique = (kind == 0) | (b[self.spec_array] > 0)
+        return dual, unique
+
+    def duals(self, y: np.ndarray, b: np.ndarray) -> dict[int, tuple[float, bool]]:
+        """Dual (and whether it is unique) of every spec present, from the row multipliers."""
+        dual, unique = self.dual_arrays(y, b)
         return dict(zip(self.specs, zip(dual.tolist(), unique.tolist(), strict=True), strict=True))
 
     def bounds(self, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -147,6 +178,9 @@ class Solution:
     halfspaces: tuple[HalfSpace, ...]
     qp: QPResult
     stats: dict = field(default_factory=dict)
+    dual_values: np.ndarray = field(default_factory=lambda: np.zeros(0))  # as `duals`, in the
+    dual_unique: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # order
+    # of structure.specs: the documents read them as arrays
 
 
 class Compiled:
@@ -227,16 +261,13 @@ class Compiled:
         key = (pres.tobytes(), l1.tobytes(), tuple((h.obstacle, h.segment, h.node) for h in hs))
         st = self._cache.get(key)
         if st is None:
-            encodings = ["l1" if x else "bounds" for x in l1.tolist()]
-            st = self._build(present, encodings, hs)
+            st = self._build(present, l1, hs)
             if len(self._cache) > 16:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = st
         return st
 
-    def _build(
-        self, present: list[int], encodings: list[str], hs: tuple[HalfSpace, ...]
-    ) -> Structure:
+    def _build(self, present: list[int], is_l1: np.ndarray, hs: tuple[HalfSpace, ...]) -> Structure:
         """Constraint rows of these specs, each spec's rows contiguous: `bounds` gives one row
         per dim (l = u = e, moving with -b / +b); `l1` gives k rows z - t <= e, k rows
         z + t >= e and the sum row sum t <= b over k new auxiliary columns."""
@@ -253,7 +284,7 @@ class Compiled:
         ks = np.concatenate([[len(sp.dims) for sp in points], np.full(len(obs), k_o)]).astype(
             np.int64
         )
-        is_l1 = np.fromiter((enc == "l1" for enc in encodings), dtype=bool, count=ns)
+        encodings = ["l1" if x else "bounds" for x in is_l1.tolist()]
         nodes = np.concatenate([[sp.node for sp in points], (obs - n_p) % n]).astype(np.int64)
         nrows = np.where(is_l1, 2 * ks + 1, ks)
         row0 = np.concatenate([[0], np.cumsum(nrows)]).astype(np.int64)
@@ -302,17 +333,14 @@ class Compiled:
             l_const[r] = h.g - float(h.h @ self.anchors[h.node, self.odims])
             u_const[r] = INF
         A = _csr(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), (m, n_var))
-        spec_rows: list[np.ndarray] = []
-        spec_all: list[np.ndarray] = []
-        rows_all = np.arange(m_spec + 1, dtype=np.int64)  # views of these, not new aranges
-        r0s, ks_l, l1s = row0.tolist(), ks.tolist(), is_l1.tolist()
-        for pos in range(ns):
-            r0, k = r0s[pos], ks_l[pos]
-            spec_all.append(rows_all[r0 : r0s[pos + 1]])
-            if l1s[pos]:
-                spec_rows.append(rows_all[r0 + 2 * k : r0 + 2 * k + 1])
-            else:
-                spec_rows.append(spec_all[-1])
+        rows_all = np.arange(m_spec + 1, dtype=np.int64)
+        spec_all = RowRanges(rows_all, row0[:-1], nrows)
+        # the multiplier of an l1 spec is its sum row's; of a bounds spec, its rows'
+        lens = np.where(is_l1, 1, ks)
+        first = np.where(is_l1, row0[:-1] + 2 * ks, row0[:-1])
+        spec_rows = RowRanges(rows_all, first, lens)
+        dual_starts = (np.cumsum(lens) - lens).astype(np.int64)
+        dual_rows = np.repeat(first - dual_starts, lens) + np.arange(int(lens.sum()))
         # the L1 balls, flat: one entry per auxiliary variable, balls in spec order
         ball_of = np.cumsum(is_l1) - 1  # index among the balls of each l1 spec
         blocks = FlatBlocks.from_arrays(
@@ -321,13 +349,11 @@ class Compiled:
         P = self.objective.P(n_var)
         q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
         var_node = np.concatenate([np.tile(np.arange(n), self.d), nodes[owner[fl]]])
-        lens = np.fromiter((len(r) for r in spec_rows), dtype=np.int64, count=ns)
-        pres = np.asarray(present, dtype=np.int64)
         kind = np.where(is_l1, 0, np.where(self._pinned_l1[pres] if ns else False, 1, 2))
         return Structure(
             QP(P, q, A, blocks, var_node, self.layout),
             list(present),
-            list(encodings),
+            encodings,
             spec_rows,
             spec_all,
             list(hs),
@@ -337,10 +363,11 @@ class Compiled:
             l_coef,
             u_coef,
             row_spec,
-            np.concatenate(spec_rows) if ns else np.zeros(0, dtype=np.int64),
-            (np.cumsum(lens) - lens).astype(np.int64),
+            dual_rows.astype(np.int64),
+            dual_starts,
             kind.astype(np.int64),
             np.where(is_l1, np.cumsum(is_l1) - 1, -1).astype(np.int64),
+            pres,
         )
 
     # ----------------------------------------------------------------- solving
@@ -367,11 +394,11 @@ class Compiled:
         self._last = (st, res.v, res.y)
         z = res.v[: self.n * self.d]
         x = z.reshape(self.d, self.n).T + self.anchors
-        duals = st.duals(res.y, b)
+        dual, unique = st.dual_arrays(res.y, b)
+        duals = dict(zip(st.specs, zip(dual.tolist(), unique.tolist(), strict=True), strict=True))
         hs_duals = np.abs(res.y[st.hs_rows]) if len(st.hs_rows) else np.zeros(0)
-        n_points = len(self.point_specs)
-        obstacles = frozenset(s for s in present if s >= n_points)
-        return Solution(x, z, duals, hs_duals, st, obstacles, hs, res)
+        obstacles = frozenset(st.spec_array[st.spec_array >= len(self.point_specs)].tolist())
+        return Solution(x, z, duals, hs_duals, st, obstacles, hs, res, {}, dual, unique)
 
     def _guess(self, st: Structure, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A starting point for a structure: the last answer of any structure mapped onto

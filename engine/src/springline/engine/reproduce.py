@@ -75,11 +75,11 @@ class Reproducer:
         )
         critical: frozenset[int] = frozenset()
         if c.shapes:
-            obstacle = [s for s in sol.included if s >= len(c.point_specs)]
-            top = max((sol.duals[s][0] for s in obstacle), default=0.0)
-            critical = frozenset(
-                s for s in obstacle if sol.duals[s][0] > CRITICAL_REL * max(1.0, top)
-            )
+            specs = sol.structure.spec_array
+            obstacle = specs >= len(c.point_specs)  # the obstacle constraints present
+            duals = sol.dual_values[obstacle]
+            top = float(duals.max(initial=0.0))
+            critical = frozenset(specs[obstacle][duals > CRITICAL_REL * max(1.0, top)].tolist())
         if len(self._phase1) > 256:
             self._phase1.clear()
         self._phase1[key] = (sol, critical)
