@@ -271,27 +271,31 @@ def _sensitivity(request: SensitivityRequest, rep: Reproducer) -> SensitivityRes
         u_max = uu + 0.25 * span if span > 0 else u_min + max(2 * con.radius, 1e-2 * c.scale)
     else:
         u_max = float(request.u_max)
-    samples = []
     t0 = time.perf_counter()
     us = np.linspace(u_min, u_max, request.samples)
     path = rep.sweep(k, state0, us)
     xs = np.stack([x for x, _ in path])
-    objs = objectives(problem, c.demos, c.el.node_of, xs).tolist()
+    objs = objectives(problem, c.demos, c.el.node_of, xs)
+    duals = np.array([d for _, d in path], dtype=float)
+    _finite(xs, objective0, dual0)
+    _finite(np.concatenate([us, objs, duals]))
+    lower = objective0 - dual0 * (us - con.perturbation)
     reps = xs.tolist() if request.reproductions else [None] * len(path)
     # the samples are the engine's own numbers (Python floats, lists of floats): built
     # without re-validation, which cost more than the whole sweep for small problems
-    for u, (_, dual), obj, x in zip(us.tolist(), path, objs, reps, strict=True):
-        samples.append(
-            SensitivitySample.model_construct(
-                u=u,
-                objective=obj,
-                dual=float(dual),
-                lower_bound=objective0 - dual0 * (u - con.perturbation),
-                confidence=confidence(uu, u, con.radius) if dual0 > 0 else 0.0,
-                reproduction=x,
-            )
+    samples = [
+        SensitivitySample.model_construct(
+            u=u,
+            objective=obj,
+            dual=dual,
+            lower_bound=low,
+            confidence=confidence(uu, u, con.radius) if dual0 > 0 else 0.0,
+            reproduction=x,
         )
-    _finite(xs, *us.tolist(), *objs, *(d for _, d in path), objective0, dual0)
+        for u, obj, dual, low, x in zip(
+            us.tolist(), objs.tolist(), duals.tolist(), lower.tolist(), reps, strict=True
+        )
+    ]
     return SensitivityResult.model_construct(
         constraint=con.id,
         radius=float(con.radius),

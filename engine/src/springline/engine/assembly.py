@@ -93,17 +93,21 @@ def gram_bands(n: int, stencil: tuple[float, ...]) -> list[np.ndarray]:
 def _banded_csc(bands: list[np.ndarray], n: int) -> sp.csc_matrix:
     """The symmetric matrix with diagonals bands[0], bands[1], bands[2] (and their mirrors)
     as CSC, from index arithmetic (sp.diags is slow for the small problems served)."""
-    offs = [o for o in range(-2, 3) if abs(o) < n]
-    # column j holds rows j + o for every offset o with 0 <= j + o < n
-    cols = np.concatenate([np.arange(max(0, -o), min(n, n - o)) for o in offs])
-    rows = np.concatenate([np.arange(max(0, -o), min(n, n - o)) + o for o in offs])
-    vals = np.concatenate([bands[abs(o)][: n - abs(o)] for o in offs])
-    order = np.lexsort((rows, cols))
-    rows, cols, vals = rows[order], cols[order], vals[order]
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
-    H = sp.csc_matrix((vals, rows, indptr), shape=(n, n))
-    H.eliminate_zeros()  # no bending: a tridiagonal pattern (a narrower band downstream)
-    return H
+    # column j holds rows j + o, o = -2..2, where 0 <= j + o < n: a grid (n, 5) read
+    # row by row lists every column's entries in ascending row order
+    offs = np.arange(-2, 3)
+    rows = np.arange(n)[:, None] + offs[None, :]
+    grid = np.zeros((n, 5))
+    for k, o in enumerate(offs.tolist()):
+        if abs(o) < n:
+            band = bands[abs(o)][: n - abs(o)]
+            grid[max(0, -o) : n - max(0, o), k] = band  # column j = row - o of entry (row, j)
+    # entries outside the matrix, and zeros (no bending: a tridiagonal pattern, a narrower
+    # band downstream), are left out
+    keep = (rows >= 0) & (rows < n) & (grid != 0.0)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(keep.sum(axis=1), out=indptr[1:])
+    return sp.csc_matrix((grid[keep], rows[keep], indptr), shape=(n, n))
 
 
 def elastic(problem: Problem, demos: Demos, node_of: np.ndarray) -> Elastic:

@@ -70,8 +70,9 @@ class Objective:
 def build(problem: Problem, demos: Demos, el: Elastic) -> Objective:
     """Assemble the objective's solver pieces for an association already made."""
     d = problem.dim
-    layout = NodeLayout(problem.n_nodes, d, el.H)
-    P_z = repeat_block(sp.csc_matrix(2.0 * el.H), d)
+    H = el.H  # symmetric: its CSC arrays are its CSR arrays too
+    layout = NodeLayout(problem.n_nodes, d, sp.csr_matrix((H.data, H.indices, H.indptr), H.shape))
+    P_z = repeat_block(sp.csc_matrix((2.0 * H.data, H.indices, H.indptr), H.shape), d)
     a = demos.anchors
     q_z = np.concatenate([2.0 * (el.H @ a[:, k] - el.b[:, k]) for k in range(d)])
     return Objective(el, layout, P_z, q_z)
