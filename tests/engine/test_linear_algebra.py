@@ -86,7 +86,8 @@ def test_factorizations_agree_with_dense_solve(bend: float) -> None:
     rng = np.random.default_rng(7)
     kinds = set()
     for kkt, rows, cols in systems:
-        if kkt._band is None:
+        band = kkt._banded()  # the full system in node order, built on first use
+        if band is None:
             continue  # a small system: the dense LU is used, nothing structured to check
         K = dense_reduced(kkt, rows, cols)
         rhs = rng.standard_normal(K.shape[0])
@@ -99,7 +100,7 @@ def test_factorizations_agree_with_dense_solve(bend: float) -> None:
             assert x is not None
             assert np.abs(x - exact).max() <= 1e-8 * scale
         idx = np.concatenate([cols, kkt.n + rows])
-        banded = kkt._band.factor(idx)
+        banded = band.factor(idx)
         assert isinstance(banded, BandedFactor)
         kinds.add("banded")
         x = banded.solve(rhs)

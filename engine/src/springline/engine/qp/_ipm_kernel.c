@@ -73,34 +73,83 @@ static void band_matvec(const double *ab, idx n, idx k, const double *x, double 
     }
 }
 
+/* The row loops below run for every one of the R rows several times an iteration; with the
+ * dimension a compile-time constant (the method's d = 1, 2, 3) the compiler unrolls their
+ * inner loops. Every variant does the same arithmetic in the same order. */
+#define G_TIMES(D)                                                                         \
+    for (idx r = 0; r < R; ++r) {                                                          \
+        const double *c = coef + r * (D);                                                  \
+        const double *zz = z + node[r] * (D);                                              \
+        double acc = 0.0;                                                                  \
+        for (idx a = 0; a < (D); ++a) acc += c[a] * zz[a];                                 \
+        out[r] = acc;                                                                      \
+    }
+
 static void g_times(idx R, idx d, const idx *node, const double *coef, const double *z,
                     double *out) {
-    for (idx r = 0; r < R; ++r) {
-        const double *c = coef + r * d;
-        const double *zz = z + node[r] * d;
-        double acc = 0.0;
-        for (idx a = 0; a < d; ++a) acc += c[a] * zz[a];
-        out[r] = acc;
+    /* out = G z */
+    if (d == 3) {
+        G_TIMES(3)
+    } else if (d == 2) {
+        G_TIMES(2)
+    } else if (d == 1) {
+        G_TIMES(1)
+    } else {
+        G_TIMES(d)
     }
 }
+
+#define GT_ADD(D)                                                                          \
+    for (idx r = 0; r < R; ++r) {                                                          \
+        const double *c = coef + r * (D);                                                  \
+        double *o = out + node[r] * (D);                                                   \
+        for (idx a = 0; a < (D); ++a) o[a] += c[a] * w[r];                                 \
+    }
 
 static void gt_add(idx R, idx d, const idx *node, const double *coef, const double *w,
                    double *out) {
     /* out += G' w */
-    for (idx r = 0; r < R; ++r) {
-        const double *c = coef + r * d;
-        double *o = out + node[r] * d;
-        for (idx a = 0; a < d; ++a) o[a] += c[a] * w[r];
+    if (d == 3) {
+        GT_ADD(3)
+    } else if (d == 2) {
+        GT_ADD(2)
+    } else if (d == 1) {
+        GT_ADD(1)
+    } else {
+        GT_ADD(d)
+    }
+}
+
+#define ADD_GDG(D)                                                                         \
+    for (idx r = 0; r < R; ++r) {                                                          \
+        double D_r = w[r] * inv_s[r];                                                      \
+        const double *c = coef + r * (D);                                                  \
+        idx base = node[r] * (D);                                                          \
+        for (idx a = 0; a < (D); ++a) {                                                    \
+            if (c[a] == 0.0) continue;                                                     \
+            for (idx b = 0; b <= a; ++b) M[(a - b) * n + base + b] += D_r * c[a] * c[b];   \
+        }                                                                                  \
+    }
+
+static void add_gdg(idx R, idx d, idx n, const idx *node, const double *coef,
+                    const double *w, const double *inv_s, double *M) {
+    /* M += sum_r (w_r / s_r) g_r g_r' (lower band, node-major) */
+    if (d == 3) {
+        ADD_GDG(3)
+    } else if (d == 2) {
+        ADD_GDG(2)
+    } else if (d == 1) {
+        ADD_GDG(1)
+    } else {
+        ADD_GDG(d)
     }
 }
 
 static double max_step(idx m, const double *x, const double *dx) {
+    /* the largest t with x + t dx >= 0 (x > 0): a division only where the bound improves */
     double best = INFINITY;
     for (idx i = 0; i < m; ++i)
-        if (dx[i] < 0.0) {
-            double t = x[i] / -dx[i];
-            if (t < best) best = t;
-        }
+        if (dx[i] < 0.0 && x[i] < best * -dx[i]) best = x[i] / -dx[i];
     return best;
 }
 
@@ -119,7 +168,7 @@ typedef struct {
     const double *coef;
     const unsigned char *fixed;
     const double *L, *inv;
-    const double *rd, *rp, *w, *s;
+    const double *rd, *rp, *w, *s, *inv_s;
     double *tmp;
 } newton_t;
 
@@ -127,7 +176,7 @@ static void newton_step(const newton_t *nt, const double *rc, double *dz, double
                         double *dw) {
     idx n = nt->n, R = nt->R;
     double *t = nt->tmp;
-    for (idx r = 0; r < R; ++r) t[r] = -(nt->w[r] * nt->rp[r] - rc[r]) / nt->s[r];
+    for (idx r = 0; r < R; ++r) t[r] = -(nt->w[r] * nt->rp[r] - rc[r]) * nt->inv_s[r];
     for (idx j = 0; j < n; ++j) dz[j] = -nt->rd[j];
     gt_add(R, nt->d, nt->node, nt->coef, t, dz);
     for (idx j = 0; j < n; ++j)
@@ -136,7 +185,7 @@ static void newton_step(const newton_t *nt, const double *rc, double *dz, double
     g_times(R, nt->d, nt->node, nt->coef, dz, ds);
     for (idx r = 0; r < R; ++r) {
         ds[r] = -nt->rp[r] - ds[r];
-        dw[r] = (-rc[r] - nt->w[r] * ds[r]) / nt->s[r];
+        dw[r] = (-rc[r] - nt->w[r] * ds[r]) * nt->inv_s[r];
     }
 }
 
@@ -157,8 +206,9 @@ static idx ipm_iterate(idx N, idx d, idx k, const double *abP, const double *q, 
     double *ds = malloc(sizeof(double) * R);
     double *dw = malloc(sizeof(double) * R);
     double *tmp = malloc(sizeof(double) * R);
+    double *inv_s = malloc(sizeof(double) * R);
     idx status = -3;
-    if (!M || !rd || !dz || !inv || !rp || !rc || !dsa || !dwa || !ds || !dw || !tmp) {
+    if (!M || !rd || !dz || !inv || !rp || !rc || !dsa || !dwa || !ds || !dw || !tmp || !inv_s) {
         status = -2;
         goto done;
     }
@@ -183,15 +233,8 @@ static idx ipm_iterate(idx N, idx d, idx k, const double *abP, const double *q, 
         }
         /* Newton matrix: P + sum_r D_r g_r g_r', fixed coordinates decoupled */
         memcpy(M, abP, sizeof(double) * band);
-        for (idx r = 0; r < R; ++r) {
-            double D = w[r] / s[r];
-            const double *c = coef + r * d;
-            idx base = node[r] * d;
-            for (idx a = 0; a < d; ++a) {
-                if (c[a] == 0.0) continue;
-                for (idx b = 0; b <= a; ++b) M[(a - b) * n + base + b] += D * c[a] * c[b];
-            }
-        }
+        for (idx r = 0; r < R; ++r) inv_s[r] = 1.0 / s[r]; /* one division per row */
+        add_gdg(R, d, n, node, coef, w, inv_s, M);
         for (idx j = 0; j < n; ++j) {
             if (!fixed[j]) continue;
             for (idx off = 1; off <= k; ++off) {
@@ -204,7 +247,7 @@ static idx ipm_iterate(idx N, idx d, idx k, const double *abP, const double *q, 
             status = -1;
             break;
         }
-        newton_t nt = {n, k, R, d, node, coef, fixed, M, inv, rd, rp, w, s, tmp};
+        newton_t nt = {n, k, R, d, node, coef, fixed, M, inv, rd, rp, w, s, inv_s, tmp};
         for (idx r = 0; r < R; ++r) rc[r] = s[r] * w[r];
         newton_step(&nt, rc, dz, dsa, dwa);
         double sa = max_step(R, s, dsa), wa = max_step(R, w, dwa);
@@ -245,6 +288,7 @@ done:
     free(ds);
     free(dw);
     free(tmp);
+    free(inv_s);
     return status;
 }
 

@@ -114,26 +114,34 @@ class CompactKKT:
     """Row and column roles of one QP's KKT matrix, for the eliminated factorization."""
 
     def __init__(
-        self, full: BandedKKT, P: sp.csr_matrix, A: sp.csr_matrix, flat, nz: int, layout=None
+        self, node: np.ndarray, P: sp.csr_matrix, A: sp.csr_matrix, flat, nz: int, layout=None
     ) -> None:
-        self.full = full
         self.layout = layout  # NodeLayout: P = 2H on every dimension (range-space solves)
         self.P, self.A, self.At = P, A, A.T  # (A' as a CSC view: no conversion)
         self.nz = nz
         self.m, self.nvar = A.shape
-        # a bound on the norm of any reduced system, for the refinement's tolerances: the
-        # largest absolute row sum of the full KKT matrix, from its coordinate entries
-        absv = np.abs(full.v)
-        self.norm = float(np.bincount(full.i, weights=absv, minlength=full.size).max(initial=0.0))
-        self.flat = flat
-        self.node = full.node  # node of every item (variables, then rows)
-        fi, fj, fv = full.i, full.j, full.v
         nvar = self.nvar
-        zz = (fi < nz) & (fj < nz)
-        self.pz = (fi[zz], fj[zz], fv[zz])
+        p_row = np.repeat(np.arange(nvar), np.diff(P.indptr))
+        a_row = np.repeat(np.arange(self.m), np.diff(A.indptr))
+        # a bound on the norm of any reduced system, for the refinement's tolerances: the
+        # largest absolute row sum of the full KKT matrix [[P, A'], [A, 0]], summed over its
+        # coordinate entries (P's, then A's, then A''s)
+        absa = np.abs(A.data)
+        self.norm = float(
+            np.bincount(
+                np.concatenate([p_row, nvar + a_row, A.indices]),
+                weights=np.concatenate([np.abs(P.data), absa, absa]),
+                minlength=nvar + self.m,
+            ).max(initial=0.0)
+        )
+        self.flat = flat
+        self.node = node  # node of every item (variables, then rows)
+        p_col = P.indices.astype(np.int64)
+        zz = (p_row < nz) & (p_col < nz)
+        self.pz = (p_row[zz], p_col[zz], P.data[zz])
         # the elimination needs P to act on positions only, and rows other than the balls'
         # to touch positions only
-        self.ok = not np.any((fi < nvar) & (fj < nvar) & ((fi >= nz) | (fj >= nz)))
+        self.ok = not np.any((p_row >= nz) | (p_col >= nz))
         self.kind = np.zeros(self.m, dtype=np.int64)
         self.row_flat = np.full(self.m, -1, dtype=np.int64)
         self.row_blk = np.full(self.m, -1, dtype=np.int64)
@@ -147,8 +155,7 @@ class CompactKKT:
         self.t_flat = np.full(nvar, -1, dtype=np.int64)
         self.t_flat[F.t] = np.arange(len(F.t))
         self.Az = A  # plain rows touch positions only (checked below)
-        arow = fi >= nvar
-        if self.m and np.any(arow & (fj >= nz) & (self.kind[np.where(arow, fi - nvar, 0)] == 0)):
+        if self.m and np.any((A.indices >= nz) & (self.kind[a_row] == 0)):
             self.ok = False
 
     def factor(self, rows: np.ndarray, cols: np.ndarray) -> CompactFactor | None:

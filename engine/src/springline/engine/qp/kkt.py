@@ -47,23 +47,31 @@ class KKT:
         self.A = A.tocsr()
         self.m, self.n = A.shape
         self._band: BandedKKT | None = None
+        self._node: np.ndarray | None = None  # node of every variable, then of every row
         if var_node is not None:
+            first = np.minimum(self.A.indptr[:-1], max(self.A.nnz - 1, 0))
+            var_node = np.asarray(var_node)
+            row_node = var_node[self.A.indices[first]] if self.A.nnz else np.zeros(self.m)
+            self._node = np.concatenate([var_node, row_node]).astype(np.int64)
+        self._compact: CompactKKT | None = None
+        if self._node is not None and flat is not None and nz:
+            self._compact = CompactKKT(self._node, self.P, self.A, flat, nz, layout)
+        self._dense: np.ndarray | None = None
+        self._full: sp.csr_matrix | None = None
+        self._factors: dict[bytes, _Factor | BandedFactor | CompactFactor | None] = {}
+
+    def _banded(self) -> BandedKKT | None:
+        """The full KKT matrix as node-ordered coordinates for the banded factorization,
+        built on first use (the eliminated one, when it applies, needs none of it)."""
+        if self._band is None and self._node is not None:
             p_row = np.repeat(np.arange(self.n), np.diff(self.P.indptr))
             a_row = np.repeat(np.arange(self.m), np.diff(self.A.indptr))
             n = self.n
             i = np.concatenate([p_row, n + a_row, self.A.indices])
             j = np.concatenate([self.P.indices, self.A.indices, n + a_row])
             v = np.concatenate([self.P.data, self.A.data, self.A.data])
-            first = np.minimum(self.A.indptr[:-1], max(self.A.nnz - 1, 0))
-            var_node = np.asarray(var_node)
-            row_node = var_node[self.A.indices[first]] if self.A.nnz else np.zeros(self.m)
-            self._band = BandedKKT(i, j, v, np.concatenate([var_node, row_node]))
-        self._compact: CompactKKT | None = None
-        if self._band is not None and flat is not None and nz:
-            self._compact = CompactKKT(self._band, self.P, self.A, flat, nz, layout)
-        self._dense: np.ndarray | None = None
-        self._full: sp.csr_matrix | None = None
-        self._factors: dict[bytes, _Factor | BandedFactor | CompactFactor | None] = {}
+            self._band = BandedKKT(i, j, v, self._node)
+        return self._band
 
     def _general(self) -> None:
         """The dense or sparse KKT matrix for the general factorizations, built on demand."""
@@ -104,8 +112,9 @@ class KKT:
             if compact is not None and compact.lu is not None:
                 return compact
         idx = np.concatenate([cols, self.n + rows])
-        if self._band is not None:
-            banded = self._band.factor(idx)
+        band = self._banded()
+        if band is not None:
+            banded = band.factor(idx)
             if banded is not None:
                 return banded
         self._general()
