@@ -583,12 +583,18 @@ class Compiled:
 def _csr(rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, shape: tuple[int, int]):
     """A CSR matrix from unique (row, col) entries, in canonical order, without scipy's
     coordinate conversion (which costs more than the structure it builds for small QPs).
-    Indices come as int32 when they fit, as scipy would store them (it converts otherwise)."""
-    order = np.lexsort((cols, rows))
+    Indices come as int32 when they fit, as scipy would store them (it converts otherwise).
+    The structures' entries come with each row's columns ascending already: a stable sort
+    by row alone orders them (one pass where a lexsort makes two), checked."""
+    order = np.argsort(rows, kind="stable")
+    r, c = rows[order], cols[order]
+    if np.any((r[1:] == r[:-1]) & (c[1:] <= c[:-1])):
+        order = np.lexsort((cols, rows))
+        c = cols[order]
     index = np.int32 if max(*shape, len(rows)) < 2**31 else np.int64
     indptr = np.zeros(shape[0] + 1, dtype=index)
     np.cumsum(np.bincount(rows, minlength=shape[0]), out=indptr[1:])
-    return sp.csr_matrix((vals[order], cols[order].astype(index), indptr), shape=shape)
+    return sp.csr_matrix((vals[order], c.astype(index), indptr), shape=shape)
 
 
 def _shape(o, odims: np.ndarray) -> geometry.Shape:

@@ -24,40 +24,76 @@
 
 typedef int64_t idx;
 
+/* The band routines take the half-bandwidth K as a macro argument: where the band is the
+ * method's usual one (K = 3: d = 3 without bending; K = 6 with it) and the column is not
+ * among the last K, KN is the constant K and the compiler unrolls the inner loops. Every
+ * variant does the same arithmetic in the same order. */
+#define CHOL_COLUMN(KN)                                                                    \
+    {                                                                                      \
+        double ajj = ab[j];                                                                \
+        if (!(ajj > 0.0)) return -1;                                                       \
+        ajj = sqrt(ajj);                                                                   \
+        double r = 1.0 / ajj;                                                              \
+        ab[j] = ajj;                                                                       \
+        inv[j] = r;                                                                        \
+        for (idx i = 1; i <= (KN); ++i) ab[i * n + j] *= r;                                \
+        for (idx c = 1; c <= (KN); ++c) {                                                  \
+            double lc = ab[c * n + j];                                                     \
+            if (lc == 0.0) continue;                                                       \
+            for (idx r2 = c; r2 <= (KN); ++r2) ab[(r2 - c) * n + j + c] -= ab[r2 * n + j] * lc; \
+        }                                                                                  \
+    }
+
+#define CHOL_BAND(K)                                                                       \
+    for (idx j = 0; j < n; ++j) {                                                          \
+        if (j + (K) < n) {                                                                 \
+            CHOL_COLUMN(K)                                                                 \
+        } else {                                                                           \
+            CHOL_COLUMN(n - 1 - j)                                                         \
+        }                                                                                  \
+    }
+
 static int band_cholesky(double *ab, idx n, idx k, double *inv) {
     /* In place: lower band ab (row off holds diagonal -off) becomes L with L L' = A;
      * inv[j] = 1 / L[j, j] (multiplications instead of divisions in the solves). */
-    for (idx j = 0; j < n; ++j) {
-        double ajj = ab[j];
-        if (!(ajj > 0.0)) return -1;
-        ajj = sqrt(ajj);
-        double r = 1.0 / ajj;
-        ab[j] = ajj;
-        inv[j] = r;
-        idx kn = k < n - 1 - j ? k : n - 1 - j;
-        for (idx i = 1; i <= kn; ++i) ab[i * n + j] *= r;
-        for (idx c = 1; c <= kn; ++c) {
-            double lc = ab[c * n + j];
-            if (lc == 0.0) continue;
-            for (idx r2 = c; r2 <= kn; ++r2) ab[(r2 - c) * n + j + c] -= ab[r2 * n + j] * lc;
-        }
+    if (k == 3) {
+        CHOL_BAND(3)
+    } else if (k == 6) {
+        CHOL_BAND(6)
+    } else {
+        CHOL_BAND(k)
     }
     return 0;
 }
 
+#define SOLVE_BAND(K)                                                                      \
+    for (idx j = 0; j < n; ++j) {                                                          \
+        double xj = x[j] * inv[j];                                                         \
+        x[j] = xj;                                                                         \
+        if (j + (K) < n) {                                                                 \
+            for (idx i = 1; i <= (K); ++i) x[j + i] -= L[i * n + j] * xj;                  \
+        } else {                                                                           \
+            for (idx i = 1; i <= n - 1 - j; ++i) x[j + i] -= L[i * n + j] * xj;            \
+        }                                                                                  \
+    }                                                                                      \
+    for (idx j = n - 1; j >= 0; --j) {                                                     \
+        double acc = x[j];                                                                 \
+        if (j + (K) < n) {                                                                 \
+            for (idx i = 1; i <= (K); ++i) acc -= L[i * n + j] * x[j + i];                 \
+        } else {                                                                           \
+            for (idx i = 1; i <= n - 1 - j; ++i) acc -= L[i * n + j] * x[j + i];           \
+        }                                                                                  \
+        x[j] = acc * inv[j];                                                               \
+    }
+
 static void band_solve(const double *L, const double *inv, idx n, idx k, double *x) {
     /* x <- (L L')^-1 x */
-    for (idx j = 0; j < n; ++j) {
-        double xj = x[j] * inv[j];
-        x[j] = xj;
-        idx kn = k < n - 1 - j ? k : n - 1 - j;
-        for (idx i = 1; i <= kn; ++i) x[j + i] -= L[i * n + j] * xj;
-    }
-    for (idx j = n - 1; j >= 0; --j) {
-        double acc = x[j];
-        idx kn = k < n - 1 - j ? k : n - 1 - j;
-        for (idx i = 1; i <= kn; ++i) acc -= L[i * n + j] * x[j + i];
-        x[j] = acc * inv[j];
+    if (k == 3) {
+        SOLVE_BAND(3)
+    } else if (k == 6) {
+        SOLVE_BAND(6)
+    } else {
+        SOLVE_BAND(k)
     }
 }
 
