@@ -88,11 +88,15 @@ class StructuredIPM:
             e = flat.e[entries].reshape(len(which), int(k))
             signs = np.array(list(itertools.product((1.0, -1.0), repeat=int(k))))  # (F, k)
             nb, F = len(which), len(signs)
-            c = np.zeros((nb, F, d))
             dims = zc // N
-            c[np.arange(nb)[:, None, None], np.arange(F)[None, :, None], dims[:, None, :]] = signs[
-                None, :, :
-            ]
+            if int(k) == d and np.array_equal(dims, np.broadcast_to(np.arange(d), dims.shape)):
+                # balls over every dimension in order (the usual case): the facets are the
+                # sign vectors themselves
+                c = np.repeat(signs[None, :, :], nb, axis=0)
+            else:
+                c = np.zeros((nb, F, d))
+                idx_b, idx_f = np.arange(nb)[:, None, None], np.arange(F)[None, :, None]
+                c[idx_b, idx_f, dims[:, None, :]] = signs[None, :, :]
             f_coef.append(c.reshape(nb * F, d))
             f_node.append(np.repeat(zc[:, 0] % N, F))
             f_off.append((e @ signs.T).reshape(-1))
