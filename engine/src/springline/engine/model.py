@@ -348,7 +348,7 @@ class Compiled:
         )
         P = self.objective.P(n_var)
         q = np.concatenate([self._q_z, np.zeros(n_var - nz)])
-        var_node = np.concatenate([np.tile(np.arange(n), self.d), nodes[owner[fl]]])
+        var_node = np.concatenate([np.arange(nz) % n, nodes[owner[fl]]])
         kind = np.where(is_l1, 0, np.where(self._pinned_l1[pres] if ns else False, 1, 2))
         return Structure(
             QP(P, q, A, blocks, var_node, self.layout),
