@@ -4,13 +4,13 @@ structure allows, else banded, dense LU (small) or QDLDL with refinement."""
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import qdldl
 import scipy.linalg as sla
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from .banded import BandedFactor, BandedKKT
 from .blocks import FlatBlocks
@@ -133,20 +133,23 @@ class _Factor:
 
 
 class _DenseFactor(_Factor):
-    """Dense LU with iterative refinement; refuses a singular matrix."""
+    """Dense LU with iterative refinement; refuses a singular matrix. LAPACK's getrf and
+    getrs are called directly: scipy's lu_factor and lu_solve wrap the same calls in
+    batching and dispatch that cost more than these small systems' factorizations."""
 
     def __init__(self, K: np.ndarray) -> None:
         self.K = K
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", sla.LinAlgWarning)
-            self.lu = sla.lu_factor(K, check_finite=False)
-        d = np.abs(np.diag(self.lu[0]))
+        lu, piv, info = lapack.dgetrf(K)
+        if info != 0:  # > 0: an exactly zero pivot; < 0: an illegal argument
+            raise np.linalg.LinAlgError("singular KKT system")
+        self.lu = (lu, piv)
+        d = np.abs(np.diag(lu))
         if d.size and d.min() <= 1e-13 * d.max():
             raise np.linalg.LinAlgError("singular KKT system")
         self.norm = float(np.abs(K).sum(axis=1).max(initial=0.0))
 
     def solve(self, rhs: np.ndarray) -> np.ndarray | None:
-        x = sla.lu_solve(self.lu, rhs, check_finite=False)
+        x = self._lu_solve(rhs)
         last = np.inf
         for _ in range(6):
             r = rhs - self.K @ x
@@ -159,8 +162,14 @@ class _DenseFactor(_Factor):
             ):
                 break
             last = res
-            x = x + sla.lu_solve(self.lu, r, check_finite=False)
+            x = x + self._lu_solve(r)
         return x if np.all(np.isfinite(x)) else None
+
+    def _lu_solve(self, b: np.ndarray) -> np.ndarray:
+        x, info = lapack.dgetrs(self.lu[0], self.lu[1], b)
+        if info != 0:
+            raise ValueError(f"illegal argument {-info} to getrs")
+        return x
 
 
 class _LDLFactor(_Factor):
