@@ -4,13 +4,13 @@ structure allows, else banded, dense LU (small) or QDLDL with refinement."""
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import qdldl
 import scipy.linalg as sla
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from .banded import BandedFactor, BandedKKT
 from .blocks import FlatBlocks
@@ -47,23 +47,31 @@ class KKT:
         self.A = A.tocsr()
         self.m, self.n = A.shape
         self._band: BandedKKT | None = None
+        self._node: np.ndarray | None = None  # node of every variable, then of every row
         if var_node is not None:
+            first = np.minimum(self.A.indptr[:-1], max(self.A.nnz - 1, 0))
+            var_node = np.asarray(var_node)
+            row_node = var_node[self.A.indices[first]] if self.A.nnz else np.zeros(self.m)
+            self._node = np.concatenate([var_node, row_node]).astype(np.int64)
+        self._compact: CompactKKT | None = None
+        if self._node is not None and flat is not None and nz:
+            self._compact = CompactKKT(self._node, self.P, self.A, flat, nz, layout)
+        self._dense: np.ndarray | None = None
+        self._full: sp.csr_matrix | None = None
+        self._factors: dict[bytes, _Factor | BandedFactor | CompactFactor | None] = {}
+
+    def _banded(self) -> BandedKKT | None:
+        """The full KKT matrix as node-ordered coordinates for the banded factorization,
+        built on first use (the eliminated one, when it applies, needs none of it)."""
+        if self._band is None and self._node is not None:
             p_row = np.repeat(np.arange(self.n), np.diff(self.P.indptr))
             a_row = np.repeat(np.arange(self.m), np.diff(self.A.indptr))
             n = self.n
             i = np.concatenate([p_row, n + a_row, self.A.indices])
             j = np.concatenate([self.P.indices, self.A.indices, n + a_row])
             v = np.concatenate([self.P.data, self.A.data, self.A.data])
-            first = np.minimum(self.A.indptr[:-1], max(self.A.nnz - 1, 0))
-            var_node = np.asarray(var_node)
-            row_node = var_node[self.A.indices[first]] if self.A.nnz else np.zeros(self.m)
-            self._band = BandedKKT(i, j, v, np.concatenate([var_node, row_node]))
-        self._compact: CompactKKT | None = None
-        if self._band is not None and flat is not None and nz:
-            self._compact = CompactKKT(self._band, self.P, self.A, flat, nz, layout)
-        self._dense: np.ndarray | None = None
-        self._full: sp.csr_matrix | None = None
-        self._factors: dict[bytes, _Factor | BandedFactor | CompactFactor | None] = {}
+            self._band = BandedKKT(i, j, v, self._node)
+        return self._band
 
     def _general(self) -> None:
         """The dense or sparse KKT matrix for the general factorizations, built on demand."""
@@ -104,8 +112,9 @@ class KKT:
             if compact is not None and compact.lu is not None:
                 return compact
         idx = np.concatenate([cols, self.n + rows])
-        if self._band is not None:
-            banded = self._band.factor(idx)
+        band = self._banded()
+        if band is not None:
+            banded = band.factor(idx)
             if banded is not None:
                 return banded
         self._general()
@@ -124,20 +133,23 @@ class _Factor:
 
 
 class _DenseFactor(_Factor):
-    """Dense LU with iterative refinement; refuses a singular matrix."""
+    """Dense LU with iterative refinement; refuses a singular matrix. LAPACK's getrf and
+    getrs are called directly: scipy's lu_factor and lu_solve wrap the same calls in
+    batching and dispatch that cost more than these small systems' factorizations."""
 
     def __init__(self, K: np.ndarray) -> None:
         self.K = K
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", sla.LinAlgWarning)
-            self.lu = sla.lu_factor(K, check_finite=False)
-        d = np.abs(np.diag(self.lu[0]))
+        lu, piv, info = lapack.dgetrf(K)
+        if info != 0:  # > 0: an exactly zero pivot; < 0: an illegal argument
+            raise np.linalg.LinAlgError("singular KKT system")
+        self.lu = (lu, piv)
+        d = np.abs(np.diag(lu))
         if d.size and d.min() <= 1e-13 * d.max():
             raise np.linalg.LinAlgError("singular KKT system")
         self.norm = float(np.abs(K).sum(axis=1).max(initial=0.0))
 
     def solve(self, rhs: np.ndarray) -> np.ndarray | None:
-        x = sla.lu_solve(self.lu, rhs, check_finite=False)
+        x = self._lu_solve(rhs)
         last = np.inf
         for _ in range(6):
             r = rhs - self.K @ x
@@ -150,8 +162,14 @@ class _DenseFactor(_Factor):
             ):
                 break
             last = res
-            x = x + sla.lu_solve(self.lu, r, check_finite=False)
+            x = x + self._lu_solve(r)
         return x if np.all(np.isfinite(x)) else None
+
+    def _lu_solve(self, b: np.ndarray) -> np.ndarray:
+        x, info = lapack.dgetrs(self.lu[0], self.lu[1], b)
+        if info != 0:
+            raise ValueError(f"illegal argument {-info} to getrs")
+        return x
 
 
 class _LDLFactor(_Factor):
