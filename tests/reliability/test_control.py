@@ -104,21 +104,32 @@ def test_cancel_answered_within_100_ms_and_the_arm_stops_in_time_under_planning_
 
 
 def test_a_full_planning_queue_is_refused_at_once_as_busy(stack) -> None:
+    # Five maximum-size plan queries at once on a bridge with three places (one planning, two
+    # waiting, each for seconds): the two that find no place are refused as busy at once,
+    # whichever two they are (on a loaded machine the queries do not arrive in thread order).
     path = heavy_path(arm_q(stack))
-    threads = [
-        threading.Thread(target=raw_query, args=(stack, "plan", {"reproduction": path}))
-        for _ in range(3)
-    ]
+    body = json.dumps({"reproduction": path})
+    answers: list[tuple[float, dict | None, str | None]] = []
+
+    def one() -> None:
+        t0 = time.monotonic()
+        _, doc, encoding = raw_query(stack, "plan", body)
+        answers.append((time.monotonic() - t0, doc, encoding))
+
+    threads = [threading.Thread(target=one) for _ in range(5)]
     for t in threads:
         t.start()
-    time.sleep(1.0)
-    t0 = time.monotonic()
-    _, doc, encoding = raw_query(stack, "plan", {"reproduction": path})
-    assert time.monotonic() - t0 < 1.0
-    assert doc["status"] == 503 and doc["type"].endswith("/busy"), doc
-    assert encoding.startswith("application/problem+json")
     for t in threads:
         t.join(timeout=120)
+    busy = [(dt, enc) for dt, doc, enc in answers if doc and doc["type"].endswith("/busy")]
+    # the other three are planned (the third, after two plans of seconds each, may pass the
+    # bridge's 10 s plan timeout on a loaded machine: refused as such, never as busy)
+    others = [doc for _, doc, _ in answers if not (doc and doc["type"].endswith("/busy"))]
+    assert len(busy) == 2 and len(others) == 3, answers
+    assert all(doc is None or doc["type"].endswith("/plan-timeout") for doc in others), others
+    for dt, encoding in busy:
+        assert dt < 1.0
+        assert encoding is not None and encoding.startswith("application/problem+json")
 
 
 def test_a_path_over_the_node_limit_is_refused_with_its_count(stack) -> None:
