@@ -204,3 +204,28 @@ def test_abandoned_requests_free_their_queue_place_and_their_worker(pool: Solver
         assert time.monotonic() < deadline
         time.sleep(0.05)
     assert pool.run("reproduce", SMALL).status == 200
+
+
+def test_an_answered_request_is_freed_by_reference_counting(pool: SolverPool) -> None:
+    """Nothing of a request outlives its answer in a reference cycle: the cyclic collector
+    finds none of it once the caller drops the future (a cycle between the request and its
+    future once kept megabytes of skill documents alive until a rare full collection)."""
+    import gc
+
+    from springline.service.pool import _Task
+
+    gc.disable()
+    gc.collect()
+    try:
+        future = pool.submit("reproduce", SMALL)
+        assert future.result(timeout=60).ok
+        del future
+        time.sleep(1.5)  # past a feeder's idle wake-up: nothing of the pool holds the task
+        gc.set_debug(gc.DEBUG_SAVEALL)
+        gc.collect()
+        leaked = [o for o in gc.garbage if isinstance(o, _Task)]
+        assert not leaked
+    finally:
+        gc.set_debug(0)
+        gc.garbage.clear()
+        gc.enable()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from typing import TYPE_CHECKING
 
-from . import forkserver
+from . import forkserver, memory
 
 if TYPE_CHECKING:
     from .settings import Settings
@@ -19,6 +19,7 @@ def main(settings: Settings | None = None) -> None:
     starts, so each start-up failure raises one `StartupError` (the caller prints it and
     exits with its code).
     """
+    memory.keep_heap_warm()  # before any thread starts (a thread's arena is set for good)
     forkserver.start()
     import logging
 

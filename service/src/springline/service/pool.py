@@ -25,6 +25,7 @@ import logging
 import queue
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from concurrent.futures import CancelledError, Future, InvalidStateError
 from dataclasses import dataclass
@@ -45,12 +46,16 @@ from .app.problems import (
     outcome_for,
     timeout_problem,
 )
+from .memory import Activity
 from .worker import READY, Request, decode_answer, encode_request, worker_main
 
 log = logging.getLogger("springline.service.pool")
 
+LARGE_PAYLOAD = 256 * 1024
+"""Payloads from this size on count as large requests for the front end's heap trimmer."""
 
-@dataclass(slots=True)
+
+@dataclass(slots=True, weakref_slot=True)
 class _Task:
     request: Request | None  # None once dropped (abandoned while queued)
     future: Future[Outcome]
@@ -83,6 +88,7 @@ class SolverPool:
         max_rss: int = 512,
         max_growth: float = 0.25,
         on_solve: Callable[[str, int, float], None] | None = None,
+        activity: Activity | None = None,
     ) -> None:
         self.workers = workers
         self.limits = limits
@@ -92,6 +98,7 @@ class SolverPool:
         self.max_rss = max_rss
         self.max_growth = max_growth
         self.on_solve = on_solve
+        self.activity = activity  # told of large payloads (the front end's heap trimmer)
         self.restarts = 0
         self.recycled = 0  # workers replaced for their memory
         self.abandoned = 0  # requests whose callers gave up
@@ -199,8 +206,16 @@ class SolverPool:
                 self._tasks.put(task)
         if refusal is not None:
             future.set_result(refusal)
-        else:
-            future.add_done_callback(lambda f: self._dropped(task) if f.cancelled() else None)
+            return future
+        # a weak reference: a callback holding the task (which holds the future) would make
+        # a cycle keeping the payload and the answer (megabytes each) until the cyclic
+        # collector runs, which it rarely does once the process has warmed up
+        ref = weakref.ref(task)
+        future.add_done_callback(lambda f: self._dropped(ref()) if f.cancelled() else None)
+        activity = self.activity
+        if activity is not None and len(payload) >= LARGE_PAYLOAD:
+            activity.begin()
+            future.add_done_callback(lambda _: activity.end())
         return future
 
     def abandon(self, future: Future[Outcome]) -> None:
@@ -221,10 +236,10 @@ class SolverPool:
             with contextlib.suppress(Exception):
                 proc.kill()
 
-    def _dropped(self, task: _Task) -> None:
+    def _dropped(self, task: _Task | None) -> None:
         """A queued request was cancelled: out of the count, its payload released."""
         with self._lock:
-            if task.taken:
+            if task is None or task.taken:
                 return
             task.taken = True
             task.request = None
@@ -258,6 +273,7 @@ class SolverPool:
             task = slot.task or self._take(slot)
             if task is not None:
                 self._run(slot, task)
+                del task  # wait for the next request holding nothing of this one
         self._retire(slot, None)
 
     def _take(self, slot: _Slot) -> _Task | None:

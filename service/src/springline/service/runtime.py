@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from springline.schemas.service import Health
 
 from .app.skills import SkillService
-from .memory import pin_mmap_threshold
+from .memory import Activity, HeapTrimmer, keep_heap_warm
 from .metrics import Metrics
 from .pool import SolverPool
 from .settings import Settings
@@ -37,6 +37,8 @@ class Runtime:
         self.settings = settings
         self.limits = settings.limits()
         self.metrics = Metrics()
+        self.activity = Activity()  # large requests in flight, for the heap trimmer
+        self.trimmer = HeapTrimmer(self.activity)
         self.pool = SolverPool(
             settings.workers,
             self.limits,
@@ -46,6 +48,7 @@ class Runtime:
             max_rss=settings.worker_max_rss,
             max_growth=settings.worker_max_growth,
             on_solve=self.metrics.observe_solve,
+            activity=self.activity,
         )
         self.store: SkillStore | None = None
         self.skills: SkillService | None = None
@@ -60,7 +63,10 @@ class Runtime:
         if self.started:
             return self
         self.started = True
-        pin_mmap_threshold()  # large request bodies are given back when freed
+        # large documents are copied into warm heap pages, handed back once the process is
+        # quiet (memory.py)
+        keep_heap_warm()
+        self.trimmer.start()
         # the event loop waits no longer than this for the GIL while a store or feeder
         # thread copies a large document (Python's default: 5 ms)
         sys.setswitchinterval(0.001)
@@ -79,7 +85,7 @@ class Runtime:
             self.store = SkillStore(self.settings.store)
         except Exception as exc:
             raise store_error(self.settings.store, exc) from exc
-        self.skills = skills = SkillService(self.store, self.pool.run, self.limits)
+        self.skills = skills = SkillService(self.store, self.pool.run, self.limits, self.activity)
         if self.settings.zenoh:
             from .zenoh_front import ZenohFrontEnd  # zenoh loads only when it is on
 
@@ -104,6 +110,7 @@ class Runtime:
         self.pool.close()
         if self.store is not None:
             self.store.close()
+        self.trimmer.close()
 
     def health(self, *, check_store: bool = False) -> Health:
         """The process's health; `ready` needs a warm worker, the zenoh front end when it is on

@@ -14,7 +14,7 @@ from typing import Any
 
 from springline.schemas.service import Limits, ProblemParameters
 
-from ..memory import trim
+from ..memory import Activity
 from ..store import IdempotencyConflict, SkillStore
 from ..store.store import SkillFull, SkillNotFound, fingerprint
 from .problems import CONFLICT, INVALID, OperationError, Outcome, not_found, outcome_for
@@ -31,10 +31,13 @@ integers)."""
 class SkillService:
     """The skill use cases over one store and one way to solve."""
 
-    def __init__(self, store: SkillStore, solve: Solve, limits: Limits) -> None:
+    def __init__(
+        self, store: SkillStore, solve: Solve, limits: Limits, activity: Activity | None = None
+    ) -> None:
         self.store = store
         self.solve = solve
         self.limits = limits
+        self.activity = activity or Activity()  # large documents in flight (heap trimmer)
 
     def _guard(self, action: Callable[[], Outcome], skill_id: str | None = None) -> Outcome:
         try:
@@ -83,10 +86,8 @@ class SkillService:
             stored = self.store.idempotent("skills.create", idempotency_key, fp, write)
             return Outcome(stored.status, stored.body)
 
-        try:
+        with self.activity.running():
             return self._guard(action)
-        finally:
-            trim()  # the document's buffers, freed, go back to the system
 
     def list(self, offset: int = 0, limit: int = 50) -> Outcome:
         """One page of skills."""
@@ -96,7 +97,8 @@ class SkillService:
 
     def get(self, skill_id: str) -> Outcome:
         """One skill with its demonstrations."""
-        return self._guard(lambda: Outcome(200, self.store.get_skill_json(skill_id)), skill_id)
+        with self.activity.running():
+            return self._guard(lambda: Outcome(200, self.store.get_skill_json(skill_id)), skill_id)
 
     def delete(self, skill_id: str) -> Outcome:
         """Delete a skill; 200 with `{"id", "deleted": true}`, 404 when absent."""
@@ -133,10 +135,8 @@ class SkillService:
                 ) from exc
             return Outcome(200, json.dumps({"id": skill_id, "demonstrations": count}).encode())
 
-        try:
+        with self.activity.running():
             return self._guard(action, skill_id)
-        finally:
-            trim()
 
     # -- reproductions ----------------------------------------------------------------------------
 
@@ -179,7 +179,8 @@ class SkillService:
             stored = self.store.idempotent(scope, idempotency_key, fp, write)
             return Outcome(stored.status, stored.body)
 
-        return self._guard(action, skill_id)
+        with self.activity.running():
+            return self._guard(action, skill_id)
 
     def reproductions(self, skill_id: str, offset: int = 0, limit: int = 20) -> Outcome:
         """One page of the skill's stored reproductions."""
