@@ -47,7 +47,15 @@ from .app.problems import (
     timeout_problem,
 )
 from .memory import Activity
-from .worker import READY, Request, decode_answer, encode_request, worker_main
+from .worker import (
+    READY,
+    Payload,
+    Request,
+    payload_size,
+    recv_answer,
+    send_request,
+    worker_main,
+)
 
 log = logging.getLogger("springline.service.pool")
 
@@ -188,8 +196,12 @@ class SolverPool:
 
     # -- work -------------------------------------------------------------------------------
 
-    def submit(self, name: str, payload: bytes, time_limit: float | None = None) -> Future[Outcome]:
-        """Queue one operation (from any thread); the future always resolves to an Outcome."""
+    def submit(
+        self, name: str, payload: Payload, time_limit: float | None = None
+    ) -> Future[Outcome]:
+        """Queue one operation (from any thread); the future always resolves to an Outcome.
+        `payload` is the request's JSON, whole or in parts (e.g. an HTTP body's chunks: the
+        worker joins them, the front end never copies a document to do so)."""
         future: Future[Outcome] = Future()
         most = self.limits.time_limit
         limit = most if time_limit is None else min(time_limit, most)
@@ -213,7 +225,7 @@ class SolverPool:
         ref = weakref.ref(task)
         future.add_done_callback(lambda f: self._dropped(ref()) if f.cancelled() else None)
         activity = self.activity
-        if activity is not None and len(payload) >= LARGE_PAYLOAD:
+        if activity is not None and payload_size(payload) >= LARGE_PAYLOAD:
             activity.begin()
             future.add_done_callback(lambda _: activity.end())
         return future
@@ -246,11 +258,11 @@ class SolverPool:
             self._queued -= 1
             self.abandoned += 1
 
-    def run(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
+    def run(self, name: str, payload: Payload, time_limit: float | None = None) -> Outcome:
         """Submit and wait (for threads that may block; never on an event loop)."""
         return self.submit(name, payload, time_limit).result()
 
-    async def solve(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
+    async def solve(self, name: str, payload: Payload, time_limit: float | None = None) -> Outcome:
         """Submit and await, on any event loop; a cancelled caller abandons the request."""
         future = self.submit(name, payload, time_limit)
         try:
@@ -318,7 +330,7 @@ class SolverPool:
         allowed = request.time_limit * 1.1 + self.grace
         deadline = time.monotonic() + allowed
         try:
-            conn.send_bytes(encode_request(request))  # the idle worker waits in recv_bytes
+            send_request(conn, request)  # the idle worker waits in recv_bytes
         except OSError:
             pid = slot.proc.pid if slot.proc is not None else None
             if task.abandoned:  # killed for its caller before it had the request
@@ -333,7 +345,7 @@ class SolverPool:
                 log.warning("%s ran past %.3g s: worker %s killed", request.name, allowed, pid)
                 self._retire(slot, _timeout(request.time_limit))
                 return
-            answer = decode_answer(conn.recv_bytes())
+            answer = recv_answer(conn)
         except (EOFError, OSError):
             pid = slot.proc.pid if slot.proc is not None else None
             if task.abandoned:
@@ -458,7 +470,7 @@ class Abandonable:
         self._futures: list[Future[Outcome]] = []
         self._gone = False
 
-    def run(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
+    def run(self, name: str, payload: Payload, time_limit: float | None = None) -> Outcome:
         """Submit and wait; the abandoned outcome (499) once the caller has gone."""
         future = self.pool.submit(name, payload, time_limit)
         with self._lock:

@@ -3,10 +3,15 @@
 The pool (`pool.py`) starts each worker with one end of a `multiprocessing.Pipe`; the two
 sides exchange whole messages with `Connection.send_bytes` / `recv_bytes`:
 
-- request: a header (time limit in seconds, length of the operation's name), the name, the
-  request's JSON bytes as they arrived;
+- request: a header (time limit in seconds, length of the operation's name, number of
+  payload parts) with the name, then each part of the request's JSON as it arrived (an HTTP
+  body's chunks, or one part): the worker joins them;
 - answer: a header (HTTP status, seconds spent in `answer`, whether the worker retires),
-  the result or problem JSON.
+  then the result or problem JSON.
+
+Headers and bodies travel as messages of their own so that the front end never copies a
+document to prepend or strip a header: a skill document is megabytes, and each copy of it
+holds the front end's GIL (and so its event loop) for milliseconds.
 
 After each answer the worker hands freed heap back to the system (`memory.trim`: glibc keeps
 it otherwise, and one large solve left a worker at 418 MB for good); when its resident size
@@ -33,7 +38,7 @@ from .memory import pin_mmap_threshold, rss_mib, trim
 READY = b"ready"
 """The first message of a worker: it has warmed up and takes requests."""
 
-_REQUEST = struct.Struct("!dI")  # time limit, length of the operation's name
+_REQUEST = struct.Struct("!dII")  # time limit, length of the operation's name, parts
 _ANSWER = struct.Struct("!Hd?")  # status, seconds spent, retiring
 _WARMUP = (
     b'{"demonstrations": [{"points": [[0, 0], [0.5, 0.2], [1, 0.1], [1.5, 0.1], [2, 0]]}], '
@@ -42,13 +47,22 @@ _WARMUP = (
 )
 
 
+Payload = bytes | list[bytes]
+"""A request's JSON: whole, or in parts to be joined (an HTTP body's chunks)."""
+
+
 @dataclass(frozen=True, slots=True)
 class Request:
     """One operation for a worker."""
 
     name: str
-    payload: bytes
+    payload: Payload
     time_limit: float
+
+
+def payload_size(payload: Payload) -> int:
+    """Bytes of a payload, whole or in parts."""
+    return len(payload) if isinstance(payload, bytes) else sum(map(len, payload))
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,29 +75,36 @@ class Answer:
     retiring: bool = False
 
 
-def encode_request(request: Request) -> bytes:
-    """The message carrying `request` (front end -> worker)."""
+def send_request(conn: Connection, request: Request) -> None:
+    """Send `request` (front end -> worker): its header, then each part of its payload."""
     name = request.name.encode()
-    return _REQUEST.pack(request.time_limit, len(name)) + name + request.payload
+    parts = [request.payload] if isinstance(request.payload, bytes) else request.payload
+    conn.send_bytes(_REQUEST.pack(request.time_limit, len(name), len(parts)) + name)
+    for part in parts:
+        conn.send_bytes(part)
 
 
-def decode_request(message: bytes) -> Request:
-    """The request a message carries."""
-    time_limit, size = _REQUEST.unpack_from(message)
-    start = _REQUEST.size
-    name = message[start : start + size].decode()
-    return Request(name, message[start + size :], time_limit)
+def recv_request(conn: Connection) -> Request:
+    """Receive the next request (its payload joined)."""
+    head = conn.recv_bytes()
+    time_limit, size, count = _REQUEST.unpack_from(head)
+    name = head[_REQUEST.size : _REQUEST.size + size].decode()
+    parts = [conn.recv_bytes() for _ in range(count)]
+    return Request(name, parts[0] if len(parts) == 1 else b"".join(parts), time_limit)
 
 
-def encode_answer(status: int, body: bytes, seconds: float, retiring: bool = False) -> bytes:
-    """The message carrying an answer (worker -> front end)."""
-    return _ANSWER.pack(status, seconds, retiring) + body
+def send_answer(
+    conn: Connection, status: int, body: bytes, seconds: float, retiring: bool = False
+) -> None:
+    """Send an answer (worker -> front end): its header, then its body."""
+    conn.send_bytes(_ANSWER.pack(status, seconds, retiring))
+    conn.send_bytes(body)
 
 
-def decode_answer(message: bytes) -> Answer:
-    """The answer a message carries."""
-    status, seconds, retiring = _ANSWER.unpack_from(message)
-    return Answer(status, message[_ANSWER.size :], seconds, retiring)
+def recv_answer(conn: Connection) -> Answer:
+    """Receive an answer (the body as its own message: nothing copied to strip a header)."""
+    status, seconds, retiring = _ANSWER.unpack(conn.recv_bytes())
+    return Answer(status, conn.recv_bytes(), seconds, retiring)
 
 
 def release_memory(warm: float, growth: float, most: float) -> bool:
@@ -137,24 +158,26 @@ def worker_main(
     conn.send_bytes(READY)
     while True:
         try:
-            request = decode_request(conn.recv_bytes())
+            request = recv_request(conn)
         except (EOFError, OSError):
             return
         started = time.perf_counter()
+        payload = request.payload
+        assert isinstance(payload, bytes)  # joined by recv_request
         if request.name in PREPARERS:  # a skill document to validate
-            outcome = prepare(request.name, request.payload, limits)
+            outcome = prepare(request.name, payload, limits)
         else:
             outcome = answer(
                 request.name,  # type: ignore[arg-type]  # the pool sends only known names
-                request.payload,
+                payload,
                 limits=limits,
                 time_limit=request.time_limit,
             )
         seconds = time.perf_counter() - started
-        del request
+        del request, payload
         retiring = release_memory(warm, max_growth, max_rss)
         try:
-            conn.send_bytes(encode_answer(outcome.status, outcome.body, seconds, retiring))
+            send_answer(conn, outcome.status, outcome.body, seconds, retiring)
         except (EOFError, OSError):
             return
         if retiring:

@@ -3,8 +3,10 @@
 A skill of the maximum size is megabytes of JSON: parsed on the front end, it held the GIL
 (and so the event loop, /healthz included) for hundreds of milliseconds. The pool's workers
 run `prepare_skill` and `prepare_demonstrations` instead; each answers a `Prepared` document
-the front end stores without parsing: one small JSON header line, then one line per
-demonstration in its canonical JSON (pydantic's dump holds no newline).
+the front end stores without parsing: one small JSON header line (with each demonstration's
+size in bytes), then every demonstration's canonical JSON back to back. The front end cuts
+it at those sizes, one demonstration at a time, never the whole document in one call (a
+10 MB `split` held its GIL for 10 ms).
 """
 
 from __future__ import annotations
@@ -35,17 +37,27 @@ class Prepared:
     the canonical JSON of each demonstration."""
 
     header: dict[str, Any]
-    demonstrations: list[bytes]
+    demonstrations: list[str]
 
     def encode(self) -> bytes:
         """The worker's answer body."""
-        return b"\n".join([json.dumps(self.header).encode(), *self.demonstrations])
+        demos = [d.encode() for d in self.demonstrations]
+        head = json.dumps({**self.header, "sizes": [len(d) for d in demos]}).encode()
+        return b"".join([head, b"\n", *demos])
 
     @classmethod
     def decode(cls, body: bytes) -> Prepared:
-        """The document a worker answered (front end: one split, one small json.loads)."""
-        head, *demos = body.split(b"\n")
-        return cls(json.loads(head), demos)
+        """The document a worker answered (front end: one small json.loads, then each
+        demonstration decoded from its slice of the body)."""
+        end = body.index(b"\n")
+        header = json.loads(body[:end])
+        view = memoryview(body)
+        demos = []
+        start = end + 1
+        for size in header.pop("sizes"):
+            demos.append(str(view[start : start + size], "utf-8"))
+            start += size
+        return cls(header, demos)
 
     @property
     def points(self) -> int:
@@ -82,8 +94,8 @@ def _too_large(errors: Errors) -> OperationError:
     )
 
 
-def _canonical(demos: list[Demonstration]) -> list[bytes]:
-    return [d.model_dump_json(exclude_none=True).encode() for d in demos]
+def _canonical(demos: list[Demonstration]) -> list[str]:
+    return [d.model_dump_json(exclude_none=True) for d in demos]
 
 
 def _in_skill(loc: tuple[str | int, ...]) -> tuple[str | int, ...]:

@@ -17,11 +17,13 @@ from springline.schemas.service import Limits, ProblemParameters
 from ..memory import Activity
 from ..store import IdempotencyConflict, SkillStore
 from ..store.store import SkillFull, SkillNotFound, fingerprint
+from ..worker import Payload
 from .problems import CONFLICT, INVALID, OperationError, Outcome, not_found, outcome_for
 from .skill_docs import Prepared
 
-Solve = Callable[[str, bytes], Outcome]
-"""Runs one engine operation (name, JSON payload) to its Outcome, e.g. `SolverPool.run`."""
+Solve = Callable[[str, Payload], Outcome]
+"""Runs one operation (name, JSON payload whole or in parts) to its Outcome, e.g.
+`SolverPool.run`."""
 
 MAX_OFFSET = 10**9
 """Largest page offset (REST and zenoh alike; a larger one would overflow the database's
@@ -68,7 +70,7 @@ class SkillService:
 
     # -- skills -----------------------------------------------------------------------------------
 
-    def create(self, payload: bytes, idempotency_key: str | None = None) -> Outcome:
+    def create(self, payload: Payload, idempotency_key: str | None = None) -> Outcome:
         """Store a new skill; 201 with the Skill. A retried key returns the first Skill."""
 
         def action() -> Outcome:
@@ -110,7 +112,7 @@ class SkillService:
 
         return self._guard(action, skill_id)
 
-    def add_demonstrations(self, skill_id: str, payload: bytes) -> Outcome:
+    def add_demonstrations(self, skill_id: str, payload: Payload) -> Outcome:
         """Append one demonstration or a non-empty list of them; 200 with the new count. The
         skill's totals stay within the limits on demonstrations and points (a batch that
         would pass one is refused whole, 422)."""
@@ -164,11 +166,14 @@ class SkillService:
                 if earlier is not None:
                     return Outcome(earlier.status, earlier.body)
             parts = self.store.skill_parts(skill_id)
-            # the Problem's JSON with the stored demonstrations spliced in, unparsed
+            # the Problem's JSON with the stored demonstrations spliced in, unparsed, in
+            # parts (the worker joins them: no copy of the whole document here)
             head = json.dumps({**parts.defaults, **request}).encode()[:-1]
-            demos = b",".join(d.encode() for d in parts.demonstrations)
             sep = b"," if len(head) > 1 else b""
-            problem = b"".join([head, sep, b'"demonstrations":[', demos, b"]}"])
+            problem = [head + sep + b'"demonstrations":[']
+            for i, demo in enumerate(parts.demonstrations):
+                problem.append(demo.encode() if i == 0 else b"," + demo.encode())
+            problem.append(b"]}")
             outcome = run("reproduce", problem)
             if not outcome.ok:
                 return outcome

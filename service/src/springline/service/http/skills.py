@@ -37,6 +37,12 @@ def _skills(request: Request) -> SkillService:
     return request.app.state.runtime.skills
 
 
+async def _chunks(request: Request) -> list[bytes]:
+    """The request's body as the chunks it arrived in (Starlette's `stream()`): the solver
+    worker joins them, so the event loop never copies a large document whole."""
+    return [chunk async for chunk in request.stream() if chunk]
+
+
 async def _run(call: Callable[[], Outcome], created: bool = False) -> Response:
     outcome = await anyio.to_thread.run_sync(call)
     return outcome_response(outcome, 201 if created and outcome.ok else None)
@@ -54,7 +60,7 @@ async def _run(call: Callable[[], Outcome], created: bool = False) -> Response:
 )
 async def create_skill(request: Request, idempotency_key: IdempotencyKey = None) -> Response:
     """POST /v1/skills: a named set of demonstrations with default parameters."""
-    body = await request.body()
+    body = await _chunks(request)
     return await _run(lambda: _skills(request).create(body, idempotency_key), created=True)
 
 
@@ -111,7 +117,7 @@ async def delete_skill(request: Request, skill_id: SkillId) -> Response:
 )
 async def add_demonstrations(request: Request, skill_id: SkillId) -> Response:
     """POST /v1/skills/{id}/demonstrations: one Demonstration or a list of them."""
-    body = await request.body()
+    body = await _chunks(request)
     return await _run(lambda: _skills(request).add_demonstrations(skill_id, body))
 
 

@@ -237,14 +237,13 @@ class SkillStore:
         )
 
     def insert_prepared_skill(
-        self, conn: Connection, header: dict[str, Any], demos: list[bytes]
+        self, conn: Connection, header: dict[str, Any], texts: list[str]
     ) -> bytes:
         """Insert a skill validated by a worker (`app.skill_docs.Prepared`: its header and
         each demonstration's canonical JSON) inside the caller's transaction; the Skill JSON,
         assembled without parsing the demonstrations."""
         now = time.time()
         skill_id = new_id("sk")
-        texts = [d.decode() for d in demos]
         conn.execute(
             insert(skills).values(
                 id=skill_id,
@@ -407,7 +406,7 @@ class SkillStore:
         return self.add_prepared_demonstrations(
             skill_id,
             demos[0].dim if demos else 0,
-            [d.model_dump_json(exclude_none=True).encode() for d in demos],
+            [d.model_dump_json(exclude_none=True) for d in demos],
             [len(d.points) for d in demos],
         )
 
@@ -415,7 +414,7 @@ class SkillStore:
         self,
         skill_id: str,
         dim: int,
-        bodies: list[bytes],
+        bodies: list[str],
         points: list[int],
         *,
         max_demonstrations: int | None = None,
@@ -451,7 +450,7 @@ class SkillStore:
             conn.execute(
                 insert(demonstrations),
                 [
-                    {"skill_id": skill_id, "body": b.decode(), "created_at": now, "points": n}
+                    {"skill_id": skill_id, "body": b, "created_at": now, "points": n}
                     for b, n in zip(bodies, points, strict=True)
                 ],
             )
@@ -531,7 +530,9 @@ def _skill_json(
     reproductions: int,
     created: float,
 ) -> bytes:
-    """Skill JSON assembled from stored JSON text (the demonstrations are not re-encoded)."""
+    """Skill JSON assembled from stored JSON text (the demonstrations are not re-encoded as
+    JSON): each demonstration encoded on its own, then one join, so that no single call
+    copies the whole document more than once (each such copy holds the GIL)."""
     head = json.dumps(
         {"id": skill_id, "name": name, "description": description, "dim": dim},
         separators=(",", ":"),
@@ -539,7 +540,13 @@ def _skill_json(
     tail = json.dumps(
         {"reproductions": reproductions, "created_at": created}, separators=(",", ":")
     )
-    return f'{head},"demonstrations":[{",".join(demos)}],"defaults":{defaults},{tail[1:]}'.encode()
+    parts = [f'{head},"demonstrations":['.encode()]
+    for i, demo in enumerate(demos):
+        if i:
+            parts.append(b",")
+        parts.append(demo.encode())
+    parts.append(f'],"defaults":{defaults},{tail[1:]}'.encode())
+    return b"".join(parts)
 
 
 def _stored_json(rid: str, skill_id: str, created: float, request: str, result: str) -> bytes:
