@@ -17,6 +17,9 @@ Scenarios, each against one real service (2 workers, SQLite) on loopback:
 figure), one request every 20 ms on one keep-alive connection (a new one when the service
 closes it). Memory: the front end's and each worker's resident size after warm-up and after
 each scenario, and a worker's size after one large solve (10,000 nodes, 200 samples).
+Last, what zenoh keeps by itself: a bare queryable process (no service code; the front
+end's allocator policy, `memory.keep_heap_warm`) answering the same skill documents from
+two clients, its resident size before and after (trimmed).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from typing import Any
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "service"))
-from service_support import ServiceProcess, open_session, sample_problem
+from service_support import ServiceProcess, free_port, open_session, peer_config, sample_problem
 
 _PROBE = """
 import http.client, json, sys, time
@@ -59,6 +62,70 @@ while time.monotonic() < deadline:
     time.sleep(0.02)
 print(json.dumps(out))
 """
+
+
+_BARE = """
+import json, sys, time, zenoh
+from springline.service.memory import keep_heap_warm, rss_mib, trim
+keep_heap_warm()
+cfg = zenoh.Config()
+cfg.insert_json5("mode", '"peer"')
+cfg.insert_json5("scouting/multicast/enabled", "false")
+cfg.insert_json5("scouting/gossip/enabled", "false")
+cfg.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
+cfg.insert_json5("transport/link/rx/max_message_size", str(2 * 16 * 2**20 + 65536))
+s = zenoh.open(cfg)
+def on_query(q):
+    body = q.payload.to_bytes()
+    q.reply(q.key_expr, body)
+    q.drop()
+qa = s.declare_queryable("bare/skills", on_query, complete=True)
+time.sleep(0.5)
+trim()
+print(rss_mib(), flush=True)
+sys.stdin.readline()
+time.sleep(1.0)
+trim()
+print(rss_mib(), flush=True)
+qa.undeclare()
+s.close()
+"""
+
+
+def bare_zenoh(skill: bytes, count: int) -> dict[str, float]:
+    """What zenoh keeps by itself: a bare queryable process answering `count` skill documents
+    (echoed) from two clients; its resident size before and after, trimmed (MiB)."""
+    import zenoh
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _BARE, endpoint],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdin is not None and proc.stdout is not None
+    before = float(proc.stdout.readline())
+    session = zenoh.open(peer_config(endpoint))
+    try:
+        time.sleep(1.0)
+
+        def create() -> None:
+            (reply,) = list(session.get("bare/skills", payload=skill, timeout=120))
+            assert reply.ok is not None
+
+        with ThreadPoolExecutor(2) as ex:
+            list(ex.map(lambda _: create(), range(count)))
+    finally:
+        session.close()
+    proc.stdin.write("\n")
+    proc.stdin.flush()
+    after = float(proc.stdout.readline())
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+    return {"before_mib": before, "after_mib": after}
 
 
 def pct(values: list[float], q: float) -> float:
@@ -247,6 +314,7 @@ def main() -> None:
         after = max(rss_mib(w) for w in workers_of(pid))
         large = {"status": r.status_code, "worker_before_mib": before, "worker_after_mib": after}
 
+    bare = bare_zenoh(skill, 20)
     base = rows[0]["p99_ms"]
     print()
     print(f"{'scenario':14} {'n':>5} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'p99/idle':>9} "
@@ -266,8 +334,12 @@ def main() -> None:
         f"one large solve ({large['status']}): worker {large['worker_before_mib']:.1f} -> "
         f"{large['worker_after_mib']:.1f} MiB"
     )
+    print(
+        f"zenoh alone (a bare queryable, 20 skill documents): {bare['before_mib']:.1f} -> "
+        f"{bare['after_mib']:.1f} MiB ({bare['after_mib'] - bare['before_mib']:+.1f})"
+    )
     if args.json:
-        report = {"warm": warm, "scenarios": rows, "large_solve": large}
+        report = {"warm": warm, "scenarios": rows, "large_solve": large, "bare_zenoh": bare}
         args.json.write_text(json.dumps(report, indent=2))
 
 
