@@ -12,6 +12,7 @@ import json
 import os
 from collections.abc import Iterator
 
+import httpx
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
@@ -50,6 +51,18 @@ OPERATIONS = [result.ok() for result in SCHEMA.get_all_operations()]
 def fuzzed_service() -> Iterator[ServiceProcess]:
     with ServiceProcess(workers=2, zenoh=False, token=TOKEN, **LIMITS) as svc:
         yield svc
+        if EXAMPLES != 30:  # a campaign: what the service answered, from its own metrics
+            print(f"\nfuzz campaign, answers by status: {answers_by_status(svc.url)}")
+
+
+def answers_by_status(url: str) -> dict[str, int]:
+    """The service's HTTP answers so far by status (`springline_requests_total`)."""
+    counts: dict[str, int] = {}
+    for line in httpx.get(url + "/metrics", timeout=30).text.splitlines():
+        if line.startswith("springline_requests_total{") and 'transport="http"' in line:
+            status = line.split('status="', 1)[1].split('"', 1)[0]
+            counts[status] = counts.get(status, 0) + int(float(line.rsplit(" ", 1)[1]))
+    return dict(sorted(counts.items()))
 
 
 def problem_document(ctx, response, case) -> None:

@@ -137,7 +137,7 @@ def test_restart_keeps_every_skill(store_url: str) -> None:
 def test_skill_totals_are_bounded_across_batches(store_url: str) -> None:
     store = SkillStore(store_url)
     sid = _create(store)  # 1 demonstration, 3 points
-    body = Demonstration.model_validate(DEMO).model_dump_json().encode()
+    body = Demonstration.model_validate(DEMO).model_dump_json()
     add = store.add_prepared_demonstrations
     assert add(sid, 2, [body, body], [3, 3], max_demonstrations=4, max_points=100) == 3
     with pytest.raises(SkillFull, match="limit of 4"):
