@@ -25,8 +25,8 @@ from springline.service.settings import Settings
 
 EXAMPLES = int(os.environ.get("SPRINGLINE_FUZZ_EXAMPLES", "30"))
 """Examples per route: 30 in the suite (derandomized: the same cases every run); a long,
-random campaign with e.g. `SPRINGLINE_FUZZ_EXAMPLES=1000 uv run pytest tests/service/
-test_schemathesis.py` (the issue's 10 minutes)."""
+random campaign with e.g. `SPRINGLINE_FUZZ_EXAMPLES=1500 uv run pytest -s tests/service/
+test_schemathesis.py` (the issue's 10 minutes: 12 on this VM)."""
 LIMITS = {"max_nodes": 200, "max_points": 2000, "max_samples": 20, "time_limit": 20}
 TOKEN = "fuzz-token-0123456789"
 load_all_checks()
