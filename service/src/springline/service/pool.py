@@ -25,6 +25,7 @@ import logging
 import queue
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from concurrent.futures import CancelledError, Future, InvalidStateError
 from dataclasses import dataclass
@@ -45,12 +46,24 @@ from .app.problems import (
     outcome_for,
     timeout_problem,
 )
-from .worker import READY, Request, decode_answer, encode_request, worker_main
+from .memory import Activity
+from .worker import (
+    READY,
+    Payload,
+    Request,
+    payload_size,
+    recv_answer,
+    send_request,
+    worker_main,
+)
 
 log = logging.getLogger("springline.service.pool")
 
+LARGE_PAYLOAD = 256 * 1024
+"""Payloads from this size on count as large requests for the front end's heap trimmer."""
 
-@dataclass(slots=True)
+
+@dataclass(slots=True, weakref_slot=True)
 class _Task:
     request: Request | None  # None once dropped (abandoned while queued)
     future: Future[Outcome]
@@ -83,6 +96,7 @@ class SolverPool:
         max_rss: int = 512,
         max_growth: float = 0.25,
         on_solve: Callable[[str, int, float], None] | None = None,
+        activity: Activity | None = None,
     ) -> None:
         self.workers = workers
         self.limits = limits
@@ -92,6 +106,7 @@ class SolverPool:
         self.max_rss = max_rss
         self.max_growth = max_growth
         self.on_solve = on_solve
+        self.activity = activity  # told of large payloads (the front end's heap trimmer)
         self.restarts = 0
         self.recycled = 0  # workers replaced for their memory
         self.abandoned = 0  # requests whose callers gave up
@@ -181,8 +196,12 @@ class SolverPool:
 
     # -- work -------------------------------------------------------------------------------
 
-    def submit(self, name: str, payload: bytes, time_limit: float | None = None) -> Future[Outcome]:
-        """Queue one operation (from any thread); the future always resolves to an Outcome."""
+    def submit(
+        self, name: str, payload: Payload, time_limit: float | None = None
+    ) -> Future[Outcome]:
+        """Queue one operation (from any thread); the future always resolves to an Outcome.
+        `payload` is the request's JSON, whole or in parts (e.g. an HTTP body's chunks: the
+        worker joins them, the front end never copies a document to do so)."""
         future: Future[Outcome] = Future()
         most = self.limits.time_limit
         limit = most if time_limit is None else min(time_limit, most)
@@ -199,8 +218,16 @@ class SolverPool:
                 self._tasks.put(task)
         if refusal is not None:
             future.set_result(refusal)
-        else:
-            future.add_done_callback(lambda f: self._dropped(task) if f.cancelled() else None)
+            return future
+        # a weak reference: a callback holding the task (which holds the future) would make
+        # a cycle keeping the payload and the answer (megabytes each) until the cyclic
+        # collector runs, which it rarely does once the process has warmed up
+        ref = weakref.ref(task)
+        future.add_done_callback(lambda f: self._dropped(ref()) if f.cancelled() else None)
+        activity = self.activity
+        if activity is not None and payload_size(payload) >= LARGE_PAYLOAD:
+            activity.begin()
+            future.add_done_callback(lambda _: activity.end())
         return future
 
     def abandon(self, future: Future[Outcome]) -> None:
@@ -221,21 +248,21 @@ class SolverPool:
             with contextlib.suppress(Exception):
                 proc.kill()
 
-    def _dropped(self, task: _Task) -> None:
+    def _dropped(self, task: _Task | None) -> None:
         """A queued request was cancelled: out of the count, its payload released."""
         with self._lock:
-            if task.taken:
+            if task is None or task.taken:
                 return
             task.taken = True
             task.request = None
             self._queued -= 1
             self.abandoned += 1
 
-    def run(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
+    def run(self, name: str, payload: Payload, time_limit: float | None = None) -> Outcome:
         """Submit and wait (for threads that may block; never on an event loop)."""
         return self.submit(name, payload, time_limit).result()
 
-    async def solve(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
+    async def solve(self, name: str, payload: Payload, time_limit: float | None = None) -> Outcome:
         """Submit and await, on any event loop; a cancelled caller abandons the request."""
         future = self.submit(name, payload, time_limit)
         try:
@@ -258,6 +285,7 @@ class SolverPool:
             task = slot.task or self._take(slot)
             if task is not None:
                 self._run(slot, task)
+                del task  # wait for the next request holding nothing of this one
         self._retire(slot, None)
 
     def _take(self, slot: _Slot) -> _Task | None:
@@ -302,7 +330,7 @@ class SolverPool:
         allowed = request.time_limit * 1.1 + self.grace
         deadline = time.monotonic() + allowed
         try:
-            conn.send_bytes(encode_request(request))  # the idle worker waits in recv_bytes
+            send_request(conn, request)  # the idle worker waits in recv_bytes
         except OSError:
             pid = slot.proc.pid if slot.proc is not None else None
             if task.abandoned:  # killed for its caller before it had the request
@@ -317,7 +345,7 @@ class SolverPool:
                 log.warning("%s ran past %.3g s: worker %s killed", request.name, allowed, pid)
                 self._retire(slot, _timeout(request.time_limit))
                 return
-            answer = decode_answer(conn.recv_bytes())
+            answer = recv_answer(conn)
         except (EOFError, OSError):
             pid = slot.proc.pid if slot.proc is not None else None
             if task.abandoned:
@@ -442,7 +470,7 @@ class Abandonable:
         self._futures: list[Future[Outcome]] = []
         self._gone = False
 
-    def run(self, name: str, payload: bytes, time_limit: float | None = None) -> Outcome:
+    def run(self, name: str, payload: Payload, time_limit: float | None = None) -> Outcome:
         """Submit and wait; the abandoned outcome (499) once the caller has gone."""
         future = self.pool.submit(name, payload, time_limit)
         with self._lock:

@@ -14,14 +14,16 @@ from typing import Any
 
 from springline.schemas.service import Limits, ProblemParameters
 
-from ..memory import trim
+from ..memory import Activity
 from ..store import IdempotencyConflict, SkillStore
 from ..store.store import SkillFull, SkillNotFound, fingerprint
+from ..worker import Payload
 from .problems import CONFLICT, INVALID, OperationError, Outcome, not_found, outcome_for
 from .skill_docs import Prepared
 
-Solve = Callable[[str, bytes], Outcome]
-"""Runs one engine operation (name, JSON payload) to its Outcome, e.g. `SolverPool.run`."""
+Solve = Callable[[str, Payload], Outcome]
+"""Runs one operation (name, JSON payload whole or in parts) to its Outcome, e.g.
+`SolverPool.run`."""
 
 MAX_OFFSET = 10**9
 """Largest page offset (REST and zenoh alike; a larger one would overflow the database's
@@ -31,10 +33,13 @@ integers)."""
 class SkillService:
     """The skill use cases over one store and one way to solve."""
 
-    def __init__(self, store: SkillStore, solve: Solve, limits: Limits) -> None:
+    def __init__(
+        self, store: SkillStore, solve: Solve, limits: Limits, activity: Activity | None = None
+    ) -> None:
         self.store = store
         self.solve = solve
         self.limits = limits
+        self.activity = activity or Activity()  # large documents in flight (heap trimmer)
 
     def _guard(self, action: Callable[[], Outcome], skill_id: str | None = None) -> Outcome:
         try:
@@ -65,7 +70,7 @@ class SkillService:
 
     # -- skills -----------------------------------------------------------------------------------
 
-    def create(self, payload: bytes, idempotency_key: str | None = None) -> Outcome:
+    def create(self, payload: Payload, idempotency_key: str | None = None) -> Outcome:
         """Store a new skill; 201 with the Skill. A retried key returns the first Skill."""
 
         def action() -> Outcome:
@@ -83,10 +88,8 @@ class SkillService:
             stored = self.store.idempotent("skills.create", idempotency_key, fp, write)
             return Outcome(stored.status, stored.body)
 
-        try:
+        with self.activity.running():
             return self._guard(action)
-        finally:
-            trim()  # the document's buffers, freed, go back to the system
 
     def list(self, offset: int = 0, limit: int = 50) -> Outcome:
         """One page of skills."""
@@ -96,7 +99,8 @@ class SkillService:
 
     def get(self, skill_id: str) -> Outcome:
         """One skill with its demonstrations."""
-        return self._guard(lambda: Outcome(200, self.store.get_skill_json(skill_id)), skill_id)
+        with self.activity.running():
+            return self._guard(lambda: Outcome(200, self.store.get_skill_json(skill_id)), skill_id)
 
     def delete(self, skill_id: str) -> Outcome:
         """Delete a skill; 200 with `{"id", "deleted": true}`, 404 when absent."""
@@ -108,7 +112,7 @@ class SkillService:
 
         return self._guard(action, skill_id)
 
-    def add_demonstrations(self, skill_id: str, payload: bytes) -> Outcome:
+    def add_demonstrations(self, skill_id: str, payload: Payload) -> Outcome:
         """Append one demonstration or a non-empty list of them; 200 with the new count. The
         skill's totals stay within the limits on demonstrations and points (a batch that
         would pass one is refused whole, 422)."""
@@ -133,10 +137,8 @@ class SkillService:
                 ) from exc
             return Outcome(200, json.dumps({"id": skill_id, "demonstrations": count}).encode())
 
-        try:
+        with self.activity.running():
             return self._guard(action, skill_id)
-        finally:
-            trim()
 
     # -- reproductions ----------------------------------------------------------------------------
 
@@ -164,11 +166,14 @@ class SkillService:
                 if earlier is not None:
                     return Outcome(earlier.status, earlier.body)
             parts = self.store.skill_parts(skill_id)
-            # the Problem's JSON with the stored demonstrations spliced in, unparsed
+            # the Problem's JSON with the stored demonstrations spliced in, unparsed, in
+            # parts (the worker joins them: no copy of the whole document here)
             head = json.dumps({**parts.defaults, **request}).encode()[:-1]
-            demos = b",".join(d.encode() for d in parts.demonstrations)
             sep = b"," if len(head) > 1 else b""
-            problem = b"".join([head, sep, b'"demonstrations":[', demos, b"]}"])
+            problem = [head + sep + b'"demonstrations":[']
+            for i, demo in enumerate(parts.demonstrations):
+                problem.append(demo.encode() if i == 0 else b"," + demo.encode())
+            problem.append(b"]}")
             outcome = run("reproduce", problem)
             if not outcome.ok:
                 return outcome
@@ -179,7 +184,8 @@ class SkillService:
             stored = self.store.idempotent(scope, idempotency_key, fp, write)
             return Outcome(stored.status, stored.body)
 
-        return self._guard(action, skill_id)
+        with self.activity.running():
+            return self._guard(action, skill_id)
 
     def reproductions(self, skill_id: str, offset: int = 0, limit: int = 20) -> Outcome:
         """One page of the skill's stored reproductions."""
