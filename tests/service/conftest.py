@@ -6,9 +6,7 @@ Helpers shared by the test modules (and by tests/client, tests/engine and bench/
 
 from __future__ import annotations
 
-import os
 import sys
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -18,32 +16,14 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 
 from service_support import ServiceProcess, sample_problem
-
-PG_ENV = "SPRINGLINE_TEST_PG_DSN"
-
-
-def _pg_dsn() -> str:
-    dsn = os.environ.get(PG_ENV)
-    if not dsn:
-        if os.environ.get("SPRINGLINE_TEST_PG_REQUIRED"):
-            pytest.fail(f"{PG_ENV} is required here but not set")
-        pytest.skip(f"PostgreSQL tests need {PG_ENV} (scripts/ci-services.sh sets it in CI)")
-    return dsn
+from support.pg import fresh_database
 
 
 @pytest.fixture
 def pg_url() -> Iterator[str]:
     """A fresh, empty PostgreSQL database (dropped afterwards), as a SQLAlchemy URL."""
-    import psycopg
-
-    dsn = _pg_dsn()
-    name = f"sl_{uuid.uuid4().hex[:12]}"
-    with psycopg.connect(dsn, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    base, _, _ = dsn.rpartition("/")
-    yield f"{base}/{name}"
-    with psycopg.connect(dsn, autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    with fresh_database() as url:
+        yield url
 
 
 @pytest.fixture
