@@ -164,6 +164,9 @@ def test_abandoned_requests_free_the_worker_and_the_queue(svc: ServiceProcess) -
     """One worker, two queue places: three heavy solves whose clients leave after a second
     take nothing with them: the running one's worker is replaced, the queued ones dropped,
     and the next request runs at once on an idle pool (nothing of theirs was solved)."""
+    # a worker still warming up (a loaded machine) would leave the third request no place
+    _wait_for(lambda: httpx.get(svc.url + "/readyz", timeout=30).status_code == 200)
+    _wait_for(lambda: _pool(svc) == (0, 0))
     killed = metric(svc.url, "springline_workers_replaced", reason="killed")
     abandoned = metric(svc.url, "springline_requests_abandoned")
     # the clients leave once the pool holds all three (one running, two queued): on a loaded
