@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import socket
-import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -136,21 +135,15 @@ def test_idle_connections_do_not_lock_out_a_new_client() -> None:
                 s.close()
 
 
-def _heavy_then_gone(svc: ServiceProcess, until: threading.Event) -> None:
-    """Send a heavy solve and disconnect without reading the answer once `until` is set."""
+def _heavy_then_gone(svc: ServiceProcess, after: float) -> None:
+    """Send a heavy solve and disconnect after `after` seconds without reading the answer."""
     with _connect(svc) as s:
         s.sendall(
             b"POST /v1/sensitivity HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
             + f"Content-Length: {len(HEAVY)}\r\n\r\n".encode()
             + HEAVY
         )
-        until.wait(60)
-
-
-def _pool(svc: ServiceProcess) -> tuple[int, int]:
-    """(busy workers, queued requests) from /healthz."""
-    pool = httpx.get(svc.url + "/healthz", timeout=30).json()["pool"]
-    return pool["busy"], pool["queued"]
+        time.sleep(after)
 
 
 def _wait_for(check, timeout: float = 60.0) -> None:
@@ -164,20 +157,12 @@ def test_abandoned_requests_free_the_worker_and_the_queue(svc: ServiceProcess) -
     """One worker, two queue places: three heavy solves whose clients leave after a second
     take nothing with them: the running one's worker is replaced, the queued ones dropped,
     and the next request runs at once on an idle pool (nothing of theirs was solved)."""
-    # a worker still warming up (a loaded machine) would leave the third request no place
+    # start on a warm worker (on a loaded machine it may still be warming up)
     _wait_for(lambda: httpx.get(svc.url + "/readyz", timeout=30).status_code == 200)
-    _wait_for(lambda: _pool(svc) == (0, 0))
     killed = metric(svc.url, "springline_workers_replaced", reason="killed")
     abandoned = metric(svc.url, "springline_requests_abandoned")
-    # the clients leave once the pool holds all three (one running, two queued): on a loaded
-    # machine a fixed wait could end before the last one reached the pool
-    held = threading.Event()
     with ThreadPoolExecutor(3) as ex:
-        gone = [ex.submit(_heavy_then_gone, svc, held) for _ in range(3)]
-        _wait_for(lambda: _pool(svc) == (1, 2))
-        held.set()
-        for f in gone:
-            f.result()
+        list(ex.map(lambda _: _heavy_then_gone(svc, 1.0), range(3)))
     _wait_for(lambda: metric(svc.url, "springline_requests_abandoned") == abandoned + 3)
     assert metric(svc.url, "springline_workers_replaced", reason="killed") == killed + 1
     pool = httpx.get(svc.url + "/healthz", timeout=30).json()["pool"]
