@@ -17,8 +17,9 @@ import httpx
 import pytest
 from service_support import ServiceProcess, metric, sample_problem
 
-# ~20 s of solving each on this machine: far longer than any wait below
-HEAVY = json.dumps({"problem": sample_problem(3000), "constraint": "via", "samples": 1000}).encode()
+# seconds of solving (about 8 s at 8,000 nodes on a quiet machine; 3,000 nodes took 3.2 s once the
+# engine got faster, under the 3 s the clients of these tests wait)
+HEAVY = json.dumps({"problem": sample_problem(8000), "constraint": "via", "samples": 1000}).encode()
 
 
 @pytest.fixture(scope="module")
